@@ -21,10 +21,18 @@ from numpy.typing import NDArray
 from roverpath.dynamics import DynamicsParams, RunResult, simulate_path
 from roverpath.errors import InputError
 from roverpath.evaluation import MobilityIndex, Recommendation, mobility_index, recommend
+from roverpath.evaluation.result import add_comparisons
+from roverpath.evaluation.uncertainty import UncertaintySpec, sample_record
 from roverpath.planning import PlannerSpec, PlanningResult, plan_candidates
+from roverpath.planning.operator_path import path_length_xy_m, prepare_operator_path
 from roverpath.rover import Rover, rover_preset
 from roverpath.terrain.model import Terrain
-from roverpath.terramechanics import DEFAULT_SOIL_NAME, soil_preset
+from roverpath.terramechanics import DEFAULT_SOIL_NAME, SoilParams, soil_preset
+from roverpath.terramechanics.uncertainty import (
+    distribution_from_dict,
+    sample_soil,
+    varied_values,
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -35,6 +43,8 @@ class PipelineResult:
     recommendation: Recommendation
     soil_name: str
     params: DynamicsParams
+    uncertainty: UncertaintySpec | None = None
+    samples: dict[str, list[dict[str, Any]]] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         out = self.planning.to_dict()
@@ -45,7 +55,7 @@ class PipelineResult:
         out["simulation_settings"] = {"soil": self.soil_name, **self.params.to_dict()}
         out["recommended"] = self.recommendation.label
         out["recommendation"] = self.recommendation.explanation
-        return out
+        return add_comparisons(out, self.samples, self.uncertainty, soil=self.soil_name)
 
 
 def simulation_dict(run: RunResult, index: MobilityIndex) -> dict[str, Any]:
@@ -69,8 +79,14 @@ def run_pipeline(
     *,
     soil: str | None = None,
     params: DynamicsParams | None = None,
+    uncertainty: UncertaintySpec | None = None,
 ) -> PipelineResult:
-    """Plan the candidates, simulate each, compute the mobility indices and recommend one."""
+    """Plan the candidates, simulate each, compute the mobility indices and recommend one.
+
+    With ``uncertainty``, each candidate is also driven on ``uncertainty.samples`` soils drawn
+    around ``soil`` (:func:`monte_carlo_samples`), and the result carries the distributions and
+    the risk-aware recommendation beside the deterministic one.
+    """
     rover = rover or Rover()
     spec = spec or PlannerSpec()
     soil_name = soil or DEFAULT_SOIL_NAME
@@ -82,6 +98,19 @@ def run_pipeline(
     for cand in planning.candidates:
         runs[cand.label] = simulate_path(terrain, cand.smoothed_xyz_m, params, soil_params)
     indices = {label: mobility_index(run) for label, run in runs.items()}
+    samples = None
+    if uncertainty is not None:
+        samples = {
+            cand.label: monte_carlo_samples(
+                terrain,
+                cand.smoothed_xyz_m,
+                params,
+                soil_name,
+                uncertainty,
+                range(uncertainty.samples),
+            )
+            for cand in planning.candidates
+        }
     return PipelineResult(
         planning=planning,
         runs=runs,
@@ -89,7 +118,33 @@ def run_pipeline(
         recommendation=recommend(indices),
         soil_name=soil_name,
         params=params,
+        uncertainty=uncertainty,
+        samples=samples,
     )
+
+
+def monte_carlo_samples(
+    terrain: Terrain,
+    path_xyz_m: NDArray[np.float64],
+    params: DynamicsParams,
+    soil: str | SoilParams,
+    uncertainty: UncertaintySpec,
+    indices: range | list[int],
+) -> list[dict[str, Any]]:
+    """Drive ``path_xyz_m`` once on each soil sample ``indices`` of ``uncertainty.seed``.
+
+    Returns a :func:`roverpath.evaluation.uncertainty.sample_record` per sample. Sample ``i``
+    is the same soil whichever worker draws it and whichever path it drives.
+    """
+    dist = distribution_from_dict(soil, uncertainty.spreads)
+    out = []
+    for i in indices:
+        if not 0 <= i < uncertainty.samples:
+            raise InputError(f"sample index {i} is outside 0..{uncertainty.samples - 1}.")
+        drawn = sample_soil(dist, uncertainty.seed, i)
+        run = simulate_path(terrain, path_xyz_m, params, drawn)
+        out.append(sample_record(i, mobility_index(run).to_dict(), varied_values(drawn)))
+    return out
 
 
 def candidate_time_series(result: PipelineResult, label: str) -> dict[str, NDArray[np.float64]]:
@@ -146,6 +201,16 @@ def simulate_candidate(
     """
     rover_obj = rover if isinstance(rover, Rover) else rover_preset(rover)
     params = simulation_params(rover_obj, options)
+    path = candidate_path(candidate)
+    soil_params = soil_preset(soil or DEFAULT_SOIL_NAME)
+    run = simulate_path(terrain, path, params, soil_params)
+    out = simulation_dict(run, mobility_index(run))
+    out["trajectory"] = run.series_dict()
+    return out
+
+
+def candidate_path(candidate: dict[str, Any]) -> NDArray[np.float64]:
+    """A candidate's ``smoothed_xyz`` (planning JSON) as an (m, 3) array."""
     try:
         path = np.asarray(candidate["smoothed_xyz"], dtype=np.float64)
     except (KeyError, TypeError, ValueError):
@@ -154,8 +219,49 @@ def simulate_candidate(
         ) from None
     if path.ndim != 2 or path.shape[1] < 2:
         raise InputError("the candidate's smoothed_xyz must be a list of [x, y, z].")
-    soil_params = soil_preset(soil or DEFAULT_SOIL_NAME)
-    run = simulate_path(terrain, path, params, soil_params)
-    out = simulation_dict(run, mobility_index(run))
-    out["trajectory"] = run.series_dict()
-    return out
+    return path
+
+
+def monte_carlo_candidate(
+    terrain: Terrain,
+    candidate: dict[str, Any],
+    rover: str | Rover,
+    soil: str | None,
+    options: dict[str, Any] | None,
+    uncertainty: dict[str, Any],
+    indices: range | list[int],
+) -> list[dict[str, Any]]:
+    """:func:`monte_carlo_samples` for one candidate of a planning result's JSON (the job
+    workers' entry point, one call per chunk of samples)."""
+    rover_obj = rover if isinstance(rover, Rover) else rover_preset(rover)
+    return monte_carlo_samples(
+        terrain,
+        candidate_path(candidate),
+        simulation_params(rover_obj, options),
+        soil or DEFAULT_SOIL_NAME,
+        UncertaintySpec.from_dict(uncertainty),
+        indices,
+    )
+
+
+def evaluate_operator_path(
+    terrain: Terrain,
+    waypoints_m: Any,
+    rover: str | Rover = "default",
+    soil: str | None = None,
+    options: dict[str, Any] | None = None,
+    spacing_m: float | None = None,
+) -> dict[str, Any]:
+    """Simulate an operator's path with the same model and index as the candidates.
+
+    Returns ``{"smoothed_xyz", "length_m", "simulation"}`` with the simulation block of
+    :func:`simulate_candidate` (``trajectory`` inside it, as there).
+    """
+    path = prepare_operator_path(terrain, waypoints_m, spacing_m)
+    candidate = {"smoothed_xyz": path.tolist()}
+    simulation = simulate_candidate(terrain, candidate, rover, soil, options)
+    return {
+        "smoothed_xyz": np.round(path, 6).tolist(),
+        "length_m": round(path_length_xy_m(path), 4),
+        "simulation": simulation,
+    }

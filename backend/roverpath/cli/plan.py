@@ -7,15 +7,20 @@ candidates) and Table 2 (their dynamic mobility index) of the paper and the reco
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 from roverpath.cli.common import point_m, table, write_json
 from roverpath.dynamics import DynamicsParams
 from roverpath.errors import InputError
-from roverpath.pipeline import PipelineResult, run_pipeline
+from roverpath.evaluation.uncertainty import UncertaintySpec
+from roverpath.exports import paths_geojson, trajectory_csv, waypoints, waypoints_csv
+from roverpath.pipeline import PipelineResult, evaluate_operator_path, run_pipeline
 from roverpath.planning import PlannerSpec, PlanningResult, SweepSpec, plan_candidates
+from roverpath.planning.operator_path import read_waypoints
 from roverpath.rover import Rover, rover_preset
 from roverpath.terrain.fractal import (
     DEFAULT_DEMO_GOAL_M,
@@ -64,6 +69,36 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("--plan-only", action="store_true", help="stop after the candidate paths")
     p.add_argument("--dt-s", type=float, default=None, help="simulation time step (0.004 s)")
     p.add_argument("--speed-m-s", type=float, default=None, help="driving speed (0.06 m/s)")
+    p.add_argument(
+        "--samples",
+        type=int,
+        help="soil-uncertainty Monte Carlo: drive each candidate on N soils drawn around --soil",
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of the soil draws (0)")
+    p.add_argument(
+        "--min-success",
+        type=float,
+        default=0.9,
+        help="risk-aware rule: least success probability of an eligible candidate (0.9)",
+    )
+    p.add_argument(
+        "--energy-percentile",
+        type=int,
+        default=90,
+        help="risk-aware rule: energy percentile compared (90)",
+    )
+    p.add_argument(
+        "--path",
+        action="append",
+        default=[],
+        metavar="FILE",
+        help="also evaluate an operator path (CSV x_m,y_m or GeoJSON LineString); repeatable",
+    )
+    p.add_argument(
+        "--export",
+        metavar="DIR",
+        help="write trajectory CSVs, waypoint CSVs and (georeferenced DEMs) paths.geojson here",
+    )
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--out", help="also write the JSON result to this file")
     p.set_defaults(func=run_plan)
@@ -121,15 +156,142 @@ def _run_full(
         params = params.with_sim(dt_s=args.dt_s)
     if args.speed_m_s is not None:
         params = replace(params, follower=replace(params.follower, speed_m_s=args.speed_m_s))
-    result = run_pipeline(terrain, start, goal, rover, spec, soil=args.soil, params=params)
-    write_json(result.to_dict(), args.out, to_stdout=args.json)
+    uncertainty = None
+    if args.samples is not None:
+        uncertainty = UncertaintySpec(
+            samples=args.samples,
+            seed=args.seed,
+            min_success_probability=args.min_success,
+            energy_percentile=args.energy_percentile,
+        )
+    operator = [(Path(f).stem, read_waypoints(Path(f).read_bytes(), f, terrain)) for f in args.path]
+    result = run_pipeline(
+        terrain, start, goal, rover, spec, soil=args.soil, params=params, uncertainty=uncertainty
+    )
+    payload = result.to_dict()
+    operator_paths = []
+    operator_trajectories: dict[str, dict[str, list[float]]] = {}
+    for name, pts in operator:
+        evaluated = evaluate_operator_path(
+            terrain,
+            pts,
+            rover,
+            args.soil,
+            {"dt_s": params.sim.dt_s, "speed_m_s": params.follower.speed_m_s},
+        )
+        trajectory = evaluated["simulation"].pop("trajectory")
+        operator_paths.append({"label": name, "source": "operator", **evaluated})
+        operator_trajectories[name] = trajectory
+    if operator_paths:
+        payload["operator_paths"] = operator_paths
+    if args.export:
+        written = export_result(payload, result, operator_trajectories, terrain, Path(args.export))
+        print(f"roverpath: wrote {len(written)} files to {args.export}", file=sys.stderr)
+    write_json(payload, args.out, to_stdout=args.json)
     if not args.json:
         print(format_plan(result.planning))
         print()
         print(format_table2(result))
+        if uncertainty is not None:
+            print()
+            print(format_uncertainty(payload))
+        print()
+        print(format_pareto(payload))
+        for op in operator_paths:
+            sim = op["simulation"]
+            print(
+                f"operator path {op['label']}: {sim['status']}, {op['length_m']:.2f} m, "
+                f"{sim['energy_wh']:.3f} Wh, {sim['elapsed_s']:.1f} s, roll "
+                f"{sim['max_roll_deg']:.1f}°, pitch {sim['max_pitch_deg']:.1f}°, slip "
+                f"{sim['max_slip_ratio']:.2f}"
+            )
     if result.planning.no_path is not None:
         print(f"roverpath: {result.planning.no_path['reason']}", file=sys.stderr)
     return 0
+
+
+def export_result(
+    payload: dict[str, Any],
+    result: PipelineResult,
+    operator_trajectories: dict[str, dict[str, list[float]]],
+    terrain: Terrain,
+    out_dir: Path,
+) -> list[Path]:
+    """Trajectory and waypoint CSVs per path, and paths.geojson for a georeferenced DEM."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    speed = result.params.follower.speed_m_s
+    paths = [*payload["candidates"], *payload.get("operator_paths", [])]
+    trajectories = {k: r.series_dict() for k, r in result.runs.items()} | operator_trajectories
+    for path in paths:
+        label = path["label"]
+        if label in trajectories:
+            f = out_dir / f"trajectory-{label}.csv"
+            f.write_text(trajectory_csv(trajectories[label]))
+            written.append(f)
+        f = out_dir / f"waypoints-{label}.csv"
+        f.write_text(waypoints_csv(waypoints(path["smoothed_xyz"], speed)))
+        written.append(f)
+    if terrain.crs_wkt:
+        f = out_dir / "paths.geojson"
+        doc = paths_geojson(
+            paths,
+            origin_m=terrain.origin_m,
+            crs_wkt=terrain.crs_wkt,
+            recommended=payload.get("recommended"),
+        )
+        f.write_text(json.dumps(doc))
+        written.append(f)
+    return written
+
+
+def format_uncertainty(payload: dict[str, Any]) -> str:
+    """Per candidate: success probability and the energy / time distributions."""
+    u = payload["uncertainty"]
+    q = f"p{u['energy_percentile']}"
+    rows = []
+    for c in payload["candidates"]:
+        b = c.get("uncertainty") or {}
+        e, t = b.get("energy_wh") or {}, b.get("elapsed_s") or {}
+
+        def f(d: dict[str, Any], k: str, fmt: str) -> str:
+            return format(d[k], fmt) if k in d else "–"
+
+        rows.append(
+            [
+                f"Path {c['label']}",
+                f"{b.get('success_probability', 0):.0%}",
+                f(e, "mean", ".3f"),
+                f(e, "std", ".3f"),
+                f(e, "p10", ".3f"),
+                f(e, "p50", ".3f"),
+                f(e, "p90", ".3f"),
+                f(e, q, ".3f") if q not in ("p10", "p50", "p90") else "",
+                f(t, "p50", ".1f"),
+            ]
+        )
+    head = ["path", "P(reach)", "E mean", "E std", "E p10", "E p50", "E p90"]
+    head += [f"E {q}" if q not in ("p10", "p50", "p90") else "", "t p50 s"]
+    return "\n".join(
+        [
+            f"Soil uncertainty: {u['samples']} samples of {u['distribution']['soil']}, seed "
+            f"{u['seed']} (energies in Wh over the runs that reached)",
+            table(head, rows),
+            f"risk-aware: {u['recommended'] or 'none'} — {u['recommendation']}",
+        ]
+    )
+
+
+def format_pareto(payload: dict[str, Any]) -> str:
+    p = payload.get("pareto") or {}
+    front = ", ".join(p.get("front", [])) or "none"
+    dominated = "; ".join(
+        f"{k} by {', '.join(v)}" for k, v in (p.get("dominated_by") or {}).items() if v
+    )
+    text = f"Pareto set ({', '.join(p.get('objectives', []))}, all minimised): {front}"
+    if dominated:
+        text += f"; dominated: {dominated}"
+    return text
 
 
 def format_table2(result: PipelineResult) -> str:

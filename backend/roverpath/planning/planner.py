@@ -316,7 +316,8 @@ def _candidate(
         weights=ranges,
         nodes=nodes,
         path_xyz_m=np.column_stack([x, y, z]).astype(np.float64),
-        smoothed_xyz_m=smoothed_path_xyz(terrain, nodes, spacing_m),
+        # rounded as the JSON holds it, so that a run from the JSON (the service) is this run
+        smoothed_xyz_m=np.round(smoothed_path_xyz(terrain, nodes, spacing_m), 6),
         length_m=path_length_m(terrain, nodes),
         planning_cost=graph.path_cost(nodes, w_mid.vector()),
         planning_cost_w_l=w_mid.w_l,

@@ -1,0 +1,54 @@
+"""Exports: trajectory CSV, waypoint lists and GeoJSON paths (roverpath.exports)."""
+
+from __future__ import annotations
+
+import csv
+import io
+
+import pytest
+
+from roverpath.errors import InputError
+from roverpath.exports import paths_geojson, trajectory_csv, waypoints, waypoints_csv
+
+
+def test_waypoint_headings_are_clockwise_from_grid_north() -> None:
+    north = waypoints([[0, 0, 0], [0, 2, 0]], 0.06, spacing_m=0.5)
+    east = waypoints([[0, 0, 0], [2, 0, 0]], 0.06, spacing_m=0.5)
+    south_west = waypoints([[1, 1, 0], [0, 0, 0]], 0.06, spacing_m=0.5)
+    assert {w["heading_deg"] for w in north} == {0.0}
+    assert {w["heading_deg"] for w in east} == {90.0}
+    assert {w["heading_deg"] for w in south_west} == {225.0}
+
+
+def test_waypoints_are_evenly_spaced_with_both_ends_and_a_stop_at_the_goal() -> None:
+    wps = waypoints([[0, 0, 1.0], [3, 0, 2.0], [3, 1, 2.0]], 0.06, spacing_m=0.5)
+    assert wps[0]["x_m"] == 0 and (wps[-1]["x_m"], wps[-1]["y_m"]) == (3, 1)
+    assert [w["distance_m"] for w in wps] == pytest.approx([0.5 * i for i in range(9)])
+    assert wps[2]["z_m"] == pytest.approx(1.0 + 1.0 / 3.0, abs=1e-4)  # interpolated elevation
+    assert [w["speed_m_s"] for w in wps[:-1]] == [0.06] * 8 and wps[-1]["speed_m_s"] == 0.0
+    rows = list(csv.DictReader(io.StringIO(waypoints_csv(wps))))
+    assert len(rows) == 9 and float(rows[4]["heading_deg"]) == 90.0
+
+
+def test_trajectory_csv_has_a_column_per_quantity_and_a_row_per_sample() -> None:
+    text = trajectory_csv({"t_s": [0.0, 0.1], "x_m": [1.0, 1.5], "note": [None, 2.0]})
+    assert text.splitlines() == ["t_s,x_m,note", "0.0,1.0,", "0.1,1.5,2.0"]
+
+
+def test_geojson_puts_the_paths_in_map_coordinates_of_the_dem_crs() -> None:
+    paths = [
+        {"label": "A", "smoothed_xyz": [[0, 0, 5], [1, 2, 6]], "simulation": {"energy_wh": 1.0}},
+        {"label": "op", "source": "operator", "smoothed_xyz": [[0, 0, 5], [2, 0, 5]]},
+    ]
+    doc = paths_geojson(paths, origin_m=(500.0, 100.0), crs_wkt="EPSG:32633", recommended="A")
+    assert doc["type"] == "FeatureCollection"
+    assert doc["crs"]["properties"]["name"] == "EPSG:32633"
+    a, op = doc["features"]
+    assert a["geometry"]["coordinates"] == [[500.0, 100.0, 5.0], [501.0, 102.0, 6.0]]
+    assert a["properties"]["recommended"] is True and a["properties"]["energy_wh"] == 1.0
+    assert op["properties"]["source"] == "operator" and op["properties"]["recommended"] is False
+
+
+def test_geojson_is_refused_for_a_terrain_without_georeferencing() -> None:
+    with pytest.raises(InputError, match="not georeferenced"):
+        paths_geojson([], origin_m=(0, 0), crs_wkt=None)

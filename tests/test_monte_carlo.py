@@ -1,0 +1,90 @@
+"""Soil-uncertainty Monte Carlo through the pipeline (DESIGN.md §3, "Going beyond the paper")."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from roverpath.evaluation.uncertainty import UncertaintySpec
+from roverpath.pipeline import monte_carlo_candidate, monte_carlo_samples, run_pipeline
+from roverpath.planning.operator_path import prepare_operator_path
+from roverpath.terrain.fractal import FractalSpec, fractal_terrain
+from roverpath.terramechanics.uncertainty import DEFAULT_SPREADS
+
+TERRAIN = fractal_terrain(FractalSpec(size_m=4.0, nodes=26, sigma_m=0.05, seed=3))
+START, GOAL = (0.8, 0.8), (3.2, 3.0)
+
+
+@pytest.fixture(scope="module")
+def deterministic():
+    return run_pipeline(TERRAIN, START, GOAL)
+
+
+def test_with_zero_variance_every_sample_is_the_deterministic_run(deterministic) -> None:
+    zero = {k: {"std": 0} for k in DEFAULT_SPREADS}
+    spec = UncertaintySpec(samples=3, seed=5, spreads=zero)
+    for cand in deterministic.planning.candidates:
+        runs = monte_carlo_samples(
+            TERRAIN,
+            cand.smoothed_xyz_m,
+            deterministic.params,
+            "lunar-regolith-simulant",
+            spec,
+            range(3),
+        )
+        index = deterministic.indices[cand.label].to_dict()
+        for r in runs:
+            for key in ("status", "energy_wh", "elapsed_s", "max_roll_deg", "max_slip_ratio"):
+                assert r[key] == index[key], (cand.label, key)
+
+
+def test_the_same_seed_gives_the_same_distributions_and_another_seed_others(deterministic) -> None:
+    spec = UncertaintySpec(samples=4, seed=9)
+    a = run_pipeline(TERRAIN, START, GOAL, uncertainty=spec).to_dict()
+    b = run_pipeline(TERRAIN, START, GOAL, uncertainty=spec).to_dict()
+    c = run_pipeline(TERRAIN, START, GOAL, uncertainty=UncertaintySpec(samples=4, seed=10))
+    blocks = lambda d: [x["uncertainty"] for x in d["candidates"]]  # noqa: E731
+    assert blocks(a) == blocks(b)
+    assert blocks(a) != blocks(c.to_dict())
+    assert a["uncertainty"]["recommendation"] == b["uncertainty"]["recommendation"]
+    json.dumps(a, allow_nan=False)  # the result stays strict JSON
+    for cand in a["candidates"]:
+        u = cand["uncertainty"]
+        assert u["samples"] == 4
+        assert 0.0 <= u["success_probability"] <= 1.0
+        if u["reached"]:
+            e = u["energy_wh"]
+            assert e["min"] <= e["p10"] <= e["p50"] <= e["p90"] <= e["max"]
+
+
+def test_chunks_drawn_by_different_workers_add_up_to_the_whole_run(deterministic) -> None:
+    cand = deterministic.to_dict()["candidates"][0]
+    spec = {"samples": 5, "seed": 2}
+    whole = monte_carlo_candidate(TERRAIN, cand, "default", None, None, spec, range(5))
+    parts = monte_carlo_candidate(TERRAIN, cand, "default", None, None, spec, [3, 4])
+    parts += monte_carlo_candidate(TERRAIN, cand, "default", None, None, spec, range(3))
+    assert sorted(parts, key=lambda s: s["index"]) == whole
+    assert len({json.dumps(s["soil"], sort_keys=True) for s in whole}) == 5  # five soils
+
+
+def test_every_path_is_driven_on_the_same_soils(deterministic) -> None:
+    spec = UncertaintySpec(samples=2, seed=4)
+    first = deterministic.planning.candidates[0].smoothed_xyz_m
+    other = prepare_operator_path(TERRAIN, [[0.8, 0.8], [2.5, 1.0], [3.2, 3.0]])
+    runs = [
+        monte_carlo_samples(TERRAIN, p, deterministic.params, "dry-sand", spec, range(2))
+        for p in (first, other)
+    ]
+    assert [s["soil"] for s in runs[0]] == [s["soil"] for s in runs[1]]
+    assert [s["energy_wh"] for s in runs[0]] != [s["energy_wh"] for s in runs[1]]
+
+
+def test_a_result_carries_the_pareto_view(deterministic) -> None:
+    d = deterministic.to_dict()
+    front = d["pareto"]["front"]
+    assert front and set(front) <= {c["label"] for c in d["candidates"]}
+    assert [c["pareto_optimal"] for c in d["candidates"]] == [
+        c["label"] in front for c in d["candidates"]
+    ]
+    assert "uncertainty" not in d  # only when asked
