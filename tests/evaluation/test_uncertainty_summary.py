@@ -81,7 +81,7 @@ def test_risk_aware_rule_says_so_when_no_candidate_is_reliable_enough() -> None:
     ("spec", "field"),
     [
         ({"samples": 0}, "samples"),
-        ({"samples": 10_001}, "samples"),
+        ({"samples": 501}, "samples"),
         ({"samples": True}, "samples"),
         ({"samples": 5, "seed": -2}, "seed"),
         ({"samples": 5, "min_success_probability": 1.5}, "min_success_probability"),

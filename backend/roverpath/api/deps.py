@@ -15,6 +15,8 @@ from fastapi import Depends, Header, Request
 from starlette.exceptions import HTTPException
 
 from roverpath.jobs.dispatch import JobQueue
+from roverpath.services.exports import ExportService
+from roverpath.services.operator_paths import OperatorPathService
 from roverpath.services.plans import PlanService
 from roverpath.services.terrains import TerrainService
 from roverpath.settings import Settings
@@ -57,6 +59,20 @@ async def _plan_service(store: StoreDep, jobs: JobsDep, settings: SettingsDep) -
 
 
 PlanServiceDep = Annotated[PlanService, Depends(_plan_service)]
+
+
+async def _operator_path_service(plans: PlanServiceDep) -> OperatorPathService:
+    return OperatorPathService(plans)
+
+
+OperatorPathServiceDep = Annotated[OperatorPathService, Depends(_operator_path_service)]
+
+
+async def _export_service(plans: PlanServiceDep) -> ExportService:
+    return ExportService(plans)
+
+
+ExportServiceDep = Annotated[ExportService, Depends(_export_service)]
 
 
 async def require_api_key(

@@ -6,6 +6,12 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, FiniteFloat
 
+from roverpath.evaluation.uncertainty import (
+    DEFAULT_ENERGY_PERCENTILE,
+    DEFAULT_MIN_SUCCESS_PROBABILITY,
+    MAX_SAMPLES,
+)
+
 PlanStatus = Literal["queued", "planning", "simulating", "succeeded", "failed", "cancelled"]
 Point = tuple[FiniteFloat, FiniteFloat]
 
@@ -135,6 +141,59 @@ class PlannerOptions(BaseModel):
     max_inclination_deg: FiniteFloat | None = Field(default=None, gt=0, lt=90)
 
 
+class SpreadOptions(BaseModel):
+    """How one soil parameter varies (docs/uncertainty.md)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    distribution: Literal["normal", "lognormal"] | None = Field(
+        default=None,
+        description="lognormal: std of ln(value); normal: std in the parameter's unit",
+    )
+    std: FiniteFloat = Field(ge=0, le=100)
+
+
+class UncertaintyOptions(BaseModel):
+    """Soil-uncertainty Monte Carlo: drive every candidate on ``samples`` soils drawn around the
+    plan's soil preset (seeded, reproducible) and add a risk-aware recommendation."""
+
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={
+            "examples": [
+                {"samples": 50, "seed": 1},
+                {
+                    "samples": 20,
+                    "seed": 7,
+                    "min_success_probability": 0.95,
+                    "energy_percentile": 90,
+                    "spreads": {"friction_angle_deg": {"distribution": "normal", "std": 3.0}},
+                },
+            ]
+        },
+    )
+
+    samples: int = Field(ge=1, le=MAX_SAMPLES, description="soil draws per candidate")
+    seed: int = Field(default=0, ge=0, le=2**32 - 1)
+    min_success_probability: FiniteFloat = Field(
+        default=DEFAULT_MIN_SUCCESS_PROBABILITY,
+        ge=0,
+        le=1,
+        description="risk-aware rule: a candidate must reach the goal at least this often",
+    )
+    energy_percentile: int = Field(
+        default=DEFAULT_ENERGY_PERCENTILE,
+        ge=1,
+        le=99,
+        description="risk-aware rule: the energy percentile compared between candidates",
+    )
+    spreads: dict[str, SpreadOptions] | None = Field(
+        default=None,
+        description="per soil parameter, its spread replacing roverpath's default "
+        '({"std": 0} holds it at the preset); GET /api/v1/presets lists the defaults',
+    )
+
+
 class PlanRequest(BaseModel):
     """Plan candidate paths on a stored terrain from start to goal (metres, DEM frame)."""
 
@@ -165,6 +224,9 @@ class PlanRequest(BaseModel):
         default=None,
         description="options passed to the dynamic simulation of each candidate",
     )
+    uncertainty: UncertaintyOptions | None = Field(
+        default=None, description="soil-uncertainty Monte Carlo (absent: none)"
+    )
 
 
 class Progress(BaseModel):
@@ -172,6 +234,11 @@ class Progress(BaseModel):
     fraction: float = Field(ge=0, le=1, examples=[0.4625])
     message: str = Field(examples=["candidate A: reached"])
     candidates: dict[str, str] = Field(examples=[{"A": "reached", "B": "running"}])
+    samples: dict[str, int] | None = Field(
+        default=None,
+        description="soil-uncertainty runs done and in all, when the plan asked for them",
+        examples=[{"done": 40, "total": 200}],
+    )
 
 
 class Plan(BaseModel):
@@ -227,6 +294,49 @@ class Plan(BaseModel):
     links: dict[str, str]
 
 
+class OperatorPathRequest(BaseModel):
+    """A path to evaluate beside the candidates: waypoints (x, y) in metres, DEM frame."""
+
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={
+            "examples": [{"name": "ridge line", "waypoints_m": [[1, 1], [4, 2.5], [7, 7]]}]
+        },
+    )
+
+    name: str | None = Field(default=None, max_length=100)
+    waypoints_m: list[Point] = Field(min_length=2, max_length=20_000)
+
+
+class OperatorPath(BaseModel):
+    """An operator path: its waypoints, its status and, once driven, its simulation block."""
+
+    id: str = Field(examples=["op-1"])
+    label: str = Field(examples=["op-1"])
+    plan_id: str
+    name: str | None = None
+    source: Literal["operator"] = "operator"
+    status: str = Field(examples=["queued", "running", "reached", "stuck", "failed"])
+    waypoints_m: list[tuple[float, float]]
+    waypoint_count: int
+    created_at: float
+    smoothed_xyz: list[list[float]] | None = None
+    length_m: float | None = None
+    simulation: dict[str, Any] | None = None
+    message: str | None = None
+    links: dict[str, str]
+
+
+class Waypoint(BaseModel):
+    index: int
+    x_m: float
+    y_m: float
+    z_m: float
+    heading_deg: float = Field(description="clockwise from grid north (+y), 0–360")
+    speed_m_s: float
+    distance_m: float = Field(description="along the path from the start")
+
+
 class Trajectory(BaseModel):
     plan_id: str
     label: str
@@ -240,6 +350,7 @@ class Presets(BaseModel):
     default_soil: str
     rovers: list[dict[str, Any]]
     soils: list[dict[str, Any]]
+    soil_uncertainty: dict[str, Any]
 
 
 class Health(BaseModel):

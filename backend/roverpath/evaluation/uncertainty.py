@@ -114,7 +114,7 @@ class UncertaintySpec:
 
 
 #: The most samples one request may ask per candidate (each is a full simulation).
-MAX_SAMPLES = 1000
+MAX_SAMPLES = 500
 
 
 def sample_record(index: int, sim: Mapping[str, Any], soil: Mapping[str, float]) -> dict[str, Any]:

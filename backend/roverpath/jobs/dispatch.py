@@ -10,13 +10,22 @@ from typing import Protocol
 
 from celery import Celery, signature
 
-from roverpath.jobs.names import CRASHED_TASK, PLAN_TASK, plan_task_id, plan_task_ids
+from roverpath.jobs.names import (
+    CRASHED_TASK,
+    OPERATOR_PATH_TASK,
+    PLAN_TASK,
+    operator_path_task_id,
+    plan_task_id,
+    plan_task_ids,
+)
 
 
 class JobQueue(Protocol):
     def submit_plan(self, plan_id: str) -> None: ...
 
-    def revoke_plan(self, plan_id: str, labels: list[str]) -> None: ...
+    def revoke_plan(self, plan_id: str, labels: list[str], samples: int = 0) -> None: ...
+
+    def submit_operator_path(self, plan_id: str, path_id: str) -> None: ...
 
 
 class CeleryJobQueue:
@@ -31,8 +40,17 @@ class CeleryJobQueue:
             link_error=signature(CRASHED_TASK, args=(plan_id, "planning"), app=self.app),
         )
 
-    def revoke_plan(self, plan_id: str, labels: list[str]) -> None:
+    def submit_operator_path(self, plan_id: str, path_id: str) -> None:
+        self.app.send_task(
+            OPERATOR_PATH_TASK,
+            args=(plan_id, path_id),
+            task_id=operator_path_task_id(plan_id, path_id),
+        )
+
+    def revoke_plan(self, plan_id: str, labels: list[str], samples: int = 0) -> None:
         # terminate: a job already running is stopped (its process is replaced), not only the
         # queued ones; the plan's record is already "cancelled", so nothing it might still
         # write would land
-        self.app.control.revoke(plan_task_ids(plan_id, labels), terminate=True, signal="SIGTERM")
+        self.app.control.revoke(
+            plan_task_ids(plan_id, labels, samples), terminate=True, signal="SIGTERM"
+        )

@@ -9,6 +9,8 @@ from __future__ import annotations
 PLAN_TASK = "roverpath.plan"
 SIMULATE_TASK = "roverpath.simulate"
 EVALUATE_TASK = "roverpath.evaluate"
+MONTE_CARLO_TASK = "roverpath.monte_carlo"
+OPERATOR_PATH_TASK = "roverpath.operator_path"
 CRASHED_TASK = "roverpath.job_crashed"
 
 
@@ -20,13 +22,36 @@ def simulate_task_id(plan_id: str, label: str) -> str:
     return f"{plan_id}-simulate-{label}"
 
 
+#: Soil-uncertainty samples driven by one Monte Carlo job (a job is a few seconds of work on the
+#: demo; fixed, so the API and every worker agree on the chunks and their task ids).
+MC_CHUNK_SAMPLES = 10
+
+
+def monte_carlo_chunks(samples: int) -> list[tuple[int, int]]:
+    """The (start, stop) sample ranges of the Monte Carlo jobs of one candidate."""
+    return [(a, min(a + MC_CHUNK_SAMPLES, samples)) for a in range(0, samples, MC_CHUNK_SAMPLES)]
+
+
+def monte_carlo_task_id(plan_id: str, label: str, start: int) -> str:
+    return f"{plan_id}-mc-{label}-{start}"
+
+
+def operator_path_task_id(plan_id: str, path_id: str) -> str:
+    return f"{plan_id}-{path_id}"
+
+
 def evaluate_task_id(plan_id: str) -> str:
     return f"{plan_id}-evaluate"
 
 
-def plan_task_ids(plan_id: str, labels: list[str]) -> list[str]:
+def plan_task_ids(plan_id: str, labels: list[str], samples: int = 0) -> list[str]:
     return [
         plan_task_id(plan_id),
         *(simulate_task_id(plan_id, label) for label in labels),
+        *(
+            monte_carlo_task_id(plan_id, label, start)
+            for label in labels
+            for start, _ in monte_carlo_chunks(samples)
+        ),
         evaluate_task_id(plan_id),
     ]

@@ -20,6 +20,8 @@ from typing import Any
 
 from roverpath.errors import InputError
 from roverpath.evaluation.recommend import recommend_summaries
+from roverpath.evaluation.result import add_comparisons
+from roverpath.jobs.names import monte_carlo_chunks
 from roverpath.planning import plan_candidates
 from roverpath.services.plan_inputs import planning_inputs
 from roverpath.store import Store
@@ -101,6 +103,7 @@ def run_planning(store: Store, plan_id: str) -> list[str] | None:
         return None
     planning = result.to_dict()
     labels = [c.label for c in result.candidates]
+    samples = inputs.uncertainty.samples if inputs.uncertainty is not None else 0
     if labels:
         message = f"{len(labels)} candidates planned; simulating them"
     else:
@@ -113,8 +116,101 @@ def run_planning(store: Store, plan_id: str) -> list[str] | None:
         fraction=PLANNING_DONE_FRACTION,
         message=message,
         candidates={label: CANDIDATE_QUEUED for label in labels},
+        samples_total=samples * len(labels),
     )
     return labels if saved else None
+
+
+def monte_carlo_jobs(store: Store, plan_id: str, labels: list[str]) -> list[tuple[str, int, int]]:
+    """The (label, start, stop) Monte Carlo jobs of a plan whose request asks for them, those
+    already stored left out (a redelivered planning job queues only what is missing)."""
+    record = store.get_plan(plan_id)
+    if record is None or record.terminal:
+        return []
+    spec = planning_inputs(record.request).uncertainty
+    if spec is None:
+        return []
+    return [
+        (label, a, b)
+        for label in labels
+        for a, b in monte_carlo_chunks(spec.samples)
+        if not store.has_samples(plan_id, label, a)
+    ]
+
+
+# --- soil uncertainty -------------------------------------------------------------------------
+MonteCarloRunner = Callable[..., list[dict[str, Any]]]
+
+
+def run_monte_carlo(
+    store: Store,
+    plan_id: str,
+    label: str,
+    start: int,
+    stop: int,
+    *,
+    runner: MonteCarloRunner | None = None,
+) -> int | None:
+    """Drive one candidate on soil samples ``start``..``stop - 1``; the count stored, or None
+    when there was nothing to do (plan finished, chunk already stored)."""
+    record = store.get_plan(plan_id)
+    if record is None or record.terminal or store.has_samples(plan_id, label, start):
+        return None
+    planning = store.get_planning(plan_id)
+    candidate = next(
+        (c for c in (planning or {}).get("candidates", []) if c.get("label") == label), None
+    )
+    if candidate is None:
+        return None
+    inputs = planning_inputs(record.request)
+    if inputs.uncertainty is None:
+        return None
+    terrain = store.load_terrain(record.terrain_id)
+    indices = range(start, stop)
+    if terrain is None:
+        records = _failed_samples(indices, "the terrain expired before the samples ran")
+    else:
+        if runner is None:
+            from roverpath.pipeline import monte_carlo_candidate
+
+            runner = monte_carlo_candidate
+        records = _sample(runner, terrain, candidate, inputs, indices)
+    store.save_samples(
+        plan_id, label, start, records, message=f"candidate {label}: samples {start}–{stop - 1}"
+    )
+    return len(records)
+
+
+def _failed_samples(indices: range, why: str) -> list[dict[str, Any]]:
+    return [{"index": i, "status": CANDIDATE_FAILED, "message": why} for i in indices]
+
+
+def _sample(
+    runner: MonteCarloRunner, terrain: Any, candidate: dict[str, Any], inputs: Any, indices: range
+) -> list[dict[str, Any]]:
+    from celery.exceptions import SoftTimeLimitExceeded
+
+    try:
+        return runner(
+            terrain,
+            candidate,
+            inputs.rover_name,
+            inputs.soil_name,
+            inputs.simulation_options,
+            inputs.uncertainty.to_dict(),
+            indices,
+        )
+    except SoftTimeLimitExceeded:
+        return _failed_samples(
+            indices, "the samples ran past the simulation time limit and were stopped"
+        )
+    except InputError as exc:
+        return _failed_samples(indices, exc.detail)
+    except Exception as exc:  # one job's crash must not sink the plan
+        log.exception("plan Monte Carlo job failed")
+        return _failed_samples(
+            indices, f"the simulation failed with an internal error ({type(exc).__name__})"
+        )
 
 
 # --- simulation -------------------------------------------------------------------------------
@@ -217,6 +313,83 @@ def _simulate(
     return out, trajectory
 
 
+# --- operator paths ---------------------------------------------------------------------------
+OperatorPathRunner = Callable[..., dict[str, Any]]
+
+
+def run_operator_path(
+    store: Store, plan_id: str, path_id: str, *, runner: OperatorPathRunner | None = None
+) -> str | None:
+    """Drive an operator path of a plan; its status, or None when there was nothing to do."""
+    record = store.get_plan(plan_id)
+    path = store.get_operator_path(plan_id, path_id)
+    if record is None or path is None:
+        return None
+    if path.get("status") not in CANDIDATE_PENDING:  # a repeat delivery: done already
+        return str(path.get("status"))
+    store.update_operator_path(plan_id, path_id, {"status": CANDIDATE_RUNNING})
+    terrain = store.load_terrain(record.terrain_id)
+    if terrain is None:
+        store.update_operator_path(
+            plan_id,
+            path_id,
+            {
+                "status": CANDIDATE_FAILED,
+                "message": "the plan's terrain expired before the path ran; upload it again.",
+            },
+        )
+        return CANDIDATE_FAILED
+    if runner is None:
+        from roverpath.pipeline import evaluate_operator_path
+
+        runner = evaluate_operator_path
+    inputs = planning_inputs(record.request)
+    from celery.exceptions import SoftTimeLimitExceeded
+
+    try:
+        out = runner(
+            terrain,
+            path["waypoints_m"],
+            inputs.rover_name,
+            inputs.soil_name,
+            inputs.simulation_options,
+        )
+    except SoftTimeLimitExceeded:
+        changes: dict[str, Any] = {
+            "status": CANDIDATE_FAILED,
+            "message": "the simulation ran past its time limit and was stopped.",
+        }
+        store.update_operator_path(plan_id, path_id, changes)
+        return CANDIDATE_FAILED
+    except InputError as exc:
+        store.update_operator_path(
+            plan_id, path_id, {"status": CANDIDATE_FAILED, "message": exc.detail}
+        )
+        return CANDIDATE_FAILED
+    except Exception as exc:
+        log.exception("operator path simulation failed")
+        store.update_operator_path(
+            plan_id,
+            path_id,
+            {
+                "status": CANDIDATE_FAILED,
+                "message": f"the simulation failed with an internal error ({type(exc).__name__}).",
+            },
+        )
+        return CANDIDATE_FAILED
+    simulation = dict(out["simulation"])
+    trajectory = simulation.pop("trajectory", None)
+    status = str(simulation.get("status", CANDIDATE_FAILED))
+    changes = {
+        "status": status,
+        "smoothed_xyz": out["smoothed_xyz"],
+        "length_m": out["length_m"],
+        "simulation": simulation,
+    }
+    store.update_operator_path(plan_id, path_id, changes, trajectory)
+    return status
+
+
 # --- evaluation -------------------------------------------------------------------------------
 def recommend(
     candidates: list[dict[str, Any]], no_path: dict[str, Any] | None
@@ -271,6 +444,10 @@ def run_evaluation(store: Store, plan_id: str) -> bool:
         "recommended": recommended,
         "recommendation": reason,  # a sentence, as in `roverpath plan --json`
     }
+    inputs = planning_inputs(record.request)
+    spec = inputs.uncertainty
+    samples = store.get_samples(plan_id) if spec is not None else None
+    add_comparisons(result, samples, spec, soil=inputs.soil_name)
     return store.finish_plan(plan_id, result, message=reason)
 
 

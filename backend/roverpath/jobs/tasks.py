@@ -22,9 +22,12 @@ from roverpath.jobs.context import get_store
 from roverpath.jobs.names import (
     CRASHED_TASK,
     EVALUATE_TASK,
+    MONTE_CARLO_TASK,
+    OPERATOR_PATH_TASK,
     PLAN_TASK,
     SIMULATE_TASK,
     evaluate_task_id,
+    monte_carlo_task_id,
     simulate_task_id,
 )
 from roverpath.settings import get_settings
@@ -76,6 +79,10 @@ def plan(plan_id: str) -> list[str] | None:
         simulate.si(plan_id, label).set(task_id=simulate_task_id(plan_id, label))
         for label in labels
     ]
+    header += [
+        monte_carlo.si(plan_id, label, a, b).set(task_id=monte_carlo_task_id(plan_id, label, a))
+        for label, a, b in steps.monte_carlo_jobs(store, plan_id, labels)
+    ]
     chord(header)(body)
     return labels
 
@@ -89,6 +96,30 @@ def plan(plan_id: str) -> list[str] | None:
 )
 def simulate(plan_id: str, label: str) -> str | None:
     return steps.run_simulation(get_store(), plan_id, label)
+
+
+@app.task(
+    name=MONTE_CARLO_TASK,
+    acks_late=True,
+    reject_on_worker_lost=True,
+    soft_time_limit=_settings.simulate_soft_time_limit_s,
+    time_limit=_settings.simulate_time_limit_s,
+)
+def monte_carlo(plan_id: str, label: str, start: int, stop: int) -> int | None:
+    """Drive one candidate on soil samples start..stop-1 (one chunk of its Monte Carlo)."""
+    return steps.run_monte_carlo(get_store(), plan_id, label, start, stop)
+
+
+@app.task(
+    name=OPERATOR_PATH_TASK,
+    acks_late=True,
+    reject_on_worker_lost=True,
+    soft_time_limit=_settings.simulate_soft_time_limit_s,
+    time_limit=_settings.simulate_time_limit_s,
+)
+def operator_path(plan_id: str, path_id: str) -> str | None:
+    """Drive an operator's path with the plan's rover, soil and simulation settings."""
+    return steps.run_operator_path(get_store(), plan_id, path_id)
 
 
 @app.task(

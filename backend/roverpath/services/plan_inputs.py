@@ -10,9 +10,11 @@ from dataclasses import dataclass
 from typing import Any
 
 from roverpath.errors import InputError
+from roverpath.evaluation.uncertainty import UncertaintySpec
 from roverpath.planning import PlannerSpec, SweepSpec
 from roverpath.rover import Rover, rover_preset
 from roverpath.terramechanics.soil import DEFAULT_SOIL_NAME, soil_preset
+from roverpath.terramechanics.uncertainty import distribution_from_dict
 
 SWEEP_FIELDS = ("w_b", "w_l_min", "w_l_max", "w_l_step", "inclination_total", "roll_share")
 
@@ -26,6 +28,7 @@ class PlanningInputs:
     soil_name: str
     spec: PlannerSpec
     simulation_options: dict[str, Any]
+    uncertainty: UncertaintySpec | None = None
 
 
 def planning_inputs(request: dict[str, Any]) -> PlanningInputs:
@@ -51,6 +54,10 @@ def planning_inputs(request: dict[str, Any]) -> PlanningInputs:
         similarity_m=planner.get("similarity_m"),
         max_candidates=int(planner.get("max_candidates") or 6),
     )
+    uncertainty = None
+    if request.get("uncertainty") is not None:
+        uncertainty = UncertaintySpec.from_dict(dict(request["uncertainty"]))
+        distribution_from_dict(soil_name, uncertainty.spreads)  # refuse bad spreads up front
     start = request["start_m"]
     goal = request["goal_m"]
     return PlanningInputs(
@@ -61,4 +68,5 @@ def planning_inputs(request: dict[str, Any]) -> PlanningInputs:
         soil_name=soil_name,
         spec=spec,
         simulation_options=dict(request.get("simulation") or {}),
+        uncertainty=uncertainty,
     )

@@ -72,6 +72,11 @@ class PlanService:
                 "fraction": record.fraction,
                 "message": record.message,
                 "candidates": record.candidates,
+                **(
+                    {"samples": {"done": record.samples_done, "total": record.samples_total}}
+                    if record.samples_total
+                    else {}
+                ),
             },
             "request": record.request,
             "error": record.error,
@@ -80,6 +85,8 @@ class PlanService:
                 "self": f"{API_PREFIX}/plans/{record.id}",
                 "events": f"{API_PREFIX}/plans/{record.id}/events",
                 "terrain": f"{API_PREFIX}/terrains/{record.terrain_id}",
+                "paths": f"{API_PREFIX}/plans/{record.id}/paths",
+                "geojson": f"{API_PREFIX}/plans/{record.id}/paths.geojson",
             },
         }
         if with_result and record.status == SUCCEEDED:
@@ -143,7 +150,9 @@ class PlanService:
                     f"plan {plan_id} has already {record.status}; there is nothing to cancel."
                 )
             return record
-        self.jobs.revoke_plan(plan_id, list(record.candidates))
+        inputs = planning_inputs(record.request)
+        samples = inputs.uncertainty.samples if inputs.uncertainty is not None else 0
+        self.jobs.revoke_plan(plan_id, list(record.candidates), samples)
         return self.get(plan_id)
 
 

@@ -7,6 +7,7 @@ from typing import Any
 
 from roverpath.rover import ROVER_PRESETS
 from roverpath.terramechanics.soil import DEFAULT_SOIL_NAME, SOIL_PRESETS
+from roverpath.terramechanics.uncertainty import DEFAULT_SPREADS, PARAMETER_RANGES
 
 
 def presets() -> dict[str, Any]:
@@ -23,4 +24,10 @@ def presets() -> dict[str, Any]:
         "default_soil": DEFAULT_SOIL_NAME,
         "rovers": rovers,
         "soils": [soil.to_dict() for _, soil in sorted(SOIL_PRESETS.items())],
+        "soil_uncertainty": {
+            "default_spreads": {k: v.to_dict() for k, v in DEFAULT_SPREADS.items()},
+            "parameters": list(PARAMETER_RANGES),
+            "note": "lognormal std is of ln(value); normal std is in the parameter's unit; "
+            "kc and kphi are the moduli of the soil's pressure-sinkage law; docs/uncertainty.md",
+        },
     }

@@ -20,7 +20,15 @@ key                                        type    holds
 ``P:plan:{pid}:planning``                  string  zlib JSON of ``PlanningResult.to_dict()``
 ``P:plan:{pid}:simulation``                hash    label → JSON summary of that candidate's run
 ``P:plan:{pid}:trajectory:{label}``        string  zlib JSON time series of that run
+``P:plan:{pid}:samples``                   hash    ``{label}:{start}`` → zlib JSON list of the
+                                                   soil-uncertainty sample records of one
+                                                   Monte Carlo job (samples start, start+1 ...)
 ``P:plan:{pid}:result``                    string  zlib JSON of the finished plan's result
+``P:plan:{pid}:paths``                     hash    operator path id (``op-1``, ``op-2`` ...) →
+                                                   zlib JSON record: name, waypoints, status,
+                                                   the evaluated path and its simulation block;
+                                                   field ``next`` counts the ids given out
+``P:plan:{pid}:trajectory:{path id}``      string  an operator path's time series, as above
 ``P:worker:{hostname}``                    string  JSON heartbeat of a live worker (short TTL)
 =========================================  ======  ===============================================
 
@@ -38,6 +46,7 @@ from dataclasses import dataclass
 
 ID_PATTERN = re.compile(r"^[0-9a-f]{32}$")
 LABEL_PATTERN = re.compile(r"^[A-Z]{1,2}$")
+PATH_ID_PATTERN = re.compile(r"^op-[1-9][0-9]{0,5}$")
 
 
 @dataclass(frozen=True)
@@ -62,6 +71,12 @@ class KeyLayout:
     def trajectory(self, plan_id: str, label: str) -> str:
         return f"{self.prefix}:plan:{plan_id}:trajectory:{label}"
 
+    def samples(self, plan_id: str) -> str:
+        return f"{self.prefix}:plan:{plan_id}:samples"
+
+    def operator_paths(self, plan_id: str) -> str:
+        return f"{self.prefix}:plan:{plan_id}:paths"
+
     def result(self, plan_id: str) -> str:
         return f"{self.prefix}:plan:{plan_id}:result"
 
@@ -78,6 +93,8 @@ class KeyLayout:
             self.candidates(plan_id),
             self.planning(plan_id),
             self.simulation(plan_id),
+            self.samples(plan_id),
+            self.operator_paths(plan_id),
             self.result(plan_id),
             *(self.trajectory(plan_id, label) for label in labels),
         ]

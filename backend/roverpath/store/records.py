@@ -34,10 +34,14 @@ PLANNING_DONE_FRACTION = 0.30
 SIMULATION_DONE_FRACTION = 0.95
 
 
-def simulation_fraction(candidates: dict[str, str]) -> float:
-    """The plan's fraction while its candidates are simulated: one share per finished one."""
-    total = max(len(candidates), 1)
+def simulation_fraction(
+    candidates: dict[str, str], samples_done: int = 0, samples_total: int = 0
+) -> float:
+    """The plan's fraction while its candidates are simulated: one share per finished run
+    (each candidate's own run and each of its soil-uncertainty samples)."""
+    total = max(len(candidates) + samples_total, 1)
     done = sum(1 for status in candidates.values() if status not in CANDIDATE_PENDING)
+    done += min(samples_done, samples_total)
     span = SIMULATION_DONE_FRACTION - PLANNING_DONE_FRACTION
     return round(PLANNING_DONE_FRACTION + span * done / total, 4)
 
@@ -59,6 +63,8 @@ class PlanRecord:
     updated_at: float
     version: int
     has_result: bool = False
+    samples_done: int = 0
+    samples_total: int = 0
     extra: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -78,8 +84,10 @@ class PlanRecord:
         statuses = {raw.decode(): candidates[raw].decode() for raw in labels}
         stage = text("stage", "queued")
         fraction = float(text("fraction", "0") or 0.0)
+        samples_done = int(text("samples_done", "0") or 0)
+        samples_total = int(text("samples_total", "0") or 0)
         if stage == "simulating":  # derived from the candidates: parallel jobs can't disagree
-            fraction = max(fraction, simulation_fraction(statuses))
+            fraction = max(fraction, simulation_fraction(statuses, samples_done, samples_total))
         return cls(
             id=plan_id,
             status=text("status", QUEUED),
@@ -94,6 +102,8 @@ class PlanRecord:
             updated_at=float(text("updated_at", "0")),
             version=int(text("version", "0")),
             has_result=text("has_result") == "1",
+            samples_done=min(samples_done, samples_total),
+            samples_total=samples_total,
         )
 
 

@@ -277,8 +277,10 @@ class Store:
         fraction: float,
         message: str,
         candidates: dict[str, str],
+        samples_total: int = 0,
     ) -> bool:
-        """Store the planning result and the candidates' first status in one step."""
+        """Store the planning result and the candidates' first status in one step
+        (``samples_total``: the soil-uncertainty runs to come, over all candidates)."""
         pkey = self.keys.planning(plan_id)
         ckey = self.keys.candidates(plan_id)
         packed = codec.pack_json(planning)
@@ -295,8 +297,49 @@ class Store:
             "stage": stage,
             "fraction": repr(fraction),
             "message": message,
+            "samples_total": str(int(samples_total)),
+            "samples_done": "0",
         }
         return self._write_if_active(plan_id, fields, writer)
+
+    def save_samples(
+        self,
+        plan_id: str,
+        label: str,
+        start: int,
+        samples: list[dict[str, Any]],
+        *,
+        message: str | None = None,
+    ) -> bool:
+        """Store one Monte Carlo job's sample records (a repeat of the job replaces them and
+        counts once); False, writing nothing, when the plan is no longer active."""
+        key = self.keys.samples(plan_id)
+        name = f"{label}:{int(start)}"
+        packed = codec.pack_json(samples)
+        first_time = not self.redis.hexists(key, name)
+        pkey = self.keys.plan(plan_id)
+
+        def writer(pipe: Pipeline) -> None:
+            pipe.hset(key, name, packed)
+            pipe.expire(key, self.plan_ttl_s)
+            if first_time:
+                pipe.hincrby(pkey, "samples_done", len(samples))
+
+        fields = {"message": message} if message else {}
+        return self._write_if_active(plan_id, fields, writer)
+
+    def has_samples(self, plan_id: str, label: str, start: int) -> bool:
+        return bool(self.redis.hexists(self.keys.samples(plan_id), f"{label}:{int(start)}"))
+
+    def get_samples(self, plan_id: str) -> dict[str, list[dict[str, Any]]]:
+        """Every stored sample record by candidate label, in sample order."""
+        out: dict[str, list[dict[str, Any]]] = {}
+        for name, raw in self.redis.hgetall(self.keys.samples(plan_id)).items():
+            label = _s(name).rsplit(":", 1)[0]
+            out.setdefault(label, []).extend(codec.unpack_json(_b(raw)))
+        for records in out.values():
+            records.sort(key=lambda r: int(r["index"]))
+        return out
 
     def save_simulation(
         self,
@@ -379,6 +422,64 @@ class Store:
             "message": "cancelled on request; no further work is done for this plan",
         }
         return self._write_if_active(plan_id, fields, writer, touch_labels=labels)
+
+    # --- operator paths (written whatever the plan's status: a finished plan takes them) ----
+    def create_operator_path(
+        self, plan_id: str, record: dict[str, Any], *, max_paths: int
+    ) -> dict[str, Any] | None:
+        """Store a new operator path record under the next id ``op-N``; None when the plan
+        already has ``max_paths``."""
+        key = self.keys.operator_paths(plan_id)
+        with self.redis.pipeline(transaction=True) as pipe:
+            while True:
+                try:
+                    pipe.watch(key)
+                    count = int(pipe.hget(key, "next") or 0)
+                    if count >= max_paths:
+                        pipe.unwatch()
+                        return None
+                    path_id = f"op-{count + 1}"
+                    stored = {**record, "id": path_id, "created_at": time.time()}
+                    pipe.multi()
+                    pipe.hset(key, mapping=_m({"next": str(count + 1)}))
+                    pipe.hset(key, path_id, codec.pack_json(stored))
+                    pipe.expire(key, self.plan_ttl_s)
+                    pipe.expire(self.keys.plan(plan_id), self.plan_ttl_s)
+                    pipe.publish(self.keys.events(plan_id), "changed")
+                    pipe.execute()
+                    return stored
+                except redis.WatchError:
+                    continue
+
+    def get_operator_path(self, plan_id: str, path_id: str) -> dict[str, Any] | None:
+        raw = self.redis.hget(self.keys.operator_paths(plan_id), path_id)
+        return None if raw is None else dict(codec.unpack_json(_b(raw)))
+
+    def list_operator_paths(self, plan_id: str) -> list[dict[str, Any]]:
+        raw = self.redis.hgetall(self.keys.operator_paths(plan_id))
+        out = [dict(codec.unpack_json(_b(v))) for k, v in raw.items() if _s(k) != "next"]
+        return sorted(out, key=lambda r: int(str(r["id"]).split("-")[1]))
+
+    def update_operator_path(
+        self, plan_id: str, path_id: str, changes: dict[str, Any], trajectory: Any | None = None
+    ) -> bool:
+        """Merge ``changes`` into the record (and store its time series); False when gone."""
+        key = self.keys.operator_paths(plan_id)
+        current = self.get_operator_path(plan_id, path_id)
+        if current is None:
+            return False
+        with self.redis.pipeline(transaction=True) as pipe:
+            pipe.hset(key, path_id, codec.pack_json({**current, **changes}))
+            if trajectory is not None:
+                pipe.set(
+                    self.keys.trajectory(plan_id, path_id),
+                    codec.pack_json(trajectory),
+                    ex=self.plan_ttl_s,
+                )
+            pipe.expire(key, self.plan_ttl_s)
+            pipe.publish(self.keys.events(plan_id), "changed")
+            pipe.execute()
+        return True
 
     def _candidate_statuses(self, plan_id: str) -> dict[str, str]:
         raw = self.redis.hgetall(self.keys.candidates(plan_id))

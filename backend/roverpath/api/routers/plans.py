@@ -2,18 +2,25 @@
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 from collections.abc import AsyncIterator
 from typing import Any
 
-from fastapi import APIRouter, Response
+from fastapi import APIRouter, File, Form, Query, Response, UploadFile
 from fastapi.responses import StreamingResponse
 from starlette.concurrency import run_in_threadpool
 
-from roverpath.api.deps import PlanServiceDep
-from roverpath.api.schemas import Plan, PlanRequest, Problem, Trajectory
+from roverpath.api.deps import ExportServiceDep, OperatorPathServiceDep, PlanServiceDep
+from roverpath.api.schemas import (
+    OperatorPath,
+    OperatorPathRequest,
+    Plan,
+    PlanRequest,
+    Problem,
+    Trajectory,
+    Waypoint,
+)
+from roverpath.exports import trajectory_csv, waypoints_csv
 
 router = APIRouter(prefix="/plans", tags=["plans"])
 
@@ -104,16 +111,165 @@ def get_trajectory(service: PlanServiceDep, plan_id: str, label: str) -> dict[st
     response_class=Response,
 )
 def get_trajectory_csv(service: PlanServiceDep, plan_id: str, label: str) -> Response:
-    columns = service.trajectory(plan_id, label)
-    out = io.StringIO()
-    writer = csv.writer(out, lineterminator="\n")
-    names = list(columns)
-    writer.writerow(names)
-    length = max((len(v) for v in columns.values()), default=0)
-    for i in range(length):
-        writer.writerow(["" if (v := columns[n][i]) is None else v for n in names])
+    return _csv(trajectory_csv(service.trajectory(plan_id, label)), f"{plan_id}-{label}.csv")
+
+
+def _csv(text: str, filename: str) -> Response:
     return Response(
-        out.getvalue(),
+        text,
         media_type="text/csv",
-        headers={"Content-Disposition": f'attachment; filename="{plan_id}-{label}.csv"'},
+        headers={"Content-Disposition": f'attachment; filename="{filename}"'},
     )
+
+
+SPACING = Query(0.5, gt=0.01, le=100.0, description="waypoint spacing along the path, metres")
+
+
+@router.get(
+    "/{plan_id}/candidates/{label}/waypoints",
+    response_model=list[Waypoint],
+    summary="A candidate as a waypoint list for rover operations",
+    description="The candidate's reference path every `spacing_m` with the heading to drive "
+    "(degrees clockwise from grid north) and the commanded speed; the goal has speed 0.",
+    responses={404: _PROBLEM, 409: _PROBLEM},
+)
+def get_waypoints(
+    service: ExportServiceDep, plan_id: str, label: str, spacing_m: float = SPACING
+) -> list[dict[str, float]]:
+    return service.waypoints(plan_id, label, spacing_m)
+
+
+@router.get(
+    "/{plan_id}/candidates/{label}/waypoints.csv",
+    summary="A candidate's waypoint list (CSV)",
+    responses={200: {"content": {"text/csv": {}}}, 404: _PROBLEM, 409: _PROBLEM},
+    response_class=Response,
+)
+def get_waypoints_csv(
+    service: ExportServiceDep, plan_id: str, label: str, spacing_m: float = SPACING
+) -> Response:
+    rows = service.waypoints(plan_id, label, spacing_m)
+    return _csv(waypoints_csv(rows), f"{plan_id}-{label}-waypoints.csv")
+
+
+@router.get(
+    "/{plan_id}/paths.geojson",
+    summary="Every path of a finished plan as GeoJSON",
+    description="Candidates and driven operator paths as LineString features in the DEM's map "
+    "coordinates, its CRS named in a `crs` member (planetary CRSs are not WGS 84); 422 for a "
+    "terrain without georeferencing, 409 before the plan has succeeded.",
+    responses={
+        200: {"content": {"application/geo+json": {}}},
+        409: _PROBLEM,
+        404: _PROBLEM,
+        422: _PROBLEM,
+    },
+    response_class=Response,
+)
+def get_paths_geojson(service: ExportServiceDep, plan_id: str) -> Response:
+    doc = service.geojson(plan_id)
+    return Response(
+        json.dumps(doc, separators=(",", ":")),
+        media_type="application/geo+json",
+        headers={"Content-Disposition": f'attachment; filename="{plan_id}-paths.geojson"'},
+    )
+
+
+@router.post(
+    "/{plan_id}/paths",
+    status_code=202,
+    response_model=OperatorPath,
+    summary="Evaluate an operator path",
+    description="Drives the waypoints with the plan's rover, soil and simulation settings on "
+    "its terrain, with the same model and mobility index as the candidates. Answers 202 with "
+    "`Location`; the path's `status` becomes its run's outcome. 422 when a waypoint lies off "
+    "the map or the path crosses nodata.",
+    responses={404: _PROBLEM, 409: _PROBLEM, 422: _PROBLEM},
+)
+def submit_operator_path(
+    service: OperatorPathServiceDep, response: Response, plan_id: str, body: OperatorPathRequest
+) -> dict[str, Any]:
+    path = service.submit(plan_id, body.name, [list(p) for p in body.waypoints_m])
+    response.headers["Location"] = path["links"]["self"]
+    return path
+
+
+@router.post(
+    "/{plan_id}/paths/upload",
+    status_code=202,
+    response_model=OperatorPath,
+    summary="Evaluate an operator path from a file",
+    description="Multipart `file`: CSV with `x_m,y_m` columns (DEM frame) or GeoJSON "
+    "LineString (the DEM's map coordinates); optional `name`.",
+    responses={404: _PROBLEM, 409: _PROBLEM, 413: _PROBLEM, 422: _PROBLEM},
+)
+async def upload_operator_path(
+    service: OperatorPathServiceDep,
+    response: Response,
+    plan_id: str,
+    file: UploadFile = File(...),  # noqa: B008
+    name: str | None = Form(None, max_length=100),
+) -> dict[str, Any]:
+    data = await file.read()
+    path = await run_in_threadpool(service.submit_file, plan_id, name, data, file.filename or "")
+    response.headers["Location"] = path["links"]["self"]
+    return path
+
+
+@router.get(
+    "/{plan_id}/paths",
+    response_model=list[OperatorPath],
+    summary="The plan's operator paths",
+    responses={404: _PROBLEM},
+)
+def list_operator_paths(service: OperatorPathServiceDep, plan_id: str) -> list[dict[str, Any]]:
+    return service.list_paths(plan_id)
+
+
+@router.get(
+    "/{plan_id}/paths/{path_id}",
+    response_model=OperatorPath,
+    summary="One operator path and its run",
+    responses={404: _PROBLEM},
+)
+def get_operator_path(
+    service: OperatorPathServiceDep, plan_id: str, path_id: str
+) -> dict[str, Any]:
+    return service.view(service.get(plan_id, path_id))
+
+
+@router.get(
+    "/{plan_id}/paths/{path_id}/trajectory",
+    response_model=Trajectory,
+    summary="An operator path's simulated time series (JSON)",
+    responses={404: _PROBLEM},
+)
+def get_operator_trajectory(
+    service: OperatorPathServiceDep, plan_id: str, path_id: str
+) -> dict[str, Any]:
+    return {"plan_id": plan_id, "label": path_id, "columns": service.trajectory(plan_id, path_id)}
+
+
+@router.get(
+    "/{plan_id}/paths/{path_id}/trajectory.csv",
+    summary="An operator path's simulated time series (CSV)",
+    responses={200: {"content": {"text/csv": {}}}, 404: _PROBLEM},
+    response_class=Response,
+)
+def get_operator_trajectory_csv(
+    service: OperatorPathServiceDep, plan_id: str, path_id: str
+) -> Response:
+    columns = service.trajectory(plan_id, path_id)
+    return _csv(trajectory_csv(columns), f"{plan_id}-{path_id}.csv")
+
+
+@router.get(
+    "/{plan_id}/paths/{path_id}/waypoints",
+    response_model=list[Waypoint],
+    summary="An operator path as a waypoint list",
+    responses={404: _PROBLEM, 409: _PROBLEM},
+)
+def get_operator_waypoints(
+    service: ExportServiceDep, plan_id: str, path_id: str, spacing_m: float = SPACING
+) -> list[dict[str, float]]:
+    return service.waypoints(plan_id, path_id, spacing_m)
