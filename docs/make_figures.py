@@ -2,11 +2,21 @@
 
 from __future__ import annotations
 
-from docs import figures_dynamics, figures_planning, figures_terramechanics
+from docs import (
+    figures_dynamics,
+    figures_planning,
+    figures_terramechanics,
+    figures_uncertainty,
+)
 
 
 def main() -> None:
-    for module in (figures_planning, figures_terramechanics, figures_dynamics):
+    for module in (
+        figures_planning,
+        figures_terramechanics,
+        figures_dynamics,
+        figures_uncertainty,
+    ):
         print(f"{module.__name__} ...", flush=True)
         module.main()
 

@@ -184,7 +184,9 @@ class RoverpathClient:
         soil: str | None = None,
         planner: dict[str, Any] | None = None,
         simulation: dict[str, Any] | None = None,
+        uncertainty: dict[str, Any] | None = None,
     ) -> PlanRecord:
+        """Queue a plan; ``uncertainty={"samples": N, "seed": S}`` adds the soil Monte Carlo."""
         body: dict[str, Any] = {
             "terrain_id": terrain_id,
             "start_m": [float(start_m[0]), float(start_m[1])],
@@ -195,6 +197,7 @@ class RoverpathClient:
             ("soil", soil),
             ("planner", planner),
             ("simulation", simulation),
+            ("uncertainty", uncertainty),
         ):
             if value is not None:
                 body[name] = value
@@ -265,6 +268,54 @@ class RoverpathClient:
         return self._request(
             "GET", f"/api/v1/plans/{plan_id}/candidates/{label}/trajectory.csv"
         ).text
+
+    # --- operator paths and exports -----------------------------------------------------------
+    def submit_path(
+        self, plan_id: str, waypoints_m: list[tuple[float, float]], *, name: str | None = None
+    ) -> dict[str, Any]:
+        """Queue an operator path (DEM-frame waypoints) for simulation beside the candidates."""
+        body: dict[str, Any] = {"waypoints_m": [[float(x), float(y)] for x, y in waypoints_m]}
+        if name is not None:
+            body["name"] = name
+        return dict(self._json("POST", f"/api/v1/plans/{plan_id}/paths", json=body))
+
+    def upload_path(self, plan_id: str, path: str | Path, *, name: str | None = None) -> Any:
+        """Queue an operator path from a CSV (x_m,y_m) or GeoJSON file."""
+        p = Path(path)
+        files = {"file": (p.name, p.read_bytes(), "application/octet-stream")}
+        data = {"name": name} if name else {}
+        return self._json("POST", f"/api/v1/plans/{plan_id}/paths/upload", files=files, data=data)
+
+    def get_path(self, plan_id: str, path_id: str) -> dict[str, Any]:
+        return dict(self._json("GET", f"/api/v1/plans/{plan_id}/paths/{path_id}"))
+
+    def paths(self, plan_id: str) -> list[dict[str, Any]]:
+        return list(self._json("GET", f"/api/v1/plans/{plan_id}/paths"))
+
+    def wait_path(self, plan_id: str, path_id: str, *, timeout_s: float = 600.0) -> dict[str, Any]:
+        """Poll until the operator path has been driven (or failed) and return it."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            path = self.get_path(plan_id, path_id)
+            if path["status"] not in ("queued", "running"):
+                return path
+            if time.monotonic() > deadline:
+                raise PlanTimeoutError(f"operator path {path_id} still {path['status']}.")
+            time.sleep(0.25)
+
+    def waypoints(self, plan_id: str, label: str, *, spacing_m: float = 0.5) -> list[Any]:
+        """A candidate's (or operator path's, label ``op-N``) waypoint list."""
+        kind = "paths" if label.startswith("op-") else "candidates"
+        return list(
+            self._json(
+                "GET",
+                f"/api/v1/plans/{plan_id}/{kind}/{label}/waypoints",
+                params={"spacing_m": spacing_m},
+            )
+        )
+
+    def paths_geojson(self, plan_id: str) -> dict[str, Any]:
+        return dict(self._json("GET", f"/api/v1/plans/{plan_id}/paths.geojson"))
 
     # --- the rest -----------------------------------------------------------------------------
     def presets(self) -> dict[str, Any]:

@@ -251,3 +251,30 @@ def test_every_finished_plan_carries_the_pareto_view(
     assert front
     for cand in result["candidates"]:
         assert cand["pareto_optimal"] == (cand["label"] in front)
+
+
+def test_the_python_client_covers_paths_and_exports(
+    stack: Any, georeferenced_plan: dict[str, Any], tmp_path: Path
+) -> None:
+    from roverpath.client import ApiError, RoverpathClient
+
+    pid = georeferenced_plan["id"]
+    route = tmp_path / "route.geojson"
+    route.write_text(
+        '{"type": "LineString", "coordinates": '
+        "[[500001.0, 4000001.0], [500003.0, 4000002.0], [500005.0, 4000005.0]]}"
+    )
+    with RoverpathClient(stack.base_url) as api:
+        queued = api.upload_path(pid, route, name="geo route")
+        done = api.wait_path(pid, queued["id"], timeout_s=120)
+        # GeoJSON in map coordinates lands in the DEM frame (origin 500000, 4000000)
+        assert done["waypoints_m"][0] == [1.0, 1.0]
+        assert done["waypoints_m"][-1] == [5.0, 5.0]
+        assert any(p["id"] == done["id"] for p in api.paths(pid))
+        rows = api.waypoints(pid, done["id"], spacing_m=1.0)
+        assert rows[-1]["speed_m_s"] == 0.0
+        doc = api.paths_geojson(pid)
+        assert done["id"] in {f["properties"]["label"] for f in doc["features"]}
+        with pytest.raises(ApiError) as err:
+            api.submit_path(pid, [(1.0, 1.0), (80.0, 1.0)])
+        assert err.value.status == 422
