@@ -21,6 +21,14 @@ from roverpath.terramechanics import (
 from roverpath.terramechanics.contact import normal_stress_pa, shear_stress_pa
 from roverpath.terramechanics.soil import ISHIGAMI_2007_SIMULANT
 
+#: The paper's static wheel load (DESIGN.md §3), as in conftest.py.
+PAPER_LOAD_N = 64.68
+
+
+def _operating_sinkage_m(model: ContactModel) -> float:
+    """The sinkage at which ``model``'s soil carries the paper's static wheel load at s = 0."""
+    return solve_sinkage(model, PAPER_LOAD_N, 0.0, 0.0).sinkage_m
+
 
 def _forces(f: WheelForces) -> np.ndarray:
     return np.array([f.fx_n, f.fy_n, f.fz_n, f.torque_nm])
@@ -95,20 +103,27 @@ def test_drawbar_pull_rises_with_slip_and_is_negative_at_zero_slip(
     peak normal stress and with it the Mohr–Coulomb strength, so on a soil whose shear
     saturates early (Apollo soil, K = 1.8 cm) Fx levels off and may dip by a fraction of a
     percent just before s = 1: we allow a dip of 2 % of the peak below the running maximum.
+
+    Evaluated at each soil's operating point, the sinkage that carries the paper's static wheel
+    load (16–18 mm on the loose soils, 1.7 mm on LETE sand): a fixed 2 cm would load the firm
+    LETE sand with ~1.3 kN, twenty times the wheel's load, where its short shear modulus
+    (K = 1 cm) saturates the shear by s ≈ 0.7 and the θm shift then lowers Fx.
     """
+    h = _operating_sinkage_m(preset_model)
     slips = np.linspace(-1.0, 1.0, 41)
-    fx = np.array([wheel_forces(preset_model, 0.02, s, 0.0).fx_n for s in slips])
+    fx = np.array([wheel_forces(preset_model, h, s, 0.0).fx_n for s in slips])
     rising = slips <= 0.8 + 1e-12
     assert np.all(np.diff(fx[rising]) > 0.0)
     assert np.all(fx >= np.maximum.accumulate(fx) - 0.02 * abs(fx.max()))
-    assert wheel_forces(preset_model, 0.02, 0.0, 0.0).fx_n < 0.0  # compaction resistance
+    assert wheel_forces(preset_model, h, 0.0, 0.0).fx_n < 0.0  # compaction resistance
 
 
 def test_torque_rises_with_slip_and_changes_sign_when_braking(
     preset_model: ContactModel,
 ) -> None:
+    h = _operating_sinkage_m(preset_model)  # as for the drawbar pull
     slips = np.linspace(-1.0, 1.0, 41)
-    torque = np.array([wheel_forces(preset_model, 0.02, s, 0.0).torque_nm for s in slips])
+    torque = np.array([wheel_forces(preset_model, h, s, 0.0).torque_nm for s in slips])
     rising = slips <= 0.8 + 1e-12  # saturation beyond, as for the drawbar pull
     assert np.all(np.diff(torque[rising]) > 0.0)
     assert np.all(torque >= np.maximum.accumulate(torque) - 0.02 * abs(torque.max()))

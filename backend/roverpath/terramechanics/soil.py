@@ -308,10 +308,32 @@ DRY_SAND = SoilParams(
     ),
 )
 
+LETE_SAND = SoilParams(
+    name="lete-sand",
+    cohesion_pa=1.3e3,
+    friction_angle_deg=31.1,
+    sinkage_exponent_n=0.79,
+    pressure_sinkage=BekkerPressureSinkage(kc_n_per_m_np1=102e3, kphi_n_per_m_np2=5301e3),
+    bulk_density_kg_m3=1.6e3,
+    shear_modulus_x_m=0.01,
+    shear_modulus_y_m=0.01,
+    theta_m_a0=0.40,
+    theta_m_a1=0.15,
+    rebound_ratio=DEFAULT_REBOUND_RATIO,
+    source=(
+        "Wong 2008 (Theory of Ground Vehicles, 4th ed.), table of terrain values, LETE sand: "
+        "n = 0.79, kc = 102 kN/m^(n+1), kphi = 5301 kN/m^(n+2), c = 1.3 kPa, phi = 31.1 deg. "
+        "A firm, dense sand: the paper's wheel sinks about 2 mm under its static load. "
+        "K = 1.0 cm for kx and ky (the firm end of the range Wong quotes for sand), "
+        "rho = 1.6 g/cm^3, a0, a1 from Ishigami 2007 and rebound ratio 0.3: roverpath "
+        "assumptions."
+    ),
+)
+
 DEFAULT_SOIL_NAME = ISHIGAMI_2007_SIMULANT.name
 
 SOIL_PRESETS: dict[str, SoilParams] = {
-    s.name: s for s in (ISHIGAMI_2007_SIMULANT, APOLLO_LUNAR_SOIL, DRY_SAND)
+    s.name: s for s in (ISHIGAMI_2007_SIMULANT, APOLLO_LUNAR_SOIL, DRY_SAND, LETE_SAND)
 }
 
 
