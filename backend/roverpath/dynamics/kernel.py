@@ -7,9 +7,13 @@ outcome checks, the energy integral and the 10 Hz recorder, so that a whole cand
 one compiled call. Both are compiled on first use and cached on disk (``cache=True``).
 
 Packed arrays: ``k`` is :meth:`DynamicsParams.pack` (``K_*`` layout of
-:mod:`roverpath.dynamics.params`), ``wp``/``nodes``/``weights`` are a
-:class:`~roverpath.terramechanics.fast.FastWheelModel`'s, ``dem`` the terrain's elevation
-array (row 0 north) with cell size ``d``. The state vector has the ``S_*`` layout below.
+:mod:`roverpath.dynamics.params`); ``soils`` is the soil table ``(n_soils, N_PARAMS)``, one
+:class:`~roverpath.terramechanics.fast.FastWheelModel`'s ``params`` per row, and
+``nodes``/``weights`` their (shared) quadrature; ``dem`` the terrain's elevation array (row 0
+north) with cell size ``d``; ``soil_classes`` a uint8 grid of row indices into ``soils``, either
+the DEM's shape (a soil map, same cell convention as the DEM) or 1×1 (one soil everywhere).
+Each wheel's forces use the row of the cell nearest to its contact point, clamped to the grid.
+The state vector has the ``S_*`` layout below.
 """
 
 from __future__ import annotations
@@ -217,6 +221,29 @@ def terrain_normal(dem: FloatArray, d: float, x: float, y: float) -> tuple[float
 
 
 @numba.njit(cache=True)
+def soil_class_at(classes: npt.NDArray[np.uint8], d: float, x: float, y: float) -> int:
+    """The class of the cell nearest to DEM-frame (x, y), clamped to the grid (0 for NaN).
+
+    Same cell convention as :func:`terrain_height`: cell [row, col] is centred at
+    x = col·d, y = (rows − 1 − row)·d. A 1×1 grid gives its one class everywhere.
+    """
+    rows, cols = classes.shape
+    fr = (rows - 1) - y / d + 0.5
+    fc = x / d + 0.5
+    r = 0
+    if fr >= rows:
+        r = rows - 1
+    elif fr > 0.0:
+        r = int(fr)  # fr > 0: truncation is the floor
+    c = 0
+    if fc >= cols:
+        c = cols - 1
+    elif fc > 0.0:
+        c = int(fc)
+    return int(classes[r, c])
+
+
+@numba.njit(cache=True)
 def motor_power_w(k: FloatArray, at: int, torque_nm: float, rate_rad_s: float) -> float:
     """Electrical power max(0, V·I) of one geared DC motor at joint torque and rate (no idle)."""
     n = k[at + M_N]
@@ -309,11 +336,12 @@ def _solve6(A: FloatArray, b: FloatArray) -> None:
 @numba.njit(cache=True)
 def step_kernel(
     k: FloatArray,
-    wp: FloatArray,
+    soils: FloatArray,
     nodes: FloatArray,
     weights: FloatArray,
     dem: FloatArray,
     d: float,
+    soil_classes: npt.NDArray[np.uint8],
     x: FloatArray,
     u: FloatArray,
     xo: FloatArray,
@@ -365,6 +393,7 @@ def step_kernel(
         cx, cy, cz = hubx - r * ex / en, huby - r * ey / en, hubz - r * ez / en
         zt = terrain_height(dem, d, cx, cy)
         h = (zt - cz) * nz
+        wp = soils[soil_class_at(soil_classes, d, cx, cy)]  # the soil under this wheel
         # --- velocities in the wheel's terrain frame ------------------------------------------
         c0, c1, c2 = _cross(wx0, wy0, wz0, rx, ry, rz)
         vhx, vhy, vhz = vx0 + c0, vy0 + c1, vz0 + c2
@@ -630,11 +659,12 @@ def pure_pursuit(
 @numba.njit(cache=True)
 def run_kernel(
     k: FloatArray,
-    wp: FloatArray,
+    soils: FloatArray,
     nodes: FloatArray,
     weights: FloatArray,
     dem: FloatArray,
     d: float,
+    soil_classes: npt.NDArray[np.uint8],
     path: FloatArray,
     cum: FloatArray,
     x0: FloatArray,
@@ -702,7 +732,7 @@ def run_kernel(
             tx, ty = point_at(path, cum, progress + k[K_LOOKAHEAD], hint)
             pure_pursuit(k, xa[S_P], xa[S_P + 1], yaw, tx, ty, v_base, u)
         # --- one step of the dynamics -----------------------------------------------------------
-        step_kernel(k, wp, nodes, weights, dem, d, xa, u, xb, diag)
+        step_kernel(k, soils, nodes, weights, dem, d, soil_classes, xa, u, xb, diag)
         step += 1
         ok = True
         for a_ in range(N_STATE):

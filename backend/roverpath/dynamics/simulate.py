@@ -5,6 +5,11 @@ the plane fitted through the terrain under its four wheels, at the steady-state 
 static wheel load), lets it settle, and runs :func:`roverpath.dynamics.kernel.run_kernel` until
 an outcome. The result holds the outcome with when and where it happened, the index values and
 the time series (≥ 10 Hz) as named columns.
+
+Soil: one soil everywhere (``soil``), or a :class:`~roverpath.terrain.soil_map.SoilMap`, whose
+class under each wheel's contact point picks that wheel's soil at every step. Both go through
+the same compiled code: a soil table with one row per soil and a class grid (1×1 of zeros for
+one soil).
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ import numpy as np
 
 from roverpath.errors import InputError
 from roverpath.terrain.model import Terrain
+from roverpath.terrain.soil_map import SoilMap
 from roverpath.terramechanics import (
     DEFAULT_SOIL_NAME,
     ContactModel,
@@ -75,6 +81,20 @@ def fast_wheel_model(soil: SoilParams, wheel: WheelParams, gravity: float, point
     return FastWheelModel(ContactModel(soil=soil, wheel=wheel, gravity_m_s2=gravity), points)
 
 
+def soil_table(
+    soils: tuple[SoilParams, ...], params: DynamicsParams
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(table, nodes, weights): the packed wheel model of each soil, one row each
+    (``(len(soils), N_PARAMS)``), and their shared Gauss–Legendre quadrature."""
+    wheel = WheelParams.from_rover(params.rover)
+    models = [
+        fast_wheel_model(s, wheel, params.body.gravity_m_s2, params.contact.gauss_points)
+        for s in soils
+    ]
+    table = np.ascontiguousarray(np.stack([m.params for m in models]), dtype=np.float64)
+    return table, models[0].nodes, models[0].weights
+
+
 def static_sinkage_m(params: DynamicsParams, soil: SoilParams) -> float:
     """Steady-state sinkage of one wheel under the static load at zero slip."""
     model = ContactModel(
@@ -128,8 +148,15 @@ def simulate_path(
     soil: SoilParams | None = None,
     *,
     x0: FloatArray | None = None,
+    soil_map: SoilMap | None = None,
 ) -> RunResult:
-    """Simulate the rover following ``path_xyz_m`` ((m, 3) DEM frame, evenly resampled)."""
+    """Simulate the rover following ``path_xyz_m`` ((m, 3) DEM frame, evenly resampled).
+
+    With ``soil_map`` each wheel's forces use the soil of the map's cell nearest to its contact
+    point (clamped to the map), and the rover is placed at the static sinkage of the soil under
+    the path's start; ``soil`` is then not used. Without it, ``soil`` (default: the default
+    preset) lies everywhere.
+    """
     params = params or DynamicsParams()
     soil = soil or soil_preset(DEFAULT_SOIL_NAME)
     path = np.ascontiguousarray(np.asarray(path_xyz_m, dtype=np.float64)[:, :3])
@@ -139,14 +166,22 @@ def simulate_path(
         raise InputError("the path to simulate holds NaN or infinite coordinates.", field="path")
     cum = _cum(path)
     length = float(cum[-1])
+    if soil_map is None:
+        soils: tuple[SoilParams, ...] = (soil,)
+        classes = np.zeros((1, 1), dtype=np.uint8)
+    else:
+        if soil_map.shape != terrain.shape:
+            raise InputError(
+                f"the soil map is {soil_map.shape[0]}×{soil_map.shape[1]} cells but the DEM is "
+                f"{terrain.rows}×{terrain.cols}; they must have the same grid.",
+                field="soil_map",
+            )
+        classes, names = soil_map.table()
+        soils = tuple(soil_preset(n) for n in names)
+        soil = soil_map.soil_at_xy(float(path[0, 0]), float(path[0, 1]))
     if x0 is None:
         x0 = initial_state(params, terrain, path, soil)
-    fm = fast_wheel_model(
-        soil,
-        WheelParams.from_rover(params.rover),
-        params.body.gravity_m_s2,
-        params.contact.gauss_points,
-    )
+    table, nodes, weights = soil_table(soils, params)
     o = params.outcome
     max_drive = params.sim.max_drive_s
     if max_drive is None:
@@ -158,11 +193,12 @@ def simulate_path(
     dem = np.ascontiguousarray(terrain.elevation_m, dtype=np.float64)
     n = kn.run_kernel(
         params.pack(),
-        fm.params,
-        fm.nodes,
-        fm.weights,
+        table,
+        nodes,
+        weights,
         dem,
         float(terrain.resolution_m),
+        classes,
         path,
         cum,
         np.ascontiguousarray(x0, dtype=np.float64),
