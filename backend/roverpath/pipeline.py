@@ -24,6 +24,7 @@ from roverpath.evaluation import MobilityIndex, Recommendation, mobility_index, 
 from roverpath.planning import PlannerSpec, PlanningResult, plan_candidates
 from roverpath.rover import Rover, rover_preset
 from roverpath.terrain.model import Terrain
+from roverpath.terrain.soil_map import SoilMap
 from roverpath.terramechanics import DEFAULT_SOIL_NAME, soil_preset
 
 
@@ -35,6 +36,7 @@ class PipelineResult:
     recommendation: Recommendation
     soil_name: str
     params: DynamicsParams
+    soil_map: SoilMap | None = None
 
     def to_dict(self) -> dict[str, Any]:
         out = self.planning.to_dict()
@@ -43,6 +45,9 @@ class PipelineResult:
             if label in self.runs:
                 cand["simulation"] = simulation_dict(self.runs[label], self.indices[label])
         out["simulation_settings"] = {"soil": self.soil_name, **self.params.to_dict()}
+        if self.soil_map is not None:
+            # each wheel drives on the map's soil; "soil" stays the default the request named
+            out["simulation_settings"]["soil_map"] = self.soil_map.to_dict()
         out["recommended"] = self.recommendation.label
         out["recommendation"] = self.recommendation.explanation
         return out
@@ -69,18 +74,27 @@ def run_pipeline(
     *,
     soil: str | None = None,
     params: DynamicsParams | None = None,
+    soil_map: SoilMap | None = None,
 ) -> PipelineResult:
-    """Plan the candidates, simulate each, compute the mobility indices and recommend one."""
+    """Plan the candidates, simulate each, compute the mobility indices and recommend one.
+
+    With ``soil_map`` the planner's costs and every wheel in the simulation use the soil of
+    the map's class under them (``soil`` then only names the default in the settings).
+    """
     rover = rover or Rover()
     spec = spec or PlannerSpec()
     soil_name = soil or DEFAULT_SOIL_NAME
     soil_params = soil_preset(soil_name)
     params = params or DynamicsParams()
     params = replace(params, rover=rover)  # the simulated rover is the planned one
-    planning = plan_candidates(terrain, start_m, goal_m, rover, spec)
+    planning = plan_candidates(
+        terrain, start_m, goal_m, rover, spec, soil_map=soil_map, dynamics_params=params
+    )
     runs: dict[str, RunResult] = {}
     for cand in planning.candidates:
-        runs[cand.label] = simulate_path(terrain, cand.smoothed_xyz_m, params, soil_params)
+        runs[cand.label] = simulate_path(
+            terrain, cand.smoothed_xyz_m, params, soil_params, soil_map=soil_map
+        )
     indices = {label: mobility_index(run) for label, run in runs.items()}
     return PipelineResult(
         planning=planning,
@@ -89,6 +103,7 @@ def run_pipeline(
         recommendation=recommend(indices),
         soil_name=soil_name,
         params=params,
+        soil_map=soil_map,
     )
 
 
@@ -138,8 +153,11 @@ def simulate_candidate(
     rover: str | Rover = "default",
     soil: str | None = None,
     options: dict[str, Any] | None = None,
+    soil_map: SoilMap | None = None,
 ) -> dict[str, Any]:
     """Simulate one candidate of a planning result's JSON (its ``smoothed_xyz``).
+
+    With ``soil_map`` each wheel uses the soil of the map's class under it.
 
     Returns the ``simulation`` block of DESIGN.md §2 (``status``, the index values, ``event``)
     plus ``trajectory``: the time series as a dict of lists (column name → values).
@@ -155,7 +173,7 @@ def simulate_candidate(
     if path.ndim != 2 or path.shape[1] < 2:
         raise InputError("the candidate's smoothed_xyz must be a list of [x, y, z].")
     soil_params = soil_preset(soil or DEFAULT_SOIL_NAME)
-    run = simulate_path(terrain, path, params, soil_params)
+    run = simulate_path(terrain, path, params, soil_params, soil_map=soil_map)
     out = simulation_dict(run, mobility_index(run))
     out["trajectory"] = run.series_dict()
     return out

@@ -5,14 +5,18 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from roverpath.dynamics import DynamicsParams
 from roverpath.dynamics import kernel as kn
 from roverpath.dynamics import reference as ref
-from roverpath.dynamics.simulate import fast_wheel_model, initial_state
+from roverpath.dynamics.simulate import fast_wheel_model, initial_state, soil_table
 from roverpath.terrain.fractal import default_demo_terrain
 from roverpath.terramechanics import WheelParams, soil_preset
 from roverpath.terramechanics.fast import wheel_forces_kernel
+
+#: The class grid of a uniform soil: one class, everywhere.
+ONE_SOIL = np.zeros((1, 1), dtype=np.uint8)
 
 
 def test_compiled_step_follows_the_reference_step_over_three_seconds_on_rough_terrain() -> None:
@@ -47,11 +51,12 @@ def test_compiled_step_follows_the_reference_step_over_three_seconds_on_rough_te
     for _ in range(750):
         kn.step_kernel(
             params.pack(),
-            fm.params,
+            fm.params[None, :],
             fm.nodes,
             fm.weights,
             dem,
             terrain.resolution_m,
+            ONE_SOIL,
             x,
             u,
             xo,
@@ -97,11 +102,12 @@ def test_reference_with_the_direct_wheel_model_stays_close_to_the_compiled_run()
     for _ in range(250):
         kn.step_kernel(
             params.pack(),
-            fm.params,
+            fm.params[None, :],
             fm.nodes,
             fm.weights,
             dem,
             terrain.resolution_m,
+            ONE_SOIL,
             x,
             u,
             xo,
@@ -111,3 +117,74 @@ def test_reference_with_the_direct_wheel_model_stays_close_to_the_compiled_run()
         state, _ = ref.step(model, state, control)
     assert np.allclose(state.p_world_m, x[kn.S_P : kn.S_P + 3], atol=1e-4)
     assert np.allclose(state.spin_rad_s, x[kn.S_SPIN : kn.S_SPIN + 4], rtol=1e-3)
+
+
+@pytest.mark.parametrize(
+    ("other", "tolerance"),
+    [
+        # two loose soils (static sinkage 16 and 17.5 mm): round-off, as for one soil
+        ("dry-sand", 1e-12),
+        # firm LETE sand (1.7 mm) beside the loose simulant: a wheel in a 17 mm rut reaching
+        # the firm stripe meets twenty times its load and hops, and the contact switching on
+        # and off amplifies the two steps' round-off (different summation orders) to ~3e-9
+        # before it decays again; the same model, not a different one, as the loose pair shows
+        ("lete-sand", 1e-8),
+    ],
+)
+def test_compiled_step_follows_the_reference_step_on_a_two_soil_map(
+    other: str, tolerance: float
+) -> None:
+    # Stripes two cells (0.32 m) wide of two soils across the path: over three seconds every
+    # wheel crosses soil boundaries, and the two steps must agree (same per-wheel class lookup,
+    # same soil rows).
+    terrain = default_demo_terrain()
+    params = DynamicsParams()
+    soils = (soil_preset(other), soil_preset("lunar-regolith-simulant"))
+    classes = np.ascontiguousarray(
+        ((np.arange(terrain.cols) // 2) % 2)[None, :].repeat(terrain.rows, axis=0), np.uint8
+    )
+    table, nodes, weights = soil_table(soils, params)
+    x = initial_state(params, terrain, np.array([[1.5, 1.5, 0.0], [3.0, 2.0, 0.0]]), soils[1])
+    R = np.empty((3, 3))
+    kn.rotation_from_quaternion(x[kn.S_Q : kn.S_Q + 4], R)
+    x[kn.S_V : kn.S_V + 3] = 0.06 * R[:, 0]
+    x[kn.S_SPIN : kn.S_SPIN + 4] = 0.06 / (0.09 * 0.86)
+    u = np.array([0.78, 0.80, 0.78, 0.80, 0.05, 0.03, -0.05, -0.03])
+
+    def forces_of(row: int) -> ref.WheelForceFn:
+        def forces(h: float, s: float, b: float, d: float) -> tuple[float, float, float, float]:
+            out: tuple[float, float, float, float] = wheel_forces_kernel(
+                table[row], nodes, weights, h, s, b, d
+            )
+            return out
+
+        return forces
+
+    model = ref.Model(
+        params,
+        terrain,
+        [forces_of(0), forces_of(1)],
+        [math.tan(sp.friction_angle_rad) for sp in soils],
+        soil_classes=classes,
+    )
+    state = ref.State.from_vector(x)
+    control = ref.Control(u[:4].copy(), u[4:].copy())
+    xo = np.zeros_like(x)
+    diag = np.zeros((kn.N_DIAG, 4))
+    dem = np.ascontiguousarray(terrain.elevation_m)
+    worst = 0.0
+    seen: set[tuple[int, ...]] = set()
+    for _ in range(750):
+        kn.step_kernel(
+            params.pack(), table, nodes, weights, dem, terrain.resolution_m, classes, x, u, xo, diag
+        )
+        x, xo = xo, x
+        state, wheels = ref.step(model, state, control)
+        seen.add(tuple(model.soil_at(*w.contact_world_m[:2])[0] for w in wheels))
+        gap = np.abs(state.to_vector() - x) / (1.0 + np.abs(x))
+        worst = max(worst, float(gap[: kn.S_JAC].max()))
+    assert worst < tolerance
+    assert x[kn.S_P] > 1.6  # it did drive
+    # both soils were under the wheels, and under different wheels at once
+    assert any(0 in c and 1 in c for c in seen)
+    assert {c for cs in seen for c in cs} == {0, 1}

@@ -24,6 +24,7 @@ from roverpath.terrain.fractal import (
 )
 from roverpath.terrain.io import read_dem
 from roverpath.terrain.model import Terrain
+from roverpath.terrain.soil_map import SoilMap, parse_legend, read_soil_map
 from roverpath.terramechanics import soil_preset
 
 
@@ -45,6 +46,14 @@ def add_parser(subparsers: Any) -> None:
     )
     p.add_argument("--rover", default="default", help="rover preset (default: default)")
     p.add_argument("--soil", help="soil preset (used by the simulation)")
+    p.add_argument(
+        "--soil-map",
+        help="soil-class raster beside the DEM, same grid (.npy, GeoTIFF, CSV, 8-bit PNG)",
+    )
+    p.add_argument(
+        "--soil-legend",
+        help="class id to soil preset for --soil-map, e.g. '0=lete-sand,1=dry-sand'",
+    )
     p.add_argument("--max-inclination-deg", type=float, help="roll/pitch threshold (15)")
     p.add_argument("--w-b", type=float, default=0.25, help="roughness weight W_B (0.25)")
     p.add_argument("--w-l-min", type=float, default=0.0, help="sweep start of W_L (0.00)")
@@ -81,6 +90,7 @@ def run_plan(args: argparse.Namespace) -> int:
         terrain = default_demo_terrain()
         start = args.start or DEFAULT_DEMO_START_M
         goal = args.goal or DEFAULT_DEMO_GOAL_M
+    soil_map = _soil_map(args, terrain)
     rover = rover_preset(args.rover)
     if args.max_inclination_deg is not None:
         rover = rover.with_overrides(max_inclination_deg=args.max_inclination_deg)
@@ -97,8 +107,8 @@ def run_plan(args: argparse.Namespace) -> int:
         max_candidates=args.max_candidates,
     )
     if not args.plan_only:
-        return _run_full(args, terrain, start, goal, rover, spec)
-    result = plan_candidates(terrain, start, goal, rover, spec)
+        return _run_full(args, terrain, start, goal, rover, spec, soil_map)
+    result = plan_candidates(terrain, start, goal, rover, spec, soil_map=soil_map)
     payload = result.to_dict()
     write_json(payload, args.out, to_stdout=args.json)
     if not args.json:
@@ -115,13 +125,16 @@ def _run_full(
     goal: tuple[float, float],
     rover: Rover,
     spec: PlannerSpec,
+    soil_map: SoilMap | None = None,
 ) -> int:
     params = DynamicsParams(rover=rover)
     if args.dt_s is not None:
         params = params.with_sim(dt_s=args.dt_s)
     if args.speed_m_s is not None:
         params = replace(params, follower=replace(params.follower, speed_m_s=args.speed_m_s))
-    result = run_pipeline(terrain, start, goal, rover, spec, soil=args.soil, params=params)
+    result = run_pipeline(
+        terrain, start, goal, rover, spec, soil=args.soil, params=params, soil_map=soil_map
+    )
     write_json(result.to_dict(), args.out, to_stdout=args.json)
     if not args.json:
         print(format_plan(result.planning))
@@ -130,6 +143,18 @@ def _run_full(
     if result.planning.no_path is not None:
         print(f"roverpath: {result.planning.no_path['reason']}", file=sys.stderr)
     return 0
+
+
+def _soil_map(args: argparse.Namespace, terrain: Terrain) -> SoilMap | None:
+    """The --soil-map raster with its --soil-legend, or None; both or neither."""
+    if args.soil_map is None and args.soil_legend is None:
+        return None
+    if args.soil_map is None or args.soil_legend is None:
+        raise InputError(
+            "--soil-map and --soil-legend go together: give the class raster and the legend "
+            "mapping its class ids to soil presets, e.g. --soil-legend '0=lete-sand,1=dry-sand'."
+        )
+    return read_soil_map(args.soil_map, None, terrain, parse_legend(args.soil_legend))
 
 
 def format_table2(result: PipelineResult) -> str:
@@ -157,13 +182,21 @@ def format_table2(result: PipelineResult) -> str:
     ]
     return "\n".join(
         [
-            f"Dynamic mobility index (soil {result.soil_name}, dt {result.params.sim.dt_s:g} s)",
+            f"Dynamic mobility index ({_soil_words(result)}, dt {result.params.sim.dt_s:g} s)",
             table(["Mobility index", *(f"Path {k}" for k in labels)], rows),
             "outcomes:",
             *events,
             f"recommended: {result.recommendation.label or 'none'} — "
             f"{result.recommendation.explanation}",
         ]
+    )
+
+
+def _soil_words(result: PipelineResult) -> str:
+    if result.soil_map is None:
+        return f"soil {result.soil_name}"
+    return "soil map: " + ", ".join(
+        f"{c}={name}" for c, name in sorted(result.soil_map.legend.items())
     )
 
 

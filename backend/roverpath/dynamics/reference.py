@@ -13,6 +13,7 @@ One step (dt):
 1. attitude R_world_body from the quaternion;
 2. steering servos: rate-limited position loop to the commanded angles;
 3. wheel contact: terrain normal at the hub, lowest rim point, penetration along the normal,
+   the soil of the cell under the contact point (one soil, or a soil map's class),
    velocities in the wheel's terrain frame, slip ratio and slip angle (regularised below
    ``low_speed_m_s``), terramechanics forces, normal damping, stiction fade, and the damping
    coefficients of the linearly implicit step (slip derivatives refreshed every
@@ -34,10 +35,11 @@ contact damping follows the usual semi-implicit multibody practice (e.g. Hairer 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
+import numpy.typing as npt
 
 from roverpath.terrain.model import Terrain
 
@@ -49,17 +51,34 @@ WheelForceFn = Callable[[float, float, float, float], tuple[float, float, float,
 _height = kn.terrain_height.py_func
 _normal = kn.terrain_normal.py_func
 _slip = kn.slip_regularised.py_func
+_soil_class = kn.soil_class_at.py_func
 
 
 @dataclass(frozen=True, eq=False)
 class Model:
     """What a step needs besides the state: parameters, terrain and the wheel–soil forces
-    ``forces(sinkage_m, slip_ratio, slip_angle_rad, direction) -> (fx, fy, fz, torque)``."""
+    ``forces(sinkage_m, slip_ratio, slip_angle_rad, direction) -> (fx, fy, fz, torque)`` with
+    the soil's tan φ (for the steering scrub).
+
+    One soil: ``forces`` and ``tan_phi`` are a function and a number. A soil map: they are
+    sequences, one entry per soil, and ``soil_classes`` is the ``(rows, cols)`` grid of indices
+    into them on the DEM's cells (:meth:`roverpath.terrain.soil_map.SoilMap.table`).
+    """
 
     params: DynamicsParams
     terrain: Terrain
-    forces: WheelForceFn
-    tan_phi: float
+    forces: WheelForceFn | Sequence[WheelForceFn]
+    tan_phi: float | Sequence[float]
+    soil_classes: npt.NDArray[np.uint8] | None = None
+
+    def soil_at(self, x_m: float, y_m: float) -> tuple[int, WheelForceFn, float]:
+        """(soil index, forces, tan φ) of the cell nearest to (x, y), clamped to the map."""
+        if self.soil_classes is None:
+            assert callable(self.forces) and isinstance(self.tan_phi, float | int)
+            return 0, self.forces, float(self.tan_phi)
+        assert not callable(self.forces) and not isinstance(self.tan_phi, float | int)
+        i = _soil_class(self.soil_classes, self.terrain.resolution_m, x_m, y_m)
+        return i, self.forces[i], float(self.tan_phi[i])
 
 
 @dataclass(frozen=True, eq=False)
@@ -134,6 +153,7 @@ class Wheel:
     damping_n_s_m: tuple[float, float, float]  # along x_w, y_w, n_w
     dtorque_dspin: float
     jacobian: tuple[float, float, float]
+    tan_phi: float  # of the soil under the contact point (steering scrub)
 
 
 def rotation(q: FloatArray) -> FloatArray:
@@ -166,6 +186,7 @@ def wheel_contact(m: Model, x: State, R: FloatArray, i: int) -> Wheel:
     down = n - n.dot(axle) * axle
     contact = hub - r * down / np.linalg.norm(down)
     h = (_height(dem, d, contact[0], contact[1]) - contact[2]) * n[2]
+    _, forces, tan_phi = m.soil_at(contact[0], contact[1])
     v_hub = x.v_world_m_s + np.cross(x.w_world_rad_s, r_w)
     x_w = heading - heading.dot(n) * n
     x_w /= np.linalg.norm(x_w)
@@ -175,18 +196,18 @@ def wheel_contact(m: Model, x: State, R: FloatArray, i: int) -> Wheel:
     jac = (float(j[0]), float(j[1]), float(j[2]))
     if not h > 0.0:
         return Wheel(r_w, contact, x_w, y_w, n, axle, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-                     (0.0, 0.0, 0.0), 0.0, (0.0, 0.0, 0.0))  # fmt: skip
+                     (0.0, 0.0, 0.0), 0.0, (0.0, 0.0, 0.0), tan_phi)  # fmt: skip
     s, beta, direction, fade, ds_dw, ds_dvx, db_dvy = _slip(
         r * x.spin_rad_s[i], vx, vy, c.low_speed_m_s
     )
-    fx, fy, fz, tq = m.forces(h, s, beta, direction)
+    fx, fy, fz, tq = forces(h, s, beta, direction)
     slow = max(abs(r * x.spin_rad_s[i]), abs(vx)) < kn.SLOW_FACTOR * c.low_speed_m_s
     if x.step % c.jacobian_every == 0 or slow:
         s2 = s + c.slip_step if s + c.slip_step <= 1.0 else s - c.slip_step
-        fx2, _, _, tq2 = m.forces(h, s2, beta, direction)
+        fx2, _, _, tq2 = forces(h, s2, beta, direction)
         b2 = beta + c.slip_angle_step_rad
         b2 = b2 if b2 <= 0.5 * math.pi else beta - c.slip_angle_step_rad
-        fy3 = m.forces(h, s, b2, direction)[1]
+        fy3 = forces(h, s, b2, direction)[1]
         jac = ((fx2 - fx) / (s2 - s), (fy3 - fy) / (b2 - beta), (tq2 - tq) / (s2 - s))
     wr = r * x.spin_rad_s[i]
     blend_dvx = blend_dw = 0.0
@@ -195,7 +216,7 @@ def wheel_contact(m: Model, x: State, R: FloatArray, i: int) -> Wheel:
         wb = wv / (wa + wv)
         da = math.copysign(1.0, wr)
         spin = (fx, fy, fz, tq)
-        travel = m.forces(h, -1.0, -da * math.atan(vy / wv), -da)
+        travel = forces(h, -1.0, -da * math.atan(vy / wv), -da)
         fx, fy, fz, tq = ((1.0 - wb) * a + wb * b for a, b in zip(spin, travel, strict=True))
         s = (1.0 - wb) * s - wb
         dwb = 1.0 / (wa + wv) ** 2
@@ -227,6 +248,7 @@ def wheel_contact(m: Model, x: State, R: FloatArray, i: int) -> Wheel:
         ),
         dtorque_dspin=max(0.0, fade * (jac[2] * ds_dw * r + blend_dw)),
         jacobian=jac,
+        tan_phi=tan_phi,
     )
 
 
@@ -256,7 +278,7 @@ def drive_joint(
 def scrub_torque(m: Model, w: Wheel, steer_rate: float) -> float:
     s = m.params.steering
     return (
-        m.tan_phi
+        w.tan_phi
         * w.fz_n
         * m.params.rover.wheel_width_m
         / 4.0

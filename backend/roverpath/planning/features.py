@@ -35,7 +35,7 @@ smooth, and the planner would hug them.)
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -262,3 +262,65 @@ def compute_edge_features(
         n_long=n_long,
         n_lat=n_lat,
     )
+
+
+def footprint_mean(
+    values: NDArray[np.floating], rover: Rover, resolution_m: float, dtype: type[np.floating]
+) -> NDArray[np.floating]:
+    """``(4, rows, cols)``: the mean over each orientation's footprint R_ij of a per-cell field,
+    sampled at the footprint's stencil points by bilinear interpolation (NaN off the map).
+
+    Bilinear, as the elevations are, rather than nearest-cell: stencil points that fall exactly
+    between two cells then weigh both alike, so a soil map mirrored about a row gives mirrored
+    costs (nearest-cell rounding would favour one side).
+    """
+    stencil, _, _ = footprint_stencil(rover, resolution_m)
+    reach = float(np.max(np.abs(stencil))) / resolution_m
+    sampler = _ShiftedSampler(np.asarray(values, dtype=dtype), pad=math.ceil(reach) + 2)
+    out = np.empty((4, *values.shape), dtype=dtype)
+    for k in range(4):
+        total = np.zeros(values.shape, dtype=dtype)
+        for d_row, d_col in heading_frame_to_cells(stencil, k, resolution_m):
+            total += sampler.sample(d_row, d_col)
+        out[k] = total / dtype(len(stencil))
+    return out
+
+
+def with_soil_effort(
+    features: EdgeFeatures,
+    rover: Rover,
+    resolution_m: float,
+    factor: NDArray[np.float64],
+    blocked: NDArray[np.bool_],
+) -> EdgeFeatures:
+    """``features`` with the soil map applied (docs/planning.md, "Spatially varying soil").
+
+    ``factor`` ``(rows, cols)`` is the effort factor of each cell's soil and ``blocked`` marks
+    cells of an impassable soil. The length of edge i→j becomes the effort-equivalent length
+    L_ij·f̄_ij, f̄ the mean factor over the edge's footprint R_ij; an edge whose footprint
+    samples touch a blocked cell (a non-zero bilinear weight) or whose end cell is blocked is
+    blocked. Roughness, roll and pitch are unchanged.
+    """
+    dtype = features.length_m.dtype.type
+    rows, cols = blocked.shape
+    f = np.where(blocked, 1.0, factor)
+    f_mean = footprint_mean(f, rover, resolution_m, dtype)
+    touches = footprint_mean(blocked.astype(dtype), rover, resolution_m, dtype) > 0
+    length = features.length_m.copy()
+    traversable = features.traversable.copy()
+    for k, (d_row, d_col) in enumerate(HEADINGS):
+        o = k % 4
+        length[k] *= f_mean[o]
+        src = (
+            slice(max(0, -d_row), rows - max(0, d_row)),
+            slice(max(0, -d_col), cols - max(0, d_col)),
+        )
+        dst = (
+            slice(max(0, d_row), rows - max(0, -d_row)),
+            slice(max(0, d_col), cols - max(0, -d_col)),
+        )
+        ok = traversable[k][src] & ~blocked[src] & ~blocked[dst] & ~touches[o][src]
+        traversable[k][src] = ok
+    # keep the geometric length where the edge is gone (NaN footprints off the map)
+    length = np.where(traversable, length, features.length_m)
+    return replace(features, length_m=length, traversable=traversable)

@@ -4,25 +4,34 @@
 (:mod:`roverpath.planning.sweep`), groups the distinct paths into candidates
 (:mod:`roverpath.planning.candidates`) and smooths each for simulation
 (:mod:`roverpath.planning.smoothing`). The result converts to the JSON of DESIGN.md §2.
+
+With a soil map, each edge's length in Eq. (4) becomes its effort-equivalent length (the
+footprint-mean flat-ground effort factor of the soil times L, :mod:`roverpath.planning.soil_cost`)
+and cells of soil the rover cannot drive on are blocked; without one, nothing changes.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from roverpath.errors import InputError, PlacementError
 from roverpath.planning.candidates import CandidateGroup, group_candidates
-from roverpath.planning.features import compute_edge_features
+from roverpath.planning.features import EdgeFeatures, compute_edge_features, with_soil_effort
 from roverpath.planning.graph import _HEADING_LUT, PlanningGraph, build_graph, reachable_from
 from roverpath.planning.smoothing import smoothed_path_xyz
+from roverpath.planning.soil_cost import SoilCost, soil_costs
 from roverpath.planning.sweep import SweepResult, SweepSpec, parametric_sweep
 from roverpath.rover import Rover
 from roverpath.terrain.model import Terrain
+from roverpath.terrain.soil_map import SoilMap
+
+if TYPE_CHECKING:
+    from roverpath.dynamics.params import DynamicsParams
 
 MAX_CANDIDATES_LIMIT = 26
 
@@ -115,6 +124,17 @@ class PlanningResult:
     no_path: dict[str, Any] | None
     normalisation: dict[str, float]
     similarity_m: float
+    soil_map: SoilMap | None = None
+    soil_costs: dict[str, SoilCost] | None = None
+
+    def soil_dict(self) -> dict[str, Any] | None:
+        """The soil map's legend and class counts and each soil's planning cost, or None."""
+        if self.soil_map is None:
+            return None
+        return {
+            **self.soil_map.to_dict(),
+            "costs": {k: v.to_dict() for k, v in (self.soil_costs or {}).items()},
+        }
 
     def to_dict(self) -> dict[str, Any]:
         sweep = self.sweep
@@ -155,6 +175,7 @@ class PlanningResult:
                 "normalisation": self.normalisation,
                 "dijkstra_runs": sweep.dijkstra_runs if sweep else 0,
                 "sweep_points": self.spec.sweep.n_points,
+                **({"soil": self.soil_dict()} if self.soil_map is not None else {}),
             },
             "start": self.start.to_dict(),
             "goal": self.goal.to_dict(),
@@ -204,7 +225,12 @@ def cell_of_point(terrain: Terrain, xy_m: tuple[float, float], which: str) -> tu
 
 
 def locate_endpoint(
-    terrain: Terrain, graph: PlanningGraph, xy_m: tuple[float, float], which: str
+    terrain: Terrain,
+    graph: PlanningGraph,
+    xy_m: tuple[float, float],
+    which: str,
+    *,
+    soil_note: str = "",
 ) -> Endpoint:
     """Snap a start or goal in metres to its node; refuse it when the rover cannot use it."""
     field_name = f"{which}_m"
@@ -221,8 +247,8 @@ def locate_endpoint(
             f"the rover cannot {verb} the {which} cell [{row}, {col}] at ({x:g}, {y:g}) m: "
             f"every heading is blocked there (roll or pitch over "
             f"{graph.features.max_inclination_rad * 180 / math.pi:g}°, or the rover's "
-            "footprint reaches off the map or onto nodata). Choose a flatter spot nearby, at "
-            "least half the rover's length from the map's edge.",
+            f"footprint reaches off the map or onto nodata{soil_note}). Choose a flatter spot "
+            "nearby, at least half the rover's length from the map's edge.",
             field=field_name,
         )
     px, py = terrain.node_xy_m(row, col)
@@ -235,14 +261,33 @@ def plan_candidates(
     goal_m: tuple[float, float],
     rover: Rover | None = None,
     spec: PlannerSpec | None = None,
+    *,
+    soil_map: SoilMap | None = None,
+    dynamics_params: DynamicsParams | None = None,
 ) -> PlanningResult:
-    """Sweep, group and smooth: the candidate paths of paper §5.2 (see the module docstring)."""
+    """Sweep, group and smooth: the candidate paths of paper §5.2 (see the module docstring).
+
+    ``soil_map`` (the DEM's shape) makes the length term soil-aware; ``dynamics_params`` sets
+    the drive train and speed its effort factors assume (default: :class:`DynamicsParams`).
+    """
     rover = rover or Rover()
     spec = spec or PlannerSpec()
     features = compute_edge_features(terrain, rover)
+    costs: dict[str, SoilCost] | None = None
+    soil_note = ""
+    if soil_map is not None:
+        if soil_map.shape != terrain.shape:
+            raise InputError(
+                f"the soil map is {soil_map.shape[0]}×{soil_map.shape[1]} cells but the DEM is "
+                f"{terrain.rows}×{terrain.cols}; they must have the same grid.",
+                field="soil_map",
+            )
+        costs = soil_costs(soil_map.soils_in_use, rover, dynamics_params)
+        features = _apply_soil_map(features, terrain, rover, soil_map, costs)
+        soil_note = ", or soil the rover cannot drive on"
     graph = build_graph(features)
-    start = locate_endpoint(terrain, graph, start_m, "start")
-    goal = locate_endpoint(terrain, graph, goal_m, "goal")
+    start = locate_endpoint(terrain, graph, start_m, "start", soil_note=soil_note)
+    goal = locate_endpoint(terrain, graph, goal_m, "goal", soil_note=soil_note)
     if start.node == goal.node:
         raise PlacementError(
             f"the start and goal snap to the same cell {list(start.node)}; put them at least "
@@ -268,10 +313,12 @@ def plan_candidates(
             no_path=no_path,
             normalisation=graph.normalisation,
             similarity_m=similarity,
+            soil_map=soil_map,
+            soil_costs=costs,
         )
 
     if sweep is None:
-        return result(None, [], _explain_no_path(graph, s, g))
+        return result(None, [], _explain_no_path(graph, s, g, soil_note))
     rows, cols = terrain.shape
     xs, ys = terrain.node_xy_m(*np.indices((rows, cols)))
     node_xy = np.stack([xs, ys], axis=-1).astype(np.float64)
@@ -281,6 +328,29 @@ def plan_candidates(
     spacing = spec.resample_spacing_m or min(0.5 * terrain.resolution_m, 0.1)
     candidates = [_candidate(terrain, graph, sweep, grp, spacing) for grp in groups]
     return result(sweep, candidates, None)
+
+
+def _apply_soil_map(
+    features: EdgeFeatures,
+    terrain: Terrain,
+    rover: Rover,
+    soil_map: SoilMap,
+    costs: dict[str, SoilCost],
+) -> EdgeFeatures:
+    """Effort-equivalent lengths and soil blocking (:func:`features.with_soil_effort`).
+
+    One passable soil everywhere changes nothing: its factor multiplies every length and the
+    map-maximum normalisation of Eq. (4) divides it out again, so the features are returned
+    as they are (and the plan is the no-map plan exactly, not up to rounding).
+    """
+    if soil_map.is_uniform and costs[soil_map.soils_in_use[0]].passable:
+        return features
+    rows_of, names = soil_map.table()
+    factor_of = np.array([costs[n].factor if costs[n].passable else 1.0 for n in names])
+    blocked_of = np.array([not costs[n].passable for n in names])
+    return with_soil_effort(
+        features, rover, terrain.resolution_m, factor_of[rows_of], blocked_of[rows_of]
+    )
 
 
 def _candidate(
@@ -339,7 +409,9 @@ def _terrain_index(graph: PlanningGraph, nodes: NDArray[np.int64]) -> dict[str, 
     }
 
 
-def _explain_no_path(graph: PlanningGraph, start: int, goal: int) -> dict[str, Any]:
+def _explain_no_path(
+    graph: PlanningGraph, start: int, goal: int, soil_note: str = ""
+) -> dict[str, Any]:
     reach = reachable_from(graph, start)
     n_reach = int(reach.sum())
     traversable_cells = int(graph.features.traversable.any(axis=0).sum())
@@ -347,7 +419,8 @@ def _explain_no_path(graph: PlanningGraph, start: int, goal: int) -> dict[str, A
         "reason": (
             f"no path exists: the goal lies in a part of the map cut off from the start by "
             f"blocked ground (slopes over the rover's "
-            f"{graph.features.max_inclination_rad * 180 / math.pi:g}° limit or nodata). From the "
+            f"{graph.features.max_inclination_rad * 180 / math.pi:g}° limit or nodata"
+            f"{soil_note}). From the "
             f"start the rover can reach {n_reach} of the map's {graph.n_nodes} cells."
         ),
         "start_region_cells": n_reach,
