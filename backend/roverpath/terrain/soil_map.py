@@ -233,7 +233,7 @@ def make_soil_map(classes: object, legend: Mapping[Any, str], terrain: Terrain) 
         if frac.any():
             i = int(np.argmax(frac))
             raise InputError(
-                f"soil map cell {_cell(i, cols)} holds {array.reshape(-1)[i]!r}; class ids are "
+                f"soil map cell {_cell(i, cols)} holds {array.reshape(-1)[i].item()!r}; class ids are "
                 "whole numbers.",
                 field="soil_map",
             )
@@ -246,7 +246,7 @@ def make_soil_map(classes: object, legend: Mapping[Any, str], terrain: Terrain) 
     if out_of_range.any():
         i = int(np.argmax(out_of_range))
         raise InputError(
-            f"soil map cell {_cell(i, cols)} holds {array.reshape(-1)[i]!r}; class ids run from "
+            f"soil map cell {_cell(i, cols)} holds {array.reshape(-1)[i].item()!r}; class ids run from "
             f"0 to {MAX_CLASS_ID}.",
             field="soil_map",
         )
