@@ -147,3 +147,52 @@ def test_unreachable_goal_prints_the_reason_on_stderr_and_exits_0(
 def test_a_vanishing_sweep_step_is_bad_input(capsys: pytest.CaptureFixture[str]) -> None:
     assert run(["plan", "--plan-only", "--w-l-step", "1e-310"]) == 2
     assert "over the limit" in capsys.readouterr().err
+
+
+def _demo_soil_map(tmp_path: Path, value: int = 1, shape: tuple[int, int] = (50, 50)) -> Path:
+    """A soil map for the default terrain (50×50): class 0 north half, ``value`` south half."""
+    classes = np.zeros(shape, dtype=np.uint8)
+    classes[shape[0] // 2 :] = value
+    path = tmp_path / "soil.npy"
+    np.save(path, classes)
+    return path
+
+
+def test_plan_with_a_soil_map_reports_its_legend_counts_and_factors(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    soil = _demo_soil_map(tmp_path)
+    argv = ["plan", "--plan-only", "--json", "--soil-map", str(soil)]
+    assert run([*argv, "--soil-legend", "0=lete-sand,1=dry-sand"]) == 0
+    captured = capsys.readouterr()
+    assert captured.err == ""
+    soil_block = json.loads(captured.out)["planner"]["soil"]
+    assert soil_block["legend"] == {"0": "lete-sand", "1": "dry-sand"}
+    assert soil_block["class_counts"] == {"0": 1250, "1": 1250}
+    assert soil_block["costs"]["lete-sand"]["factor"] < soil_block["costs"]["dry-sand"]["factor"]
+
+
+@pytest.mark.parametrize(
+    ("legend", "value", "shape", "words"),
+    [
+        (None, 1, (50, 50), "--soil-map and --soil-legend go together"),
+        ("0=lete-sand,1=mud", 1, (50, 50), "'mud', which is not a soil preset"),
+        ("0=lete-sand", 1, (50, 50), "class(es) 1 have no legend entry"),
+        ("0=lete-sand,1=dry-sand", 1, (50, 49), "50×49 cells but the DEM is 50×50"),
+        ("0:lete-sand", 1, (50, 50), "not CLASS=SOIL"),
+    ],
+)
+def test_bad_soil_map_input_exits_2_with_a_sentence(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    legend: str | None,
+    value: int,
+    shape: tuple[int, int],
+    words: str,
+) -> None:
+    argv = ["plan", "--plan-only", "--soil-map", str(_demo_soil_map(tmp_path, value, shape))]
+    if legend is not None:
+        argv += ["--soil-legend", legend]
+    assert run(argv) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and words in captured.err and "Traceback" not in captured.err

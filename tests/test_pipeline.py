@@ -136,3 +136,28 @@ def test_simulate_candidate_drives_one_candidate_of_the_planning_json() -> None:
         simulate_candidate(terrain, plan["candidates"][0], "default", None, {"warp": 9})
     with pytest.raises(InputError):
         simulate_candidate(terrain, {"label": "A"}, "default", None, None)
+
+
+def test_simulate_candidate_with_a_soil_map_matches_the_pipeline_run() -> None:
+    # the job workers' path and the in-process pipeline must drive the same soil map alike
+    from roverpath.pipeline import simulate_candidate
+    from roverpath.planning import PlannerSpec
+    from roverpath.terrain.soil_map import make_soil_map
+
+    terrain = fractal_terrain(FractalSpec(size_m=4.0, nodes=26, sigma_m=0.05, seed=3))
+    classes = np.zeros(terrain.shape, dtype=np.uint8)
+    classes[:, terrain.cols // 2 :] = 1  # firm west half, loose east half
+    soil_map = make_soil_map(classes, {0: "lete-sand", 1: "dry-sand"}, terrain)
+    result = run_pipeline(
+        terrain, (0.8, 0.8), (3.2, 3.0), spec=PlannerSpec(max_candidates=1), soil_map=soil_map
+    )
+    payload = json.loads(json.dumps(result.to_dict(), allow_nan=False))
+    assert payload["simulation_settings"]["soil_map"]["legend"] == {
+        "0": "lete-sand",
+        "1": "dry-sand",
+    }
+    cand = payload["candidates"][0]
+    out = simulate_candidate(terrain, cand, "default", None, None, soil_map=soil_map)
+    assert out["energy_wh"] == cand["simulation"]["energy_wh"]
+    uniform = simulate_candidate(terrain, cand, "default", "dry-sand", None)
+    assert uniform["energy_wh"] > out["energy_wh"]  # half the way on firm sand is cheaper
