@@ -113,7 +113,9 @@ def test_with_one_soil_the_north_and_south_routes_are_mirror_images(
     assert mirror_run.energy_wh == pytest.approx(energy, rel=0.01)
 
 
-@pytest.mark.parametrize(("case", "firm_side"), [("loose north", "south"), ("loose south", "north")])
+@pytest.mark.parametrize(
+    ("case", "firm_side"), [("loose north", "south"), ("loose south", "north")]
+)
 def test_with_one_half_loose_every_candidate_and_the_recommendation_take_the_firm_half(
     runs: dict[str, PipelineResult], case: str, firm_side: str
 ) -> None:
@@ -202,9 +204,9 @@ def test_the_factor_does_not_depend_on_which_soil_is_the_reference() -> None:
     blocked = np.zeros(TERRAIN.shape, dtype=bool)
     w = SPEC.sweep.weights(0.4).vector()
     dense = [
-        build_graph(
-            with_soil_effort(features, rover, CELL_M, scale * factor, blocked)
-        ).dense_costs(w)
+        build_graph(with_soil_effort(features, rover, CELL_M, scale * factor, blocked)).dense_costs(
+            w
+        )
         for scale in (1.0, 1.0 / costs[FIRM].factor)
     ]
     ok = features.traversable

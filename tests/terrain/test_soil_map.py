@@ -180,11 +180,9 @@ def test_read_soil_map_refuses_a_smaller_raster_naming_both_shapes(
         read_soil_map(tmp_path / "small.npy", None, terrain, LEGEND)
 
 
-def test_read_soil_map_refuses_a_geotiff_with_other_cells(
-    terrain: Terrain, tmp_path: Path
-) -> None:
+def test_read_soil_map_refuses_a_geotiff_with_other_cells(terrain: Terrain, tmp_path: Path) -> None:
     _write_tif(tmp_path / "coarse.tif", classes(), cell=2 * CELL)
-    with pytest.raises(InputError, match="cells of 1 map units but the DEM's are 0.5 m"):
+    with pytest.raises(InputError, match=r"cells of 1 map units but the DEM's are 0\.5 m"):
         read_soil_map(tmp_path / "coarse.tif", None, terrain, LEGEND)
 
 

@@ -173,8 +173,6 @@ def soil_costs(
             return costs
         reference = min(passable, key=lambda c: c.energy_j_per_m)
     return {
-        name: replace(c, factor=c.energy_j_per_m / reference.energy_j_per_m)
-        if c.passable
-        else c
+        name: replace(c, factor=c.energy_j_per_m / reference.energy_j_per_m) if c.passable else c
         for name, c in costs.items()
     }

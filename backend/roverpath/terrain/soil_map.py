@@ -206,8 +206,7 @@ def make_soil_map(classes: object, legend: Mapping[Any, str], terrain: Terrain) 
     array = np.asarray(classes)
     if array.ndim != 2:
         raise InputError(
-            f"a soil map must be a 2-D grid of class ids; this one has shape "
-            f"{tuple(array.shape)}.",
+            f"a soil map must be a 2-D grid of class ids; this one has shape {tuple(array.shape)}.",
             field="soil_map",
         )
     if array.shape != terrain.shape:
@@ -232,9 +231,9 @@ def make_soil_map(classes: object, legend: Mapping[Any, str], terrain: Terrain) 
         frac = array != np.floor(array)
         if frac.any():
             i = int(np.argmax(frac))
+            value = array.reshape(-1)[i].item()
             raise InputError(
-                f"soil map cell {_cell(i, cols)} holds {array.reshape(-1)[i].item()!r}; class ids are "
-                "whole numbers.",
+                f"soil map cell {_cell(i, cols)} holds {value!r}; class ids are whole numbers.",
                 field="soil_map",
             )
     elif not np.issubdtype(array.dtype, np.integer):
@@ -245,9 +244,10 @@ def make_soil_map(classes: object, legend: Mapping[Any, str], terrain: Terrain) 
     out_of_range = (array < 0) | (array > MAX_CLASS_ID)
     if out_of_range.any():
         i = int(np.argmax(out_of_range))
+        value = array.reshape(-1)[i].item()
         raise InputError(
-            f"soil map cell {_cell(i, cols)} holds {array.reshape(-1)[i].item()!r}; class ids run from "
-            f"0 to {MAX_CLASS_ID}.",
+            f"soil map cell {_cell(i, cols)} holds {value!r}; class ids run from 0 to "
+            f"{MAX_CLASS_ID}.",
             field="soil_map",
         )
     grid = np.array(array, dtype=np.uint8, copy=True)
