@@ -88,3 +88,40 @@ def test_a_result_carries_the_pareto_view(deterministic) -> None:
         c["label"] in front for c in d["candidates"]
     ]
     assert "uncertainty" not in d  # only when asked
+
+
+def test_with_a_soil_map_zero_variance_is_the_deterministic_map_run() -> None:
+    from roverpath.terrain.soil_map import soil_map_from_regions
+
+    soil_map = soil_map_from_regions(
+        TERRAIN,
+        "lunar-regolith-simulant",
+        [{"polygon_m": [[0, 0], [4, 0], [4, 1.9], [0, 1.9]], "soil": "lete-sand"}],
+    )
+    det = run_pipeline(TERRAIN, START, GOAL, soil_map=soil_map)
+    cand = det.planning.candidates[0]
+    zero = UncertaintySpec(2, seed=1, spreads={k: {"std": 0} for k in DEFAULT_SPREADS})
+    runs = monte_carlo_samples(
+        TERRAIN,
+        cand.smoothed_xyz_m,
+        det.params,
+        "lunar-regolith-simulant",
+        zero,
+        range(2),
+        soil_map=soil_map,
+    )
+    assert all(r["energy_wh"] == det.indices[cand.label].to_dict()["energy_wh"] for r in runs)
+    varied = monte_carlo_samples(
+        TERRAIN,
+        cand.smoothed_xyz_m,
+        det.params,
+        "lunar-regolith-simulant",
+        UncertaintySpec(2, seed=1),
+        range(2),
+        soil_map=soil_map,
+    )
+    assert varied[0]["energy_wh"] != varied[1]["energy_wh"]
+    # the record holds the draw of the soil under the start (LETE sand in the south strip)
+    lete = soil_map.soil_at_xy(*START)
+    assert lete.name == "lete-sand"
+    assert varied[0]["soil"]["kphi"] != pytest.approx(lete.pressure_sinkage.kphi_n_per_m_np2)

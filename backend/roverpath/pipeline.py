@@ -27,6 +27,7 @@ from roverpath.planning import PlannerSpec, PlanningResult, plan_candidates
 from roverpath.planning.operator_path import path_length_xy_m, prepare_operator_path
 from roverpath.rover import Rover, rover_preset
 from roverpath.terrain.model import Terrain
+from roverpath.terrain.soil_map import SoilMap
 from roverpath.terramechanics import DEFAULT_SOIL_NAME, SoilParams, soil_preset
 from roverpath.terramechanics.uncertainty import (
     distribution_from_dict,
@@ -43,6 +44,7 @@ class PipelineResult:
     recommendation: Recommendation
     soil_name: str
     params: DynamicsParams
+    soil_map: SoilMap | None = None
     uncertainty: UncertaintySpec | None = None
     samples: dict[str, list[dict[str, Any]]] | None = None
 
@@ -53,6 +55,9 @@ class PipelineResult:
             if label in self.runs:
                 cand["simulation"] = simulation_dict(self.runs[label], self.indices[label])
         out["simulation_settings"] = {"soil": self.soil_name, **self.params.to_dict()}
+        if self.soil_map is not None:
+            # each wheel drives on the map's soil; "soil" stays the default the request named
+            out["simulation_settings"]["soil_map"] = self.soil_map.to_dict()
         out["recommended"] = self.recommendation.label
         out["recommendation"] = self.recommendation.explanation
         return add_comparisons(out, self.samples, self.uncertainty, soil=self.soil_name)
@@ -79,13 +84,17 @@ def run_pipeline(
     *,
     soil: str | None = None,
     params: DynamicsParams | None = None,
+    soil_map: SoilMap | None = None,
     uncertainty: UncertaintySpec | None = None,
 ) -> PipelineResult:
     """Plan the candidates, simulate each, compute the mobility indices and recommend one.
 
+    With ``soil_map`` the planner's costs and every wheel in the simulation use the soil of
+    the map's class under them (``soil`` then only names the default in the settings).
     With ``uncertainty``, each candidate is also driven on ``uncertainty.samples`` soils drawn
-    around ``soil`` (:func:`monte_carlo_samples`), and the result carries the distributions and
-    the risk-aware recommendation beside the deterministic one.
+    around ``soil`` (or around every class's soil of the map: :func:`monte_carlo_samples`),
+    and the result carries the distributions and the risk-aware recommendation beside the
+    deterministic one.
     """
     rover = rover or Rover()
     spec = spec or PlannerSpec()
@@ -93,10 +102,14 @@ def run_pipeline(
     soil_params = soil_preset(soil_name)
     params = params or DynamicsParams()
     params = replace(params, rover=rover)  # the simulated rover is the planned one
-    planning = plan_candidates(terrain, start_m, goal_m, rover, spec)
+    planning = plan_candidates(
+        terrain, start_m, goal_m, rover, spec, soil_map=soil_map, dynamics_params=params
+    )
     runs: dict[str, RunResult] = {}
     for cand in planning.candidates:
-        runs[cand.label] = simulate_path(terrain, cand.smoothed_xyz_m, params, soil_params)
+        runs[cand.label] = simulate_path(
+            terrain, cand.smoothed_xyz_m, params, soil_params, soil_map=soil_map
+        )
     indices = {label: mobility_index(run) for label, run in runs.items()}
     samples = None
     if uncertainty is not None:
@@ -108,6 +121,7 @@ def run_pipeline(
                 soil_name,
                 uncertainty,
                 range(uncertainty.samples),
+                soil_map=soil_map,
             )
             for cand in planning.candidates
         }
@@ -118,6 +132,7 @@ def run_pipeline(
         recommendation=recommend(indices),
         soil_name=soil_name,
         params=params,
+        soil_map=soil_map,
         uncertainty=uncertainty,
         samples=samples,
     )
@@ -130,19 +145,33 @@ def monte_carlo_samples(
     soil: str | SoilParams,
     uncertainty: UncertaintySpec,
     indices: range | list[int],
+    *,
+    soil_map: SoilMap | None = None,
 ) -> list[dict[str, Any]]:
     """Drive ``path_xyz_m`` once on each soil sample ``indices`` of ``uncertainty.seed``.
 
     Returns a :func:`roverpath.evaluation.uncertainty.sample_record` per sample. Sample ``i``
-    is the same soil whichever worker draws it and whichever path it drives.
+    is the same soil whichever worker draws it and whichever path it drives. With a soil map,
+    draw ``i`` of every class's soil uses the same standard normals around its own preset: the
+    whole site is firmer or weaker together (the record holds the drawn values of the soil
+    under the start).
     """
-    dist = distribution_from_dict(soil, uncertainty.spreads)
     out = []
+    names = soil_map.soils_in_use if soil_map is not None else ()
+    dists = {n: distribution_from_dict(n, uncertainty.spreads) for n in names}
+    dist = distribution_from_dict(soil, uncertainty.spreads)
     for i in indices:
         if not 0 <= i < uncertainty.samples:
             raise InputError(f"sample index {i} is outside 0..{uncertainty.samples - 1}.")
-        drawn = sample_soil(dist, uncertainty.seed, i)
-        run = simulate_path(terrain, path_xyz_m, params, drawn)
+        if soil_map is None:
+            drawn = sample_soil(dist, uncertainty.seed, i)
+            run = simulate_path(terrain, path_xyz_m, params, drawn)
+        else:
+            soils = {n: sample_soil(d, uncertainty.seed, i) for n, d in dists.items()}
+            run = simulate_path(terrain, path_xyz_m, params, soil_map=soil_map, soils=soils)
+            drawn = soils[
+                soil_map.soil_name_at_xy(float(path_xyz_m[0, 0]), float(path_xyz_m[0, 1]))
+            ]
         out.append(sample_record(i, mobility_index(run).to_dict(), varied_values(drawn)))
     return out
 
@@ -193,8 +222,11 @@ def simulate_candidate(
     rover: str | Rover = "default",
     soil: str | None = None,
     options: dict[str, Any] | None = None,
+    soil_map: SoilMap | None = None,
 ) -> dict[str, Any]:
     """Simulate one candidate of a planning result's JSON (its ``smoothed_xyz``).
+
+    With ``soil_map`` each wheel uses the soil of the map's class under it.
 
     Returns the ``simulation`` block of DESIGN.md §2 (``status``, the index values, ``event``)
     plus ``trajectory``: the time series as a dict of lists (column name → values).
@@ -203,7 +235,7 @@ def simulate_candidate(
     params = simulation_params(rover_obj, options)
     path = candidate_path(candidate)
     soil_params = soil_preset(soil or DEFAULT_SOIL_NAME)
-    run = simulate_path(terrain, path, params, soil_params)
+    run = simulate_path(terrain, path, params, soil_params, soil_map=soil_map)
     out = simulation_dict(run, mobility_index(run))
     out["trajectory"] = run.series_dict()
     return out
@@ -230,6 +262,7 @@ def monte_carlo_candidate(
     options: dict[str, Any] | None,
     uncertainty: dict[str, Any],
     indices: range | list[int],
+    soil_map: SoilMap | None = None,
 ) -> list[dict[str, Any]]:
     """:func:`monte_carlo_samples` for one candidate of a planning result's JSON (the job
     workers' entry point, one call per chunk of samples)."""
@@ -241,6 +274,7 @@ def monte_carlo_candidate(
         soil or DEFAULT_SOIL_NAME,
         UncertaintySpec.from_dict(uncertainty),
         indices,
+        soil_map=soil_map,
     )
 
 
@@ -251,6 +285,7 @@ def evaluate_operator_path(
     soil: str | None = None,
     options: dict[str, Any] | None = None,
     spacing_m: float | None = None,
+    soil_map: SoilMap | None = None,
 ) -> dict[str, Any]:
     """Simulate an operator's path with the same model and index as the candidates.
 
@@ -259,7 +294,7 @@ def evaluate_operator_path(
     """
     path = prepare_operator_path(terrain, waypoints_m, spacing_m)
     candidate = {"smoothed_xyz": path.tolist()}
-    simulation = simulate_candidate(terrain, candidate, rover, soil, options)
+    simulation = simulate_candidate(terrain, candidate, rover, soil, options, soil_map)
     return {
         "smoothed_xyz": np.round(path, 6).tolist(),
         "length_m": round(path_length_xy_m(path), 4),
