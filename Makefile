@@ -25,7 +25,7 @@ run: $(STAMP) ## Start Redis, the API, a worker (and the viewer) with the demo l
 test: $(STAMP) ## Run the whole test suite
 	$(PY) -m pytest
 
-lint: $(STAMP) ## ruff (lint + format check) over the code, mypy over backend/
+lint: $(STAMP) ## ruff (lint + format check) over the code, mypy over backend/ and frontend/
 	$(VENV)/bin/ruff check backend frontend tests bench $(wildcard docs/*.py)
 	$(VENV)/bin/ruff format --check backend frontend tests bench $(wildcard docs/*.py)
 	$(VENV)/bin/mypy

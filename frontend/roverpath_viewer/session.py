@@ -8,6 +8,10 @@ can look at different terrains and plans without seeing each other's. What tabs 
 Page layout: the main panel (left) holds the workflow (terrain, start and goal, presets, run,
 progress, earlier plans), the view options and the playback controls; a panel docked on the
 right holds the comparison (recommendation, table, charts).
+
+Typing: viser 1.1.1 defines the setter of a GUI input's ``value`` apart from its getter (a
+method sits between them), which mypy reads as a read-only property; every ``handle.value = x``
+here carries ``# type: ignore[misc]`` for that alone (the assignment is viser's ordinary sync).
 """
 
 from __future__ import annotations
@@ -267,10 +271,10 @@ class Session:
         rovers = [r["name"] for r in presets.get("rovers", [])] or ["default"]
         soils = [s.get("name", "?") for s in presets.get("soils", [])]
         self.rover.options = rovers
-        self.rover.value = presets.get("default_rover", rovers[0])
+        self.rover.value = presets.get("default_rover", rovers[0])  # type: ignore[misc]
         if soils:
             self.soil.options = soils
-            self.soil.value = presets.get("default_soil", soils[0])
+            self.soil.value = presets.get("default_soil", soils[0])  # type: ignore[misc]
         self._update_shape()
 
     def _update_shape(self) -> None:
@@ -329,8 +333,8 @@ class Session:
             # DEM frame (origin at the lower-left cell centre): (1, 1) and (7, 7) m on the 8 m
             # demo, its default start and goal
             sx, sy = grid.cols * grid.resolution_m, grid.rows * grid.resolution_m
-            self.start.value = (round(0.125 * sx, 2), round(0.125 * sy, 2))
-            self.goal.value = (round(0.875 * sx, 2), round(0.875 * sy, 2))
+            self.start.value = (round(0.125 * sx, 2), round(0.125 * sy, 2))  # type: ignore[misc]
+            self.goal.value = (round(0.875 * sx, 2), round(0.875 * sy, 2))  # type: ignore[misc]
         decimated = (
             f"shown every {self.mesh.stride} cells ({self.mesh.rows.size}×{self.mesh.cols.size})"
             if self.mesh.stride > 1
@@ -450,7 +454,7 @@ class Session:
             self.notify("Not on the terrain", "that click missed the map; click on the surface.")
             return
         target = self.start if mode == "start" else self.goal
-        target.value = (round(hit[0], 2), round(hit[1], 2))
+        target.value = (round(hit[0], 2), round(hit[1], 2))  # type: ignore[misc]
         # start, then goal, then done: the usual order of picking (off this callback's thread,
         # since switching to "off" removes the callback that is running)
         following = "goal" if mode == "start" else "off"
@@ -500,7 +504,7 @@ class Session:
             deadline = time.monotonic() + PLAN_WAIT_S
             version = -1
             while following() and time.monotonic() < deadline:
-                current = dict(api.get_plan(plan_id))
+                current: dict[str, Any] = dict(api.get_plan(plan_id))
                 if current["version"] != version and following():
                     self._show_progress(current)
                 version = current["version"]
@@ -522,7 +526,7 @@ class Session:
     def _show_progress(self, plan: dict[str, Any]) -> None:
         progress = plan.get("progress") or {}
         fraction = float(progress.get("fraction") or 0.0)
-        self.progress.value = 100.0 * fraction
+        self.progress.value = 100.0 * fraction  # type: ignore[misc]
         self.progress.animated = plan.get("status") not in TERMINAL
         candidates = progress.get("candidates") or {}
         per = " · ".join(f"{k}: {v}" for k, v in candidates.items())
@@ -536,7 +540,7 @@ class Session:
         choices = self.shared.plan_choices()
         if choices:
             self.plans.options = choices
-            self.plans.value = choices[0]
+            self.plans.value = choices[0]  # type: ignore[misc]
 
     def _open_chosen_plan(self) -> None:
         typed = self.plan_id_text.value.strip()
@@ -612,10 +616,10 @@ class Session:
         self.plan, self.result = plan, plan["result"]
         result = self.result
         if "start_m" in request:
-            self.start.value = tuple(request["start_m"])
-            self.goal.value = tuple(request["goal_m"])
+            self.start.value = tuple(request["start_m"])  # type: ignore[misc]
+            self.goal.value = tuple(request["goal_m"])  # type: ignore[misc]
         if request.get("rover"):
-            self.rover.value = (
+            self.rover.value = (  # type: ignore[misc]
                 request["rover"] if request["rover"] in self.rover.options else self.rover.value
             )
         self._update_shape()
@@ -642,7 +646,7 @@ class Session:
         self.table_md.content = cmp.table_markdown(result, progress)
         labels = [str(c["label"]) for c in candidates]
         self.rover_choice.options = (ALL_SIDE_BY_SIDE, *labels)
-        self.rover_choice.value = ALL_SIDE_BY_SIDE
+        self.rover_choice.value = ALL_SIDE_BY_SIDE  # type: ignore[misc]
         simulated = [str(c["label"]) for c in candidates if cmp.simulation_of(c)]
         if not simulated:
             self.time_md.content = "t = – (**not simulated**: no trajectories in this plan)"
@@ -689,7 +693,7 @@ class Session:
         self._setting_slider = True
         self.time_slider.max = max(duration, 0.1)
         self.time_slider.step = max(round(duration / 500, 2), 0.01)
-        self.time_slider.value = 0.0
+        self.time_slider.value = 0.0  # type: ignore[misc]
         self._setting_slider = False
         self.time_slider.disabled = False
         self.play_button.disabled = False
@@ -735,7 +739,7 @@ class Session:
             self.playing = False
             self._setting_slider = True
             try:
-                self.time_slider.value = round(self.t_s, 2)
+                self.time_slider.value = round(self.t_s, 2)  # type: ignore[misc]
             finally:
                 self._setting_slider = False
             self._place_rovers()
@@ -770,7 +774,7 @@ class Session:
             if text:
                 try:
                     self._setting_slider = True
-                    self.time_slider.value = round(self.t_s, 2)
+                    self.time_slider.value = round(self.t_s, 2)  # type: ignore[misc]
                 finally:
                     self._setting_slider = False
             self._place_rovers(text=text)
