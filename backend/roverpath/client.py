@@ -270,6 +270,10 @@ class RoverpathClient:
     def presets(self) -> dict[str, Any]:
         return dict(self._json("GET", "/api/v1/presets"))
 
+    def limits(self) -> dict[str, int]:
+        """The API's size limits: ``max_upload_bytes``, ``max_grid_cells``, ``max_json_bytes``."""
+        return {k: int(v) for k, v in self._json("GET", "/api/v1/limits").items()}
+
     def ready(self) -> dict[str, Any]:
         response = self._http.get("/readyz")
         return dict(response.json())

@@ -242,6 +242,14 @@ class Presets(BaseModel):
     soils: list[dict[str, Any]]
 
 
+class Limits(BaseModel):
+    max_upload_bytes: int = Field(
+        description="largest DEM upload (request body of POST /terrains), bytes; larger is 413"
+    )
+    max_grid_cells: int = Field(description="largest DEM, rows × cols; larger is 413")
+    max_json_bytes: int = Field(description="largest body of any other request, bytes")
+
+
 class Health(BaseModel):
     status: Literal["ok"] = "ok"
     version: str
