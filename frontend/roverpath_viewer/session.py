@@ -48,6 +48,7 @@ from roverpath_viewer.terrain_view import (
     nice_scale_m,
     vertex_colours,
 )
+from roverpath_viewer.uploads import UploadGate, UploadLimit, UploadLimits, human_bytes, refusal
 
 COMPARISON_WIDTH_PX = 600
 FRAME_S = 1 / 20  # playback refresh of the rover poses
@@ -59,19 +60,10 @@ POLL_S = 0.5
 PLAN_WAIT_S = 6 * 3600.0
 
 
-def human_bytes(n: float) -> str:
-    """``n`` bytes as a person reads them: 512 B, 25.3 KiB, 1.2 MiB, 3 GiB."""
-    for unit in ("B", "KiB", "MiB"):
-        if n < 1024:
-            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.3g} {unit}"
-        n /= 1024
-    return f"{n:.3g} GiB"
-
-
 @dataclass
 class SharedState:
     runner: ApiRunner
-    max_upload_bytes: int
+    limits: UploadLimits = field(default_factory=UploadLimits)
     presets: dict[str, Any] | None = None
     plans: list[dict[str, Any]] = field(default_factory=list)  # newest first
     lock: threading.Lock = field(default_factory=threading.Lock)
@@ -130,13 +122,16 @@ class Session:
         self.t_s = 0.0
         self.playing = False
         self._setting_slider = False
-        self.refused_uploads: set[str] = set()  # told already when the transfer started
         self._follow_token = 0
+        # before the upload button exists, so that no transfer can start ungated
+        self.upload_gate = UploadGate(client, shared.limits.current, self._refuse_upload)
+        self.gated_uploads = self.upload_gate.install()
         self._build_gui()
         self._thread = threading.Thread(target=self._playback_loop, daemon=True)
         self._thread.start()
         self._picking = False
         self.call(lambda api: api.presets(), self._show_presets, "reading the presets")
+        self._read_upload_limit()
 
     # --- plumbing ---------------------------------------------------------------------------
     def notify(self, title: str, body: str, *, error: bool = False) -> None:
@@ -191,13 +186,13 @@ class Session:
             self.resolution = gui.add_number(
                 "cell size m", 0.0, min=0.0, step=0.01, hint="for .npy/.csv/.png (0: from file)"
             )
-            limit = human_bytes(self.shared.max_upload_bytes)
             self.upload = gui.add_upload_button(
                 "Upload DEM",
                 icon=viser.Icon.UPLOAD,
-                hint=f"GeoTIFF, .npy, .asc, .csv, PNG, PDS3/PDS4, ISIS3; at most {limit}",
+                hint="GeoTIFF, .npy, .asc, .csv, PNG, PDS3/PDS4, ISIS3",
             )
             self.upload.on_upload(lambda _: self._on_upload())
+            self.upload_md = gui.add_markdown("_Reading the API's upload limit…_")
             self.terrain_md = gui.add_markdown("_No terrain yet: pick the demo or upload a DEM._")
 
         with gui.add_folder("2 · Start, goal, presets"):
@@ -290,18 +285,41 @@ class Session:
             "making the demo terrain",
         )
 
+    def _limit_line(self, problem: str = "") -> str:
+        """The line under the upload button: the limit in force and where it comes from."""
+        if problem:
+            return (
+                f"_Files up to {self.shared.limits.current().describe()}; the API's own limit "
+                f"could not be read ({problem}); the API checks again._"
+            )
+        return f"_Files up to {self.shared.limits.current().describe()}._"
+
+    def _read_upload_limit(self) -> None:
+        """``GET /limits`` for this tab (the API may have restarted with another limit); a
+        failure only leaves the line saying so (the presets call already reports an API that
+        does not answer)."""
+
+        def done(limits: dict[str, int]) -> None:
+            self.shared.limits.set_api_limit(limits["max_upload_bytes"])
+            if not self.closed.is_set():
+                self.upload_md.content = self._limit_line()
+
+        def failed(sentence: str) -> None:
+            if not self.closed.is_set():
+                self.upload_md.content = self._limit_line(sentence)
+
+        self.runner.submit(lambda api: api.limits(), on_done=done, on_error=failed)
+
+    def _refuse_upload(self, name: str, size: int, limit: UploadLimit) -> None:
+        sentence = refusal(name, size, limit)
+        self.notify("Upload refused", sentence or f"{name} is over the limit.", error=True)
+
     def _on_upload(self) -> None:
         file = self.upload.value
         size = len(file.content)
-        if size > self.shared.max_upload_bytes:
-            if file.name not in self.refused_uploads:
-                self.notify(
-                    "Upload refused",
-                    f"{file.name} is {human_bytes(size)}; the limit is "
-                    f"{human_bytes(self.shared.max_upload_bytes)}.",
-                    error=True,
-                )
-            self.refused_uploads.discard(file.name)
+        limit = self.shared.limits.current()
+        if refusal(file.name, size, limit) is not None:  # only where the gate is not installed
+            self._refuse_upload(file.name, size, limit)
             return
         if size == 0:
             self.notify("Upload refused", f"{file.name} is empty.", error=True)

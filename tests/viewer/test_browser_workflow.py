@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from roverpath_viewer.uploads import human_bytes
 from viewer_cdp import Browser
 from viewer_helpers import (
     _button,
@@ -22,6 +23,7 @@ from viewer_helpers import (
     notifications,
     page_text,
     poll,
+    running_api,
     running_viewer,
     vector_value,
 )
@@ -31,6 +33,18 @@ from roverpath.devstack import free_port
 pytestmark = pytest.mark.slow
 
 UPLOAD_INPUT = "input[type=file]"
+
+
+# every notification text the page shows from now on (a DOM observer: none is missed)
+SEEN_NOTIFICATIONS = """(() => {
+    window.seenNotifications = [];
+    const look = () => document.querySelectorAll('.mantine-Notification-root').forEach(n => {
+        const seen = window.seenNotifications;
+        if (!seen.includes(n.innerText)) seen.push(n.innerText);
+    });
+    new MutationObserver(look).observe(document.body,
+        {subtree: true, childList: true, characterData: true});
+})()"""
 
 
 def open_page(browser: Browser, url: str) -> None:
@@ -145,29 +159,66 @@ def test_a_plan_made_elsewhere_opens_by_its_id(demo_page: Browser, viewer) -> No
     assert "40×40 cells of 0.16 m" in page_text(demo_page)  # its own terrain came with it
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="known defect, issue 6: the refusal hangs on viser 1.1.1's private upload message, "
-    "which headless Chromium does not always trigger in time (failed 1 of ~6 full-suite runs "
-    "with a 30 s timeout); a real pre-upload size check needs a widget of our own",
-)
 def test_a_file_over_the_limit_is_refused_before_it_reaches_the_api(
     stack,  # type: ignore[no-untyped-def]
     browser: Browser,
     tmp_path_factory: pytest.TempPathFactory,
     tmp_path: Path,
 ) -> None:
-    dem = asc_file(tmp_path / "big.asc", rows=60, cols=60, cell_m=0.2)  # about 25 KiB
-    log_dir = tmp_path_factory.mktemp("strict-viewer")
-    with running_viewer(stack.base_url, stack.env, log_dir, "--max-upload-mb", "0.01") as v:
+    """An API that takes DEMs up to 16 KiB: the page reads that limit from the API, refuses a
+    25 KiB file when the browser announces it (its parts are dropped, never buffered), keeps
+    its state and its upload button, and the next, smaller file is the first the API sees."""
+    limit = 16 * 1024
+    big = asc_file(tmp_path / "big.asc", rows=60, cols=60, cell_m=0.2)
+    small = asc_file(tmp_path / "bowl.asc", rows=30, cols=40, cell_m=0.2)
+    size = big.stat().st_size
+    assert size > limit > small.stat().st_size + 2048  # room for the multipart envelope
+    log_dir = tmp_path_factory.mktemp("small-limit-api")
+    with (
+        running_api({**stack.env, "ROVERPATH_MAX_UPLOAD_BYTES": str(limit)}, log_dir) as api,
+        running_viewer(api.url, stack.env, log_dir) as v,
+    ):
         open_page(browser, v.url)
-        browser.set_files(UPLOAD_INPUT, [dem])
         browser.wait_for(
-            "document.body.innerText.includes('Upload refused')", 30, "the refusal notification"
+            'document.body.innerText.includes("Files up to 16 KiB (the API\'s limit).")',
+            30,
+            "the limit read from the API",
         )
-        told = notifications(browser)
-        assert "the limit is 10.2 KiB" in told and "will not be sent to the API" in told, told
+        assert api.requests("GET", "/api/v1/limits")
+        browser.evaluate(SEEN_NOTIFICATIONS)
+        browser.set_files(UPLOAD_INPUT, [big])
+        told = browser.wait_for(
+            "(() => { const t = [...document.querySelectorAll('.mantine-Notification-root')]"
+            ".map(n => n.innerText).join('\\n'); return t.includes('Upload refused') ? t : null;"
+            " })()",
+            30,
+            "the refusal notification",
+        )
+        assert (
+            f"big.asc is {human_bytes(size)}; the limit is 16 KiB (the API's limit). "
+            "Nothing was sent to the API" in told
+        ), told
+        # viser's own "Uploading big.asc" progress is gone and the upload button is back
+        browser.wait_for(
+            "![...document.querySelectorAll('.mantine-Notification-root')]"
+            ".some(n => n.innerText.includes('Uploading big.asc'))"
+            f" && !{_button('Upload DEM')}.disabled",
+            30,
+            "viser's upload notification to go and the button to come back",
+        )
+        seen = browser.evaluate("window.seenNotifications")
+        about_big = [text for text in seen if "big.asc" in text]
+        assert any("Uploading big.asc" in text for text in about_big), seen  # viser showed it
+        assert not any("uploaded successfully" in text for text in about_big), about_big
         assert "No terrain yet" in page_text(browser)
+        assert api.requests("POST", "/api/v1/terrains") == []
+        # the page still uploads, and that file is the first upload the API gets
+        browser.set_files(UPLOAD_INPUT, [small])
+        browser.wait_for(
+            "document.body.innerText.includes('30×40 cells of 0.2 m')", 60, "the smaller DEM"
+        )
+        posts = api.requests("POST", "/api/v1/terrains")
+        assert len(posts) == 1 and '" 201' in posts[0], posts
 
 
 def test_an_unreachable_api_gives_a_notification_and_the_page_still_answers(

@@ -168,6 +168,64 @@ def running_viewer(
         log.close()
 
 
+@dataclass
+class Api:
+    """A running API process of its own (``uvicorn roverpath.api.app:create_app``)."""
+
+    url: str
+    log: Path  # uvicorn's log at level info: one access line per request
+
+    def requests(self, method: str, path: str) -> list[str]:
+        """The access-log lines of ``method path`` so far."""
+        needle = f'"{method} {path} HTTP/'
+        return [line for line in self.log.read_text().splitlines() if needle in line]
+
+
+@contextlib.contextmanager
+def running_api(env: dict[str, str], log_dir: Path) -> Iterator[Api]:
+    """A second API on the test stack's Redis with ``env`` (e.g. another upload limit)."""
+    port = free_port()
+    log_path = log_dir / "api.log"
+    log = log_path.open("wb")
+    process = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "uvicorn",
+            "roverpath.api.app:create_app",
+            "--factory",
+            "--host",
+            "127.0.0.1",
+            "--port",
+            str(port),
+            "--log-level",
+            "info",
+        ],
+        env={**os.environ, **env, "PYTHONUNBUFFERED": "1"},
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
+    url = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            if process.poll() is not None:
+                pytest.fail(f"the API exited with {process.returncode}:\n{log_path.read_text()}")
+            try:
+                if httpx.get(f"{url}/healthz", timeout=2).status_code == 200:
+                    break
+            except httpx.TransportError:
+                pass
+            if time.monotonic() > deadline:
+                pytest.fail(f"the API did not answer in 60 s:\n{log_path.read_text()}")
+            time.sleep(0.2)
+        yield Api(url=url, log=log_path)
+    finally:
+        stop_process(process, wait_s=10)
+        log.close()
+
+
 def poll(read: Callable[[], T], done: Callable[[T], bool], timeout_s: float, what: str) -> T:
     """Call ``read`` until ``done`` holds for its value; that value."""
     deadline = time.monotonic() + timeout_s

@@ -26,8 +26,9 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument(
         "--max-upload-mb",
         type=float,
-        default=256.0,
-        help="largest DEM the page accepts, MiB (256, the API's default limit)",
+        default=None,
+        help="largest DEM the page accepts, MiB, when lower than the API's own limit "
+        "(by default the API's, read from GET /api/v1/limits)",
     )
     p.add_argument(
         "--api-timeout-s",
@@ -45,6 +46,10 @@ def run_viewer(args: argparse.Namespace) -> int:
         raise InputError(
             f"--api-timeout-s must be positive, got {args.api_timeout_s}.", field="api_timeout_s"
         )
+    if args.max_upload_mb is not None and not args.max_upload_mb > 0:
+        raise InputError(
+            f"--max-upload-mb must be positive, got {args.max_upload_mb}.", field="max_upload_mb"
+        )
     if not args.api.startswith(("http://", "https://")):
         raise InputError(f"--api must be an http(s) URL, got {args.api!r}.", field="api")
     try:
@@ -57,7 +62,7 @@ def run_viewer(args: argparse.Namespace) -> int:
         host=args.host,
         port=args.port,
         api_url=args.api,
-        max_upload_bytes=int(args.max_upload_mb * 2**20),
+        max_upload_bytes=None if args.max_upload_mb is None else int(args.max_upload_mb * 2**20),
         timeout_s=args.api_timeout_s,
     )
     print(f"roverpath viewer at {app.url}  (API {args.api})", flush=True)
