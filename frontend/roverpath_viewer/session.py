@@ -318,7 +318,7 @@ class Session:
         file = self.upload.value
         size = len(file.content)
         limit = self.shared.limits.current()
-        if refusal(file.name, size, limit) is not None:  # only where the gate is not installed
+        if refusal(file.name, size, limit) is not None:  # no gate, or the limit fell meanwhile
             self._refuse_upload(file.name, size, limit)
             return
         if size == 0:
