@@ -8,6 +8,10 @@ can look at different terrains and plans without seeing each other's. What tabs 
 Page layout: the main panel (left) holds the workflow (terrain, start and goal, presets, run,
 progress, earlier plans), the view options and the playback controls; a panel docked on the
 right holds the comparison (recommendation, table, charts).
+
+Typing: viser 1.1.1 defines the setter of a GUI input's ``value`` apart from its getter (a
+method sits between them), which mypy reads as a read-only property; every ``handle.value = x``
+here carries ``# type: ignore[misc]`` for that alone (the assignment is viser's ordinary sync).
 """
 
 from __future__ import annotations
@@ -44,6 +48,7 @@ from roverpath_viewer.terrain_view import (
     nice_scale_m,
     vertex_colours,
 )
+from roverpath_viewer.uploads import UploadGate, UploadLimit, UploadLimits, human_bytes, refusal
 
 COMPARISON_WIDTH_PX = 600
 FRAME_S = 1 / 20  # playback refresh of the rover poses
@@ -55,19 +60,10 @@ POLL_S = 0.5
 PLAN_WAIT_S = 6 * 3600.0
 
 
-def human_bytes(n: float) -> str:
-    """``n`` bytes as a person reads them: 512 B, 25.3 KiB, 1.2 MiB, 3 GiB."""
-    for unit in ("B", "KiB", "MiB"):
-        if n < 1024:
-            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.3g} {unit}"
-        n /= 1024
-    return f"{n:.3g} GiB"
-
-
 @dataclass
 class SharedState:
     runner: ApiRunner
-    max_upload_bytes: int
+    limits: UploadLimits = field(default_factory=UploadLimits)
     presets: dict[str, Any] | None = None
     plans: list[dict[str, Any]] = field(default_factory=list)  # newest first
     lock: threading.Lock = field(default_factory=threading.Lock)
@@ -126,13 +122,16 @@ class Session:
         self.t_s = 0.0
         self.playing = False
         self._setting_slider = False
-        self.refused_uploads: set[str] = set()  # told already when the transfer started
         self._follow_token = 0
+        # before the upload button exists, so that no transfer can start ungated
+        self.upload_gate = UploadGate(client, shared.limits.current, self._refuse_upload)
+        self.gated_uploads = self.upload_gate.install()
         self._build_gui()
         self._thread = threading.Thread(target=self._playback_loop, daemon=True)
         self._thread.start()
         self._picking = False
         self.call(lambda api: api.presets(), self._show_presets, "reading the presets")
+        self._read_upload_limit()
 
     # --- plumbing ---------------------------------------------------------------------------
     def notify(self, title: str, body: str, *, error: bool = False) -> None:
@@ -187,13 +186,13 @@ class Session:
             self.resolution = gui.add_number(
                 "cell size m", 0.0, min=0.0, step=0.01, hint="for .npy/.csv/.png (0: from file)"
             )
-            limit = human_bytes(self.shared.max_upload_bytes)
             self.upload = gui.add_upload_button(
                 "Upload DEM",
                 icon=viser.Icon.UPLOAD,
-                hint=f"GeoTIFF, .npy, .asc, .csv, PNG, PDS3/PDS4, ISIS3; at most {limit}",
+                hint="GeoTIFF, .npy, .asc, .csv, PNG, PDS3/PDS4, ISIS3",
             )
             self.upload.on_upload(lambda _: self._on_upload())
+            self.upload_md = gui.add_markdown("_Reading the API's upload limit…_")
             self.terrain_md = gui.add_markdown("_No terrain yet: pick the demo or upload a DEM._")
 
         with gui.add_folder("2 · Start, goal, presets"):
@@ -267,10 +266,10 @@ class Session:
         rovers = [r["name"] for r in presets.get("rovers", [])] or ["default"]
         soils = [s.get("name", "?") for s in presets.get("soils", [])]
         self.rover.options = rovers
-        self.rover.value = presets.get("default_rover", rovers[0])
+        self.rover.value = presets.get("default_rover", rovers[0])  # type: ignore[misc]
         if soils:
             self.soil.options = soils
-            self.soil.value = presets.get("default_soil", soils[0])
+            self.soil.value = presets.get("default_soil", soils[0])  # type: ignore[misc]
         self._update_shape()
 
     def _update_shape(self) -> None:
@@ -286,18 +285,41 @@ class Session:
             "making the demo terrain",
         )
 
+    def _limit_line(self, problem: str = "") -> str:
+        """The line under the upload button: the limit in force and where it comes from."""
+        if problem:
+            return (
+                f"_Files up to {self.shared.limits.current().describe()}; the API's own limit "
+                f"could not be read ({problem}); the API checks again._"
+            )
+        return f"_Files up to {self.shared.limits.current().describe()}._"
+
+    def _read_upload_limit(self) -> None:
+        """``GET /limits`` for this tab (the API may have restarted with another limit); a
+        failure only leaves the line saying so (the presets call already reports an API that
+        does not answer)."""
+
+        def done(limits: dict[str, int]) -> None:
+            self.shared.limits.set_api_limit(limits["max_upload_bytes"])
+            if not self.closed.is_set():
+                self.upload_md.content = self._limit_line()
+
+        def failed(sentence: str) -> None:
+            if not self.closed.is_set():
+                self.upload_md.content = self._limit_line(sentence)
+
+        self.runner.submit(lambda api: api.limits(), on_done=done, on_error=failed)
+
+    def _refuse_upload(self, name: str, size: int, limit: UploadLimit) -> None:
+        sentence = refusal(name, size, limit)
+        self.notify("Upload refused", sentence or f"{name} is over the limit.", error=True)
+
     def _on_upload(self) -> None:
         file = self.upload.value
         size = len(file.content)
-        if size > self.shared.max_upload_bytes:
-            if file.name not in self.refused_uploads:
-                self.notify(
-                    "Upload refused",
-                    f"{file.name} is {human_bytes(size)}; the limit is "
-                    f"{human_bytes(self.shared.max_upload_bytes)}.",
-                    error=True,
-                )
-            self.refused_uploads.discard(file.name)
+        limit = self.shared.limits.current()
+        if refusal(file.name, size, limit) is not None:  # no gate, or the limit fell meanwhile
+            self._refuse_upload(file.name, size, limit)
             return
         if size == 0:
             self.notify("Upload refused", f"{file.name} is empty.", error=True)
@@ -329,8 +351,8 @@ class Session:
             # DEM frame (origin at the lower-left cell centre): (1, 1) and (7, 7) m on the 8 m
             # demo, its default start and goal
             sx, sy = grid.cols * grid.resolution_m, grid.rows * grid.resolution_m
-            self.start.value = (round(0.125 * sx, 2), round(0.125 * sy, 2))
-            self.goal.value = (round(0.875 * sx, 2), round(0.875 * sy, 2))
+            self.start.value = (round(0.125 * sx, 2), round(0.125 * sy, 2))  # type: ignore[misc]
+            self.goal.value = (round(0.875 * sx, 2), round(0.875 * sy, 2))  # type: ignore[misc]
         decimated = (
             f"shown every {self.mesh.stride} cells ({self.mesh.rows.size}×{self.mesh.cols.size})"
             if self.mesh.stride > 1
@@ -450,7 +472,7 @@ class Session:
             self.notify("Not on the terrain", "that click missed the map; click on the surface.")
             return
         target = self.start if mode == "start" else self.goal
-        target.value = (round(hit[0], 2), round(hit[1], 2))
+        target.value = (round(hit[0], 2), round(hit[1], 2))  # type: ignore[misc]
         # start, then goal, then done: the usual order of picking (off this callback's thread,
         # since switching to "off" removes the callback that is running)
         following = "goal" if mode == "start" else "off"
@@ -500,7 +522,7 @@ class Session:
             deadline = time.monotonic() + PLAN_WAIT_S
             version = -1
             while following() and time.monotonic() < deadline:
-                current = dict(api.get_plan(plan_id))
+                current: dict[str, Any] = dict(api.get_plan(plan_id))
                 if current["version"] != version and following():
                     self._show_progress(current)
                 version = current["version"]
@@ -522,7 +544,7 @@ class Session:
     def _show_progress(self, plan: dict[str, Any]) -> None:
         progress = plan.get("progress") or {}
         fraction = float(progress.get("fraction") or 0.0)
-        self.progress.value = 100.0 * fraction
+        self.progress.value = 100.0 * fraction  # type: ignore[misc]
         self.progress.animated = plan.get("status") not in TERMINAL
         candidates = progress.get("candidates") or {}
         per = " · ".join(f"{k}: {v}" for k, v in candidates.items())
@@ -536,7 +558,7 @@ class Session:
         choices = self.shared.plan_choices()
         if choices:
             self.plans.options = choices
-            self.plans.value = choices[0]
+            self.plans.value = choices[0]  # type: ignore[misc]
 
     def _open_chosen_plan(self) -> None:
         typed = self.plan_id_text.value.strip()
@@ -612,10 +634,10 @@ class Session:
         self.plan, self.result = plan, plan["result"]
         result = self.result
         if "start_m" in request:
-            self.start.value = tuple(request["start_m"])
-            self.goal.value = tuple(request["goal_m"])
+            self.start.value = tuple(request["start_m"])  # type: ignore[misc]
+            self.goal.value = tuple(request["goal_m"])  # type: ignore[misc]
         if request.get("rover"):
-            self.rover.value = (
+            self.rover.value = (  # type: ignore[misc]
                 request["rover"] if request["rover"] in self.rover.options else self.rover.value
             )
         self._update_shape()
@@ -642,7 +664,7 @@ class Session:
         self.table_md.content = cmp.table_markdown(result, progress)
         labels = [str(c["label"]) for c in candidates]
         self.rover_choice.options = (ALL_SIDE_BY_SIDE, *labels)
-        self.rover_choice.value = ALL_SIDE_BY_SIDE
+        self.rover_choice.value = ALL_SIDE_BY_SIDE  # type: ignore[misc]
         simulated = [str(c["label"]) for c in candidates if cmp.simulation_of(c)]
         if not simulated:
             self.time_md.content = "t = – (**not simulated**: no trajectories in this plan)"
@@ -689,7 +711,7 @@ class Session:
         self._setting_slider = True
         self.time_slider.max = max(duration, 0.1)
         self.time_slider.step = max(round(duration / 500, 2), 0.01)
-        self.time_slider.value = 0.0
+        self.time_slider.value = 0.0  # type: ignore[misc]
         self._setting_slider = False
         self.time_slider.disabled = False
         self.play_button.disabled = False
@@ -735,7 +757,7 @@ class Session:
             self.playing = False
             self._setting_slider = True
             try:
-                self.time_slider.value = round(self.t_s, 2)
+                self.time_slider.value = round(self.t_s, 2)  # type: ignore[misc]
             finally:
                 self._setting_slider = False
             self._place_rovers()
@@ -770,7 +792,7 @@ class Session:
             if text:
                 try:
                     self._setting_slider = True
-                    self.time_slider.value = round(self.t_s, 2)
+                    self.time_slider.value = round(self.t_s, 2)  # type: ignore[misc]
                 finally:
                     self._setting_slider = False
             self._place_rovers(text=text)
