@@ -80,6 +80,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(
         BodySizeLimit,
         upload_paths=frozenset({f"{API_PREFIX}/terrains"}),
+        # soil-class rasters beside a DEM are as large as it (one byte a cell)
+        upload_suffixes=("/soil-maps",),
         upload_limit_bytes=settings.max_upload_bytes,
         default_limit_bytes=settings.max_json_bytes,
     )

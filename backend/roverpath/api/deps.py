@@ -18,6 +18,7 @@ from roverpath.jobs.dispatch import JobQueue
 from roverpath.services.exports import ExportService
 from roverpath.services.operator_paths import OperatorPathService
 from roverpath.services.plans import PlanService
+from roverpath.services.soil_maps import SoilMapService
 from roverpath.services.terrains import TerrainService
 from roverpath.settings import Settings
 from roverpath.store import Store
@@ -52,6 +53,13 @@ async def _terrain_service(store: StoreDep, settings: SettingsDep) -> TerrainSer
 
 
 TerrainServiceDep = Annotated[TerrainService, Depends(_terrain_service)]
+
+
+async def _soil_map_service(terrains: TerrainServiceDep) -> SoilMapService:
+    return SoilMapService(terrains)
+
+
+SoilMapServiceDep = Annotated[SoilMapService, Depends(_soil_map_service)]
 
 
 async def _plan_service(store: StoreDep, jobs: JobsDep, settings: SettingsDep) -> PlanService:

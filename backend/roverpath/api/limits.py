@@ -21,9 +21,11 @@ class BodySizeLimit:
         upload_paths: frozenset[str],
         upload_limit_bytes: int,
         default_limit_bytes: int,
+        upload_suffixes: tuple[str, ...] = (),
     ) -> None:
         self.app = app
         self.upload_paths = upload_paths
+        self.upload_suffixes = upload_suffixes
         self.upload_limit_bytes = upload_limit_bytes
         self.default_limit_bytes = default_limit_bytes
 
@@ -31,7 +33,8 @@ class BodySizeLimit:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
-        is_upload = scope["path"].rstrip("/") in self.upload_paths
+        path = scope["path"].rstrip("/")
+        is_upload = path in self.upload_paths or path.endswith(self.upload_suffixes)
         limit = self.upload_limit_bytes if is_upload else self.default_limit_bytes
         what = "upload" if is_upload else "request body"
         declared = _content_length(scope)

@@ -91,6 +91,55 @@ class Elevation(BaseModel):
     elevation_m: list[list[float | None]]
 
 
+class SoilRegion(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    polygon_m: list[Point] = Field(
+        min_length=3, max_length=10_000, description="vertices (x, y), DEM frame, metres"
+    )
+    soil: str = Field(max_length=64, description="a soil preset (GET /api/v1/presets)")
+
+
+class SoilRegionsRequest(BaseModel):
+    """A soil map painted from polygons: ``default_soil`` everywhere, then each region's soil
+    on the cells whose centres lie inside it (later regions over earlier ones)."""
+
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={
+            "examples": [
+                {
+                    "default_soil": "lunar-regolith-simulant",
+                    "regions": [
+                        {"polygon_m": [[0, 0], [8, 0], [8, 3], [0, 3]], "soil": "lete-sand"}
+                    ],
+                }
+            ]
+        },
+    )
+
+    name: str | None = Field(default=None, max_length=100)
+    default_soil: str = Field(max_length=64)
+    regions: list[SoilRegion] = Field(default_factory=list, max_length=256)
+
+
+class SoilMapRecord(BaseModel):
+    """A stored soil map of a terrain (``classes`` only with ``?classes=true``)."""
+
+    id: str
+    terrain_id: str
+    name: str | None = None
+    rows: int
+    cols: int
+    resolution_m: float
+    legend: dict[str, str] = Field(description="class id → soil preset")
+    class_counts: dict[str, int]
+    soil_fractions: dict[str, float]
+    created_at: float
+    classes: list[list[int]] | None = Field(default=None, description="row 0 is the north edge")
+    links: dict[str, str]
+
+
 class Hill(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
@@ -226,6 +275,12 @@ class PlanRequest(BaseModel):
     )
     uncertainty: UncertaintyOptions | None = Field(
         default=None, description="soil-uncertainty Monte Carlo (absent: none)"
+    )
+    soil_map_id: str | None = Field(
+        default=None,
+        max_length=64,
+        description="a soil map of the terrain (POST /api/v1/terrains/{id}/soil-maps): the "
+        "planner's costs and every wheel then use the soil of the class under them",
     )
 
 

@@ -66,6 +66,25 @@ def input_problem(exc: InputError) -> dict[str, Any]:
     return doc
 
 
+class SoilMapGoneError(InputError):
+    status = 410
+    title = "Soil map gone"
+
+
+def load_soil_map(store: Store, terrain_id: str, inputs: Any) -> Any | None:
+    """The plan's soil map (None when it names none); SoilMapGoneError when it expired."""
+    if inputs.soil_map_id is None:
+        return None
+    soil_map = store.load_soil_map(terrain_id, inputs.soil_map_id)
+    if soil_map is None:
+        raise SoilMapGoneError(
+            f"the soil map {inputs.soil_map_id} expired or was removed before the job ran; "
+            "store it again and submit a new plan.",
+            field="soil_map_id",
+        )
+    return soil_map
+
+
 # --- planning ---------------------------------------------------------------------------------
 def run_planning(store: Store, plan_id: str) -> list[str] | None:
     """Plan the candidates; the labels still to simulate, or None when there is nothing to do.
@@ -97,7 +116,18 @@ def run_planning(store: Store, plan_id: str) -> list[str] | None:
         return None
     try:
         inputs = planning_inputs(record.request)
-        result = plan_candidates(terrain, inputs.start_m, inputs.goal_m, inputs.rover, inputs.spec)
+        soil_map = load_soil_map(store, record.terrain_id, inputs)
+        from roverpath.pipeline import simulation_params
+
+        result = plan_candidates(
+            terrain,
+            inputs.start_m,
+            inputs.goal_m,
+            inputs.rover,
+            inputs.spec,
+            soil_map=soil_map,
+            dynamics_params=simulation_params(inputs.rover, inputs.simulation_options),
+        )
     except InputError as exc:
         store.fail_plan(plan_id, input_problem(exc))
         return None
@@ -174,7 +204,7 @@ def run_monte_carlo(
             from roverpath.pipeline import monte_carlo_candidate
 
             runner = monte_carlo_candidate
-        records = _sample(runner, terrain, candidate, inputs, indices)
+        records = _sample(runner, terrain, candidate, inputs, indices, store, record)
     store.save_samples(
         plan_id, label, start, records, message=f"candidate {label}: samples {start}–{stop - 1}"
     )
@@ -186,11 +216,19 @@ def _failed_samples(indices: range, why: str) -> list[dict[str, Any]]:
 
 
 def _sample(
-    runner: MonteCarloRunner, terrain: Any, candidate: dict[str, Any], inputs: Any, indices: range
+    runner: MonteCarloRunner,
+    terrain: Any,
+    candidate: dict[str, Any],
+    inputs: Any,
+    indices: range,
+    store: Store,
+    record: Any,
 ) -> list[dict[str, Any]]:
     from celery.exceptions import SoftTimeLimitExceeded
 
     try:
+        soil_map = load_soil_map(store, record.terrain_id, inputs)
+        extra = {"soil_map": soil_map} if soil_map is not None else {}
         return runner(
             terrain,
             candidate,
@@ -199,6 +237,7 @@ def _sample(
             inputs.simulation_options,
             inputs.uncertainty.to_dict(),
             indices,
+            **extra,
         )
     except SoftTimeLimitExceeded:
         return _failed_samples(
@@ -260,7 +299,7 @@ def run_simulation(
             }
             trajectory = None
         else:
-            summary, trajectory = _simulate(simulate, terrain, candidate, inputs)
+            summary, trajectory = _simulate(simulate, terrain, candidate, inputs, store, record)
     status = str(summary.get("status", CANDIDATE_FAILED))
     store.save_simulation(
         plan_id,
@@ -274,11 +313,18 @@ def run_simulation(
 
 
 def _simulate(
-    simulate: Simulator, terrain: Any, candidate: dict[str, Any], inputs: Any
+    simulate: Simulator,
+    terrain: Any,
+    candidate: dict[str, Any],
+    inputs: Any,
+    store: Store,
+    record: Any,
 ) -> tuple[dict[str, Any], Any | None]:
     from celery.exceptions import SoftTimeLimitExceeded
 
     try:
+        soil_map = load_soil_map(store, record.terrain_id, inputs)
+        extra = {"soil_map": soil_map} if soil_map is not None else {}
         out = dict(
             simulate(
                 terrain,
@@ -286,6 +332,7 @@ def _simulate(
                 inputs.rover_name,
                 inputs.soil_name,
                 inputs.simulation_options,
+                **extra,
             )
         )
     except SoftTimeLimitExceeded:
@@ -347,12 +394,15 @@ def run_operator_path(
     from celery.exceptions import SoftTimeLimitExceeded
 
     try:
+        soil_map = load_soil_map(store, record.terrain_id, inputs)
+        extra = {"soil_map": soil_map} if soil_map is not None else {}
         out = runner(
             terrain,
             path["waypoints_m"],
             inputs.rover_name,
             inputs.soil_name,
             inputs.simulation_options,
+            **extra,
         )
     except SoftTimeLimitExceeded:
         changes: dict[str, Any] = {

@@ -29,6 +29,7 @@ class PlanningInputs:
     spec: PlannerSpec
     simulation_options: dict[str, Any]
     uncertainty: UncertaintySpec | None = None
+    soil_map_id: str | None = None
 
 
 def planning_inputs(request: dict[str, Any]) -> PlanningInputs:
@@ -69,4 +70,5 @@ def planning_inputs(request: dict[str, Any]) -> PlanningInputs:
         spec=spec,
         simulation_options=dict(request.get("simulation") or {}),
         uncertainty=uncertainty,
+        soil_map_id=request.get("soil_map_id"),
     )

@@ -47,6 +47,14 @@ class PlanService:
                 f"one cell ({terrain.resolution_m:g} m) apart.",
                 field="goal_m",
             )
+        if inputs.soil_map_id is not None and (
+            not ID_PATTERN.match(inputs.soil_map_id)
+            or self.store.get_soil_map_record(terrain_id, inputs.soil_map_id) is None
+        ):
+            raise NotFoundError(
+                f"terrain {terrain_id} has no soil map {inputs.soil_map_id!r}; store one with "
+                f"POST /api/v1/terrains/{terrain_id}/soil-maps and name its id."
+            )
         record = self.store.create_plan(terrain_id, request)
         self.jobs.submit_plan(record.id)
         return record

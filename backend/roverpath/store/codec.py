@@ -61,6 +61,19 @@ def unpack_elevation(data: bytes) -> NDArray[np.float64]:
     return np.asarray(array, dtype=np.float64)
 
 
+def pack_array(array: NDArray[Any]) -> bytes:
+    """zlib-compressed ``.npy`` bytes of any array (no pickles)."""
+    buffer = io.BytesIO()
+    np.save(buffer, np.ascontiguousarray(array), allow_pickle=False)
+    return zlib.compress(buffer.getvalue(), 6)
+
+
+def unpack_array(data: bytes) -> NDArray[Any]:
+    out: NDArray[Any] = np.load(io.BytesIO(zlib.decompress(data)), allow_pickle=False)
+    out.setflags(write=False)
+    return out
+
+
 def terrain_grid(terrain: Terrain) -> dict[str, Any]:
     """What besides the elevations rebuilds the terrain."""
     return {

@@ -10,6 +10,9 @@ key                                        type    holds
                                                    ``grid`` (JSON: resolution, origin, CRS ...),
                                                    ``elevation`` (zlib-compressed ``.npy`` bytes
                                                    of the float64 elevations, NaN = nodata)
+``P:terrain:{tid}:soilmap:{sid}``          hash    ``record`` (JSON: legend, class counts ...),
+                                                   ``classes`` (zlib ``.npy`` uint8 class grid)
+``P:terrain:{tid}:soilmaps``               set     the ids of the terrain's soil maps
 ``P:plan:{pid}``                           hash    ``status``, ``terrain_id``, ``request`` (JSON),
                                                    ``stage``, ``fraction``, ``message``, ``error``
                                                    (JSON problem or empty), ``created_at``,
@@ -55,6 +58,12 @@ class KeyLayout:
 
     def terrain(self, terrain_id: str) -> str:
         return f"{self.prefix}:terrain:{terrain_id}"
+
+    def soil_map(self, terrain_id: str, soil_map_id: str) -> str:
+        return f"{self.prefix}:terrain:{terrain_id}:soilmap:{soil_map_id}"
+
+    def soil_maps(self, terrain_id: str) -> str:
+        return f"{self.prefix}:terrain:{terrain_id}:soilmaps"
 
     def plan(self, plan_id: str) -> str:
         return f"{self.prefix}:plan:{plan_id}"

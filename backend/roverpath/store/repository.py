@@ -24,6 +24,7 @@ import uuid
 from collections.abc import Callable, Mapping
 from typing import Any
 
+import numpy as np
 import redis
 from redis.client import Pipeline
 
@@ -39,6 +40,7 @@ from roverpath.store.records import (
     TerrainRecord,
 )
 from roverpath.terrain.model import Terrain
+from roverpath.terrain.soil_map import SoilMap
 
 Writer = Callable[[Pipeline], None]
 
@@ -136,8 +138,65 @@ class Store:
             return None
         return codec.rebuild_terrain(json.loads(grid), codec.unpack_elevation(_b(elevation)))
 
+    # --- soil maps (beside a terrain, immutable once stored) ------------------------------
+    def save_soil_map(
+        self, terrain_id: str, soil_map: SoilMap, *, name: str | None = None
+    ) -> dict[str, Any] | None:
+        """Store a soil map of the terrain; None when the terrain is gone."""
+        soil_map_id = new_id()
+        record = {
+            "id": soil_map_id,
+            "terrain_id": terrain_id,
+            "name": name,
+            **soil_map.to_dict(),
+            "created_at": time.time(),
+        }
+        key = self.keys.soil_map(terrain_id, soil_map_id)
+        index = self.keys.soil_maps(terrain_id)
+        if not self.redis.exists(self.keys.terrain(terrain_id)):
+            return None
+        with self.redis.pipeline(transaction=True) as pipe:
+            pipe.hset(
+                key,
+                mapping={
+                    "record": codec.dumps_json(record),
+                    "classes": codec.pack_array(np.asarray(soil_map.classes, dtype=np.uint8)),
+                },
+            )
+            pipe.sadd(index, soil_map_id)
+            for k in (key, index, self.keys.terrain(terrain_id)):
+                pipe.expire(k, self.terrain_ttl_s)
+            pipe.execute()
+        return record
+
+    def get_soil_map_record(self, terrain_id: str, soil_map_id: str) -> dict[str, Any] | None:
+        raw = self.redis.hget(self.keys.soil_map(terrain_id, soil_map_id), "record")
+        return None if raw is None else dict(json.loads(raw))
+
+    def load_soil_map(self, terrain_id: str, soil_map_id: str) -> SoilMap | None:
+        raw_record, raw_classes = self.redis.hmget(
+            self.keys.soil_map(terrain_id, soil_map_id), ["record", "classes"]
+        )
+        if raw_record is None or raw_classes is None:
+            return None
+        record = json.loads(raw_record)
+        legend = {int(k): str(v) for k, v in record["legend"].items()}
+        return SoilMap(
+            classes=codec.unpack_array(_b(raw_classes)),
+            legend=legend,
+            resolution_m=float(record["resolution_m"]),
+        )
+
+    def list_soil_maps(self, terrain_id: str) -> list[dict[str, Any]]:
+        ids = sorted(_s(v) for v in self.redis.smembers(self.keys.soil_maps(terrain_id)))
+        records = [self.get_soil_map_record(terrain_id, i) for i in ids]
+        return sorted((r for r in records if r), key=lambda r: float(r["created_at"]))
+
     def touch_terrain(self, terrain_id: str) -> bool:
         """Restart the terrain's expiry (a plan uses it); False when it is gone."""
+        for soil_map_id in self.redis.smembers(self.keys.soil_maps(terrain_id)):
+            self.redis.expire(self.keys.soil_map(terrain_id, _s(soil_map_id)), self.terrain_ttl_s)
+        self.redis.expire(self.keys.soil_maps(terrain_id), self.terrain_ttl_s)
         return bool(self.redis.expire(self.keys.terrain(terrain_id), self.terrain_ttl_s))
 
     # --- plans: creation and reading --------------------------------------------------------

@@ -12,8 +12,15 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from fastapi import APIRouter, File, Form, Query, Response, UploadFile
 
-from roverpath.api.deps import TerrainServiceDep
-from roverpath.api.schemas import Elevation, FractalRequest, Problem, Terrain
+from roverpath.api.deps import SoilMapServiceDep, TerrainServiceDep
+from roverpath.api.schemas import (
+    Elevation,
+    FractalRequest,
+    Problem,
+    SoilMapRecord,
+    SoilRegionsRequest,
+    Terrain,
+)
 from roverpath.terrain.io import SUPPORTED_FORMATS_TEXT
 
 router = APIRouter(prefix="/terrains", tags=["terrains"])
@@ -114,3 +121,66 @@ def get_elevation(
         "z_max_m": record.record["z_max_m"],
         "elevation_m": grid,
     }
+
+
+@router.post(
+    "/{terrain_id}/soil-maps",
+    status_code=201,
+    response_model=SoilMapRecord,
+    summary="Upload a soil-class map beside the DEM",
+    description="Multipart `file`: an integer class raster with the DEM's grid (.npy, GeoTIFF, "
+    "CSV grid or 8-bit PNG, row 0 north), and `legend`: class id = soil preset pairs, e.g. "
+    "`0=lete-sand,1=lunar-regolith-simulant`. Name its id as `soil_map_id` in a plan.",
+    responses={404: _PROBLEM, 413: _PROBLEM, 415: _PROBLEM, 422: _PROBLEM},
+)
+def upload_soil_map(
+    service: SoilMapServiceDep,
+    response: Response,
+    terrain_id: str,
+    file: Annotated[UploadFile, File(description="the class raster")],
+    legend: Annotated[str, Form(max_length=4000, description="'0=preset,1=preset'")],
+) -> dict[str, Any]:
+    record = service.upload(terrain_id, file.file.read(), file.filename or "", legend)
+    response.headers["Location"] = record["links"]["self"]
+    return record
+
+
+@router.post(
+    "/{terrain_id}/soil-maps/regions",
+    status_code=201,
+    response_model=SoilMapRecord,
+    summary="Paint a soil map from polygons",
+    responses={404: _PROBLEM, 422: _PROBLEM},
+)
+def paint_soil_map(
+    service: SoilMapServiceDep, response: Response, terrain_id: str, body: SoilRegionsRequest
+) -> dict[str, Any]:
+    regions = [{"polygon_m": [list(p) for p in r.polygon_m], "soil": r.soil} for r in body.regions]
+    record = service.from_regions(terrain_id, body.default_soil, regions, body.name)
+    response.headers["Location"] = record["links"]["self"]
+    return record
+
+
+@router.get(
+    "/{terrain_id}/soil-maps",
+    response_model=list[SoilMapRecord],
+    summary="The terrain's soil maps",
+    responses={404: _PROBLEM},
+)
+def list_soil_maps(service: SoilMapServiceDep, terrain_id: str) -> list[dict[str, Any]]:
+    return service.list_maps(terrain_id)
+
+
+@router.get(
+    "/{terrain_id}/soil-maps/{soil_map_id}",
+    response_model=SoilMapRecord,
+    summary="A soil map (with its class grid when asked)",
+    responses={404: _PROBLEM},
+)
+def get_soil_map(
+    service: SoilMapServiceDep,
+    terrain_id: str,
+    soil_map_id: str,
+    classes: Annotated[bool, Query(description="include the class grid")] = False,
+) -> dict[str, Any]:
+    return service.get(terrain_id, soil_map_id, classes=classes)

@@ -1,0 +1,81 @@
+"""Soil maps beside a terrain: a class raster (upload) or painted regions, each class a preset.
+
+A soil map is stored once and never changed (a plan names the one it used, so a result can be
+read again with what produced it); a new map is a new id. The checks are the science core's
+(:mod:`roverpath.terrain.soil_map`): the map must have the DEM's grid, every class a legend
+entry, every legend entry a known soil preset.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from roverpath.errors import InputError
+from roverpath.services.errors import NotFoundError
+from roverpath.services.terrains import TerrainService
+from roverpath.store.keys import ID_PATTERN
+from roverpath.terrain.soil_map import parse_legend, read_soil_map, soil_map_from_regions
+
+
+class SoilMapService:
+    def __init__(self, terrains: TerrainService) -> None:
+        self.terrains = terrains
+        self.store = terrains.store
+
+    def upload(self, terrain_id: str, data: bytes, filename: str, legend: str) -> dict[str, Any]:
+        self.terrains.get(terrain_id)
+        terrain = self.terrains.load(terrain_id)
+        if not data:
+            raise InputError(
+                "the uploaded soil map is empty; send the class raster in the field 'file'.",
+                field="file",
+            )
+        soil_map = read_soil_map(data, filename or "soil-map", terrain, parse_legend(legend))
+        return self._save(terrain_id, soil_map, filename or None)
+
+    def from_regions(
+        self, terrain_id: str, default_soil: str, regions: list[dict[str, Any]], name: str | None
+    ) -> dict[str, Any]:
+        self.terrains.get(terrain_id)
+        terrain = self.terrains.load(terrain_id)
+        soil_map = soil_map_from_regions(terrain, default_soil, regions)
+        return self._save(terrain_id, soil_map, name)
+
+    def _save(self, terrain_id: str, soil_map: Any, name: str | None) -> dict[str, Any]:
+        record = self.store.save_soil_map(terrain_id, soil_map, name=name)
+        if record is None:
+            raise NotFoundError(f"the terrain {terrain_id} expired while the map was read.")
+        return self.view(record)
+
+    def get(self, terrain_id: str, soil_map_id: str, *, classes: bool = False) -> dict[str, Any]:
+        self.terrains.get(terrain_id)
+        record = (
+            self.store.get_soil_map_record(terrain_id, soil_map_id)
+            if ID_PATTERN.match(soil_map_id)
+            else None
+        )
+        if record is None:
+            raise NotFoundError(unknown_soil_map(terrain_id, soil_map_id))
+        out = self.view(record)
+        if classes:
+            soil_map = self.store.load_soil_map(terrain_id, soil_map_id)
+            if soil_map is None:
+                raise NotFoundError(unknown_soil_map(terrain_id, soil_map_id))
+            out["classes"] = soil_map.classes.tolist()
+        return out
+
+    def list_maps(self, terrain_id: str) -> list[dict[str, Any]]:
+        self.terrains.get(terrain_id)
+        return [self.view(r) for r in self.store.list_soil_maps(terrain_id)]
+
+    @staticmethod
+    def view(record: dict[str, Any]) -> dict[str, Any]:
+        base = f"/api/v1/terrains/{record['terrain_id']}/soil-maps/{record['id']}"
+        return {**record, "links": {"self": base, "classes": f"{base}?classes=true"}}
+
+
+def unknown_soil_map(terrain_id: str, soil_map_id: str) -> str:
+    return (
+        f"terrain {terrain_id} has no soil map {soil_map_id!r}: it was never stored or it "
+        f"expired with the terrain; GET /api/v1/terrains/{terrain_id}/soil-maps lists them."
+    )
