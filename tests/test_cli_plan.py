@@ -196,3 +196,45 @@ def test_bad_soil_map_input_exits_2_with_a_sentence(
     assert run(argv) == 2
     captured = capsys.readouterr()
     assert captured.out == "" and words in captured.err and "Traceback" not in captured.err
+
+
+def test_plan_with_samples_an_operator_path_and_exports(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    route = tmp_path / "route.csv"
+    route.write_text("x_m,y_m\n1,1\n4,2.5\n7,7\n")
+    out = tmp_path / "export"
+    argv = ["plan", "--samples", "2", "--seed", "1", "--path", str(route), "--json"]
+    assert run([*argv, "--export", str(out)]) == 0
+    captured = capsys.readouterr()
+    payload = json.loads(captured.out)
+    for cand in payload["candidates"]:
+        assert cand["uncertainty"]["samples"] == 2
+    assert payload["uncertainty"]["seed"] == 1
+    assert payload["pareto"]["front"]
+    (op,) = payload["operator_paths"]
+    assert op["label"] == "route" and op["source"] == "operator"
+    assert op["simulation"]["status"] in ("reached", "stuck", "rollover", "deviated", "timeout")
+    labels = [c["label"] for c in payload["candidates"]] + ["route"]
+    written = sorted(p.name for p in out.iterdir())
+    assert written == sorted(
+        [f"trajectory-{k}.csv" for k in labels] + [f"waypoints-{k}.csv" for k in labels]
+    )  # no paths.geojson: the demo terrain is not georeferenced
+    assert "wrote" in captured.err
+
+
+@pytest.mark.parametrize(
+    ("argv", "mentions"),
+    [
+        (["--samples", "0"], "samples"),
+        (["--samples", "2", "--seed", "-1"], "seed"),
+        (["--samples", "2", "--min-success", "2"], "min_success_probability"),
+        (["--path", "/nonexistent/route.csv"], "route.csv"),
+    ],
+)
+def test_bad_uncertainty_and_path_options_exit_2(
+    argv: list[str], mentions: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert run(["plan", *argv]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and mentions in captured.err

@@ -175,7 +175,7 @@ def _run_full(
             min_success_probability=args.min_success,
             energy_percentile=args.energy_percentile,
         )
-    operator = [(Path(f).stem, read_waypoints(Path(f).read_bytes(), f, terrain)) for f in args.path]
+    operator = [(Path(f).stem, read_waypoints(_read_path_file(f), f, terrain)) for f in args.path]
     result = run_pipeline(
         terrain,
         start,
@@ -230,6 +230,15 @@ def _run_full(
     return 0
 
 
+def _read_path_file(name: str) -> bytes:
+    try:
+        return Path(name).read_bytes()
+    except OSError as exc:
+        raise InputError(
+            f"cannot read the path file {name!r} ({exc.strerror or exc}).", field="path"
+        ) from None
+
+
 def export_result(
     payload: dict[str, Any],
     result: PipelineResult,
@@ -269,29 +278,20 @@ def format_uncertainty(payload: dict[str, Any]) -> str:
     """Per candidate: success probability and the energy / time distributions."""
     u = payload["uncertainty"]
     q = f"p{u['energy_percentile']}"
+    stats = ["mean", "std", "p10", "p50", "p90"] + ([q] if q not in ("p10", "p50", "p90") else [])
     rows = []
     for c in payload["candidates"]:
         b = c.get("uncertainty") or {}
         e, t = b.get("energy_wh") or {}, b.get("elapsed_s") or {}
-
-        def f(d: dict[str, Any], k: str, fmt: str) -> str:
-            return format(d[k], fmt) if k in d else "–"
-
         rows.append(
             [
                 f"Path {c['label']}",
                 f"{b.get('success_probability', 0):.0%}",
-                f(e, "mean", ".3f"),
-                f(e, "std", ".3f"),
-                f(e, "p10", ".3f"),
-                f(e, "p50", ".3f"),
-                f(e, "p90", ".3f"),
-                f(e, q, ".3f") if q not in ("p10", "p50", "p90") else "",
-                f(t, "p50", ".1f"),
+                *(f"{e[k]:.3f}" if k in e else "–" for k in stats),
+                f"{t['p50']:.1f}" if "p50" in t else "–",
             ]
         )
-    head = ["path", "P(reach)", "E mean", "E std", "E p10", "E p50", "E p90"]
-    head += [f"E {q}" if q not in ("p10", "p50", "p90") else "", "t p50 s"]
+    head = ["path", "P(reach)", *(f"E {k}" for k in stats), "t p50 s"]
     return "\n".join(
         [
             f"Soil uncertainty: {u['samples']} samples of {u['distribution']['soil']}, seed "

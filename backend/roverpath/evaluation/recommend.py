@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from typing import Any
 
 from .mobility import MobilityIndex
@@ -23,7 +23,8 @@ class Recommendation:
 
 def recommend(indices: dict[str, MobilityIndex]) -> Recommendation:
     """Pick the least-energy ``reached`` run; ties go to the shorter elapsed time."""
-    return recommend_summaries({k: v.to_dict() for k, v in indices.items()})
+    # unrounded values: the sentence's figures then round once, as the tables do
+    return recommend_summaries({k: asdict(v) for k, v in indices.items()})
 
 
 def recommend_summaries(summaries: Mapping[str, Mapping[str, Any]]) -> Recommendation:
