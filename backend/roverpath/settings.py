@@ -63,7 +63,44 @@ class Settings(BaseSettings):
     plan_ttl_s: int = Field(
         default=7 * 24 * 3600, description="Plans expire this long after last change.", gt=0
     )
-    worker_heartbeat_s: float = Field(default=5.0, gt=0)
+    worker_heartbeat_s: float = Field(
+        default=5.0,
+        gt=0,
+        description="Period of the worker heartbeat and of each running job's lease (both "
+        "live three periods).",
+    )
+    redis_connect_timeout_s: float = Field(
+        default=2.0, gt=0, description="Longest wait to connect to Redis before giving up."
+    )
+    redis_socket_timeout_s: float = Field(
+        default=10.0, gt=0, description="Longest wait for one Redis answer before giving up."
+    )
+    redis_outage_tolerance_s: float = Field(
+        default=60.0,
+        ge=0,
+        description="How long a worker's store retries through a Redis outage before the job "
+        "fails (the API does not wait: it answers 503 at once).",
+    )
+    reaper_interval_s: float = Field(
+        default=30.0, gt=0, description="Period of the sweep for lost jobs and abandoned plans."
+    )
+    job_lost_after_s: float = Field(
+        default=60.0,
+        gt=0,
+        description="A started job whose lease has been gone this long (and no job of its plan "
+        "alive) is taken as lost: the plan's remaining work is queued again.",
+    )
+    max_job_attempts: int = Field(
+        default=3, ge=1, description="Runs of a plan's work before a lost plan is failed."
+    )
+    queue_wait_limit_s: float = Field(
+        default=3600.0,
+        gt=0,
+        description="How long a plan's next job may wait in the queue for a free worker.",
+    )
+    reaper_grace_s: float = Field(
+        default=120.0, ge=0, description="Margin on top of the time limits before reaping."
+    )
     worker_nice: int = Field(
         default=10,
         ge=0,
@@ -136,6 +173,17 @@ class Settings(BaseSettings):
                 "key a browser holds; list the allowed origins instead"
             )
         return self
+
+    def abandon_after_s(self, stage: str) -> float:
+        """How long a plan in ``stage`` may go without progress and without a live job before
+        the reaper fails it: the wait for a worker, the stage's hard limit, the grace."""
+        limit = {
+            "queued": 0.0,
+            "planning": self.plan_time_limit_s,
+            "simulating": self.simulate_time_limit_s,
+            "evaluating": self.evaluate_time_limit_s,
+        }.get(stage, self.longest_time_limit_s)
+        return self.queue_wait_limit_s + limit + self.reaper_grace_s
 
     @property
     def longest_time_limit_s(self) -> float:

@@ -20,6 +20,7 @@ from roverpath.api.problems import install_problem_handlers
 from roverpath.api.routers import health, plans, presets, terrains
 from roverpath.jobs.celery_app import create_celery_app
 from roverpath.jobs.dispatch import CeleryJobQueue
+from roverpath.jobs.reaper import Reaper, ReaperThread
 from roverpath.settings import Settings, get_settings
 from roverpath.store import Store
 
@@ -49,16 +50,25 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        # no retries here: while Redis is down a request answers 503 at once (api/problems.py)
         app.state.store = Store.from_url(
             settings.redis_url,
             key_prefix=settings.key_prefix,
             terrain_ttl_s=settings.terrain_ttl_s,
             plan_ttl_s=settings.plan_ttl_s,
+            connect_timeout_s=settings.redis_connect_timeout_s,
+            socket_timeout_s=settings.redis_socket_timeout_s,
         )
         app.state.jobs = CeleryJobQueue(create_celery_app(settings))
+        # the API sweeps too, so plans are reaped while any API or worker process lives
+        reaper = ReaperThread(
+            lambda: Reaper(app.state.store, app.state.jobs, settings), settings.reaper_interval_s
+        )
+        reaper.start()
         try:
             yield
         finally:
+            reaper.stop()
             app.state.store.close()
 
     app = FastAPI(

@@ -15,6 +15,7 @@ import redis
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from kombu.exceptions import OperationalError as QueueUnavailableError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from roverpath.errors import InputError, PlacementError, TerrainFormatError, TerrainTooLargeError
@@ -56,6 +57,23 @@ def problem_response(
         body["instance"] = request.url.path
     body.update({k: v for k, v in extra.items() if v is not None})
     return JSONResponse(body, status_code=status, media_type=PROBLEM_JSON, headers=headers)
+
+
+RETRY_AFTER_S = 5
+
+
+def store_unavailable(request: Request | None) -> JSONResponse:
+    """503 while Redis (the store and the job queue) does not answer; nothing was changed."""
+    return problem_response(
+        request,
+        503,
+        "Store unavailable",
+        "the service cannot reach its Redis store right now, so nothing was stored or queued; "
+        f"try again in {RETRY_AFTER_S} s (Retry-After), and if it persists check REDIS_URL and "
+        "that Redis is running.",
+        slug="store-unavailable",
+        headers={"Retry-After": str(RETRY_AFTER_S)},
+    )
 
 
 class BodyTooLargeError(StarletteHTTPException):
@@ -169,18 +187,12 @@ def install_problem_handlers(app: FastAPI) -> None:
         )
         return problem_response(request, exc.status_code, title, str(exc.detail), headers=headers)
 
+    # Redis down, restarting (loading its data) or timing out; the job queue is the same Redis
     @app.exception_handler(redis.RedisError)
-    async def _redis(request: Request, exc: redis.RedisError) -> JSONResponse:
-        log.error("Redis error on %s: %s", request.url.path, exc)
-        return problem_response(
-            request,
-            503,
-            "Store unavailable",
-            "the service cannot reach its Redis store right now; try again in a moment, and "
-            "if it persists check REDIS_URL and that Redis is running.",
-            slug="store-unavailable",
-            headers={"Retry-After": "5"},
-        )
+    @app.exception_handler(QueueUnavailableError)
+    async def _redis(request: Request, exc: Exception) -> JSONResponse:
+        log.error("Redis unavailable on %s: %s", request.url.path, exc)
+        return store_unavailable(request)
 
     @app.exception_handler(Exception)
     async def _internal(request: Request, exc: Exception) -> JSONResponse:

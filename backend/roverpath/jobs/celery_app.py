@@ -7,6 +7,11 @@ dies, so a killed worker's job runs again elsewhere; the steps are idempotent fo
 (:mod:`roverpath.jobs.steps`). Each worker process takes one task at a time (prefetch 1), since
 jobs are long and uneven. The Redis visibility timeout is longer than the longest hard time
 limit, so a job still running is never handed to a second worker.
+
+Redis outages: every connection has bounded connect and socket timeouts (the API's publish
+gives up after a few seconds and answers 503); a worker reconnects to the broker for as long as
+it takes (no retry limit) and its store rides out ``redis_outage_tolerance_s``. The worker's main
+process also runs the heartbeat and the reaper (:mod:`roverpath.jobs.reaper`).
 """
 
 from __future__ import annotations
@@ -37,10 +42,30 @@ def create_celery_app(settings: Settings) -> Celery:
         task_track_started=True,
         result_expires=24 * 3600,
         broker_connection_retry_on_startup=True,
+        broker_connection_retry=True,
+        broker_connection_max_retries=None,  # a worker waits for Redis as long as it is away
+        broker_connection_timeout=settings.redis_connect_timeout_s,
         broker_transport_options={
             "visibility_timeout": int(2 * settings.longest_time_limit_s + 60),
+            "socket_connect_timeout": settings.redis_connect_timeout_s,
+            "socket_timeout": settings.redis_socket_timeout_s,
+            "retry_on_timeout": True,
         },
-        result_backend_transport_options={"retry_policy": {"timeout": 5.0}},
+        # publishing (the API sending a plan): a few quick tries, then the error (→ 503)
+        task_publish_retry_policy={
+            "max_retries": 2,
+            "interval_start": 0.2,
+            "interval_step": 0.5,
+            "interval_max": 1.0,
+        },
+        redis_socket_connect_timeout=settings.redis_connect_timeout_s,
+        redis_socket_timeout=settings.redis_socket_timeout_s,
+        redis_retry_on_timeout=True,
+        result_backend_always_retry=True,
+        result_backend_max_retries=max(3, int(settings.redis_outage_tolerance_s)),
+        result_backend_transport_options={
+            "retry_policy": {"timeout": max(5.0, settings.redis_outage_tolerance_s)}
+        },
         worker_hijack_root_logger=False,
         worker_send_task_events=False,
         # the store, not Celery's result backend, keeps results: don't keep return values long
@@ -53,17 +78,31 @@ app = create_celery_app(get_settings())
 celery_app = app
 
 
+_reaper: Any = None
+
+
 @worker_ready.connect
 def _start_heartbeat(sender: Any = None, **_: Any) -> None:
+    global _reaper
+    from roverpath.jobs.context import get_store
+    from roverpath.jobs.dispatch import CeleryJobQueue
     from roverpath.jobs.heartbeat import start_heartbeat
+    from roverpath.jobs.reaper import Reaper, ReaperThread
 
     start_heartbeat(getattr(sender, "hostname", None) or "worker")
+    settings = get_settings()
+    _reaper = ReaperThread(
+        lambda: Reaper(get_store(), CeleryJobQueue(app), settings), settings.reaper_interval_s
+    )
+    _reaper.start()
 
 
 @worker_shutdown.connect
 def _stop_heartbeat(sender: Any = None, **_: Any) -> None:
     from roverpath.jobs.heartbeat import stop_heartbeat
 
+    if _reaper is not None:
+        _reaper.stop()
     stop_heartbeat()
 
 

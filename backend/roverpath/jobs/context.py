@@ -20,6 +20,9 @@ def get_store() -> Store:
             key_prefix=s.key_prefix,
             terrain_ttl_s=s.terrain_ttl_s,
             plan_ttl_s=s.plan_ttl_s,
+            connect_timeout_s=s.redis_connect_timeout_s,
+            socket_timeout_s=s.redis_socket_timeout_s,
+            retry_s=s.redis_outage_tolerance_s,  # a job rides out a short Redis restart
         )
         _pid = os.getpid()
     return _store

@@ -8,15 +8,26 @@ from __future__ import annotations
 
 from typing import Protocol
 
-from celery import Celery, signature
+from celery import Celery, chord, signature
 
-from roverpath.jobs.names import CRASHED_TASK, PLAN_TASK, plan_task_id, plan_task_ids
+from roverpath.jobs.names import (
+    CRASHED_TASK,
+    EVALUATE_TASK,
+    PLAN_TASK,
+    SIMULATE_TASK,
+    evaluate_task_id,
+    plan_task_id,
+    plan_task_ids,
+    simulate_task_id,
+)
 
 
 class JobQueue(Protocol):
     def submit_plan(self, plan_id: str) -> None: ...
 
     def revoke_plan(self, plan_id: str, labels: list[str]) -> None: ...
+
+    def resume_plan(self, plan_id: str, pending_labels: list[str] | None) -> None: ...
 
 
 class CeleryJobQueue:
@@ -36,3 +47,24 @@ class CeleryJobQueue:
         # queued ones; the plan's record is already "cancelled", so nothing it might still
         # write would land
         self.app.control.revoke(plan_task_ids(plan_id, labels), terminate=True, signal="SIGTERM")
+
+    def resume_plan(self, plan_id: str, pending_labels: list[str] | None) -> None:
+        """Queue a plan's remaining work again (the reaper, after a job was lost): planning when
+        ``pending_labels`` is None, else the simulations still pending and the evaluation."""
+        if pending_labels is None:
+            self.submit_plan(plan_id)
+            return
+        body = signature(EVALUATE_TASK, args=(plan_id,), app=self.app).set(
+            task_id=evaluate_task_id(plan_id)
+        )
+        body.link_error(signature(CRASHED_TASK, args=(plan_id, "evaluation"), app=self.app))
+        if not pending_labels:
+            body.apply_async()
+            return
+        header = [
+            signature(SIMULATE_TASK, args=(plan_id, label), app=self.app).set(
+                task_id=simulate_task_id(plan_id, label)
+            )
+            for label in pending_labels
+        ]
+        chord(header, app=self.app)(body)

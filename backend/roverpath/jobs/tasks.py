@@ -19,6 +19,7 @@ from celery.exceptions import SoftTimeLimitExceeded
 from roverpath.jobs import steps
 from roverpath.jobs.celery_app import app
 from roverpath.jobs.context import get_store
+from roverpath.jobs.lease import holding_lease
 from roverpath.jobs.names import (
     CRASHED_TASK,
     EVALUATE_TASK,
@@ -46,6 +47,11 @@ def crashed_signature(plan_id: str, stage: str) -> Any:
 )
 def plan(plan_id: str) -> list[str] | None:
     store = get_store()
+    with holding_lease(store, plan_id, "plan", _settings.worker_heartbeat_s):
+        return _plan(store, plan_id)
+
+
+def _plan(store: Any, plan_id: str) -> list[str] | None:
     try:
         labels = steps.run_planning(store, plan_id)
     except SoftTimeLimitExceeded:
@@ -67,17 +73,23 @@ def plan(plan_id: str) -> list[str] | None:
         return None
     if labels is None:
         return None
+    fan_out(plan_id, labels)
+    return labels
+
+
+def fan_out(plan_id: str, labels: list[str]) -> None:
+    """One ``simulate`` per label as a chord whose callback is ``evaluate`` (no labels: only
+    ``evaluate``)."""
     body = evaluate.si(plan_id).set(task_id=evaluate_task_id(plan_id))
     body.link_error(crashed_signature(plan_id, "evaluation"))
     if not labels:
         body.apply_async()
-        return labels
+        return
     header = [
         simulate.si(plan_id, label).set(task_id=simulate_task_id(plan_id, label))
         for label in labels
     ]
     chord(header)(body)
-    return labels
 
 
 @app.task(
@@ -88,7 +100,9 @@ def plan(plan_id: str) -> list[str] | None:
     time_limit=_settings.simulate_time_limit_s,
 )
 def simulate(plan_id: str, label: str) -> str | None:
-    return steps.run_simulation(get_store(), plan_id, label)
+    store = get_store()
+    with holding_lease(store, plan_id, f"simulate-{label}", _settings.worker_heartbeat_s):
+        return steps.run_simulation(store, plan_id, label)
 
 
 @app.task(
@@ -100,12 +114,13 @@ def simulate(plan_id: str, label: str) -> str | None:
 )
 def evaluate(plan_id: str) -> bool:
     store = get_store()
-    try:
-        return steps.run_evaluation(store, plan_id)
-    except Exception as exc:  # SoftTimeLimitExceeded included
-        log.exception("plan %s: evaluation failed", plan_id)
-        steps.job_crashed(store, plan_id, "evaluation", exc)
-        return False
+    with holding_lease(store, plan_id, "evaluate", _settings.worker_heartbeat_s):
+        try:
+            return steps.run_evaluation(store, plan_id)
+        except Exception as exc:  # SoftTimeLimitExceeded included
+            log.exception("plan %s: evaluation failed", plan_id)
+            steps.job_crashed(store, plan_id, "evaluation", exc)
+            return False
 
 
 @app.task(name=CRASHED_TASK)

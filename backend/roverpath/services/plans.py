@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 from collections.abc import AsyncIterator
 from typing import Any
@@ -48,7 +49,13 @@ class PlanService:
                 field="goal_m",
             )
         record = self.store.create_plan(terrain_id, request)
-        self.jobs.submit_plan(record.id)
+        try:
+            self.jobs.submit_plan(record.id)
+        except Exception:
+            # not accepted (the caller gets the error): do not leave a plan nobody will run
+            with contextlib.suppress(Exception):
+                self.store.fail_plan(record.id, not_queued_problem())
+            raise
         return record
 
     # --- read ---------------------------------------------------------------------------------
@@ -161,6 +168,16 @@ def as_columns(data: Any) -> dict[str, list[Any]]:
         names = list(data[0])
         return {n: [row.get(n) for row in data] for n in names}
     return {}
+
+
+def not_queued_problem() -> dict[str, Any]:
+    return {
+        "type": "urn:roverpath:problem:not-queued",
+        "title": "Plan not queued",
+        "status": 503,
+        "detail": "the plan was stored but its job could not be queued (Redis did not answer), "
+        "so it was not accepted; submit it again.",
+    }
 
 
 def unknown_plan(plan_id: str) -> str:

@@ -21,6 +21,11 @@ key                                        type    holds
 ``P:plan:{pid}:simulation``                hash    label → JSON summary of that candidate's run
 ``P:plan:{pid}:trajectory:{label}``        string  zlib JSON time series of that run
 ``P:plan:{pid}:result``                    string  zlib JSON of the finished plan's result
+``P:plan:{pid}:jobs``                      hash    job (``plan``, ``simulate-A``, ``evaluate``)
+                                                   → last time it was seen alive, while it runs
+``P:plan:{pid}:lease:{job}``               string  a running job's lease (TTL three heartbeats)
+``P:plans:active``                         zset    ids of the plans not finished, by creation
+``P:reaper:lock``                          string  held by the process sweeping (short TTL)
 ``P:worker:{hostname}``                    string  JSON heartbeat of a live worker (short TTL)
 =========================================  ======  ===============================================
 
@@ -68,6 +73,20 @@ class KeyLayout:
     def events(self, plan_id: str) -> str:
         return f"{self.prefix}:plan:{plan_id}:events"
 
+    def jobs(self, plan_id: str) -> str:
+        return f"{self.prefix}:plan:{plan_id}:jobs"
+
+    def lease(self, plan_id: str, job: str) -> str:
+        return f"{self.prefix}:plan:{plan_id}:lease:{job}"
+
+    @property
+    def active_plans(self) -> str:
+        return f"{self.prefix}:plans:active"
+
+    @property
+    def reaper_lock(self) -> str:
+        return f"{self.prefix}:reaper:lock"
+
     def worker(self, hostname: str) -> str:
         return f"{self.prefix}:worker:{hostname}"
 
@@ -79,6 +98,7 @@ class KeyLayout:
             self.planning(plan_id),
             self.simulation(plan_id),
             self.result(plan_id),
+            self.jobs(plan_id),
             *(self.trajectory(plan_id, label) for label in labels),
         ]
 

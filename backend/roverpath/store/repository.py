@@ -6,7 +6,12 @@ policy:
 - a terrain expires ``terrain_ttl_s`` after it was stored or last used by a plan;
 - every key of a plan expires ``plan_ttl_s`` after the plan's last change (each write sets the
   TTL of what it writes, and the final write re-sets it on all the plan's keys together);
-- a worker heartbeat lives three heartbeat periods, so a dead worker drops out within seconds.
+- a worker heartbeat lives three heartbeat periods, so a dead worker drops out within seconds;
+  so does a running job's lease (:meth:`Store.job_alive`), which the reaper reads.
+
+Timeouts: every command waits at most ``socket_timeout_s`` for its answer and a connection at
+most ``connect_timeout_s``, so a Redis that is down makes a request fail in seconds, never hang.
+``retry_s`` > 0 (the workers' store) retries through an outage of that length with backoff.
 
 Writes that move a plan forward (stage, candidate results, the result) are conditional: they
 happen only while the plan is still active (not succeeded, failed or cancelled), checked and
@@ -25,7 +30,9 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 import redis
+from redis.backoff import ExponentialBackoff
 from redis.client import Pipeline
+from redis.retry import Retry
 
 from roverpath.store import codec
 from roverpath.store.keys import KeyLayout
@@ -84,9 +91,19 @@ class Store:
         key_prefix: str = "roverpath",
         terrain_ttl_s: int = 7 * 24 * 3600,
         plan_ttl_s: int = 7 * 24 * 3600,
+        connect_timeout_s: float = 2.0,
+        socket_timeout_s: float = 10.0,
+        retry_s: float = 0.0,
     ) -> Store:
+        # backoff doubling from 0.1 s to a cap of 2 s: enough attempts to span retry_s
+        attempts = 0 if retry_s <= 0 else max(1, int(retry_s / 2.0) + 5)
         client = redis.Redis.from_url(
-            url, socket_connect_timeout=5, socket_timeout=30, health_check_interval=30
+            url,
+            socket_connect_timeout=connect_timeout_s,
+            socket_timeout=socket_timeout_s,
+            health_check_interval=30,
+            retry=Retry(ExponentialBackoff(cap=2.0, base=0.1), attempts),
+            retry_on_error=[redis.ConnectionError, redis.TimeoutError],
         )
         return cls(
             client, key_prefix=key_prefix, terrain_ttl_s=terrain_ttl_s, plan_ttl_s=plan_ttl_s
@@ -163,6 +180,7 @@ class Store:
             )
             pipe.expire(key, self.plan_ttl_s)
             pipe.expire(self.keys.terrain(terrain_id), self.terrain_ttl_s)
+            pipe.zadd(self.keys.active_plans, {plan_id: now})
             pipe.execute()
         record = self.get_plan(plan_id)
         assert record is not None
@@ -232,6 +250,8 @@ class Store:
                     )
                     for k in keys:
                         pipe.expire(k, self.plan_ttl_s)
+                    if fields.get("status") in TERMINAL_STATUSES:
+                        pipe.zrem(self.keys.active_plans, plan_id)
                     pipe.publish(self.keys.events(plan_id), "changed")
                     pipe.execute()
                     return True
@@ -386,6 +406,118 @@ class Store:
 
     def _labels(self, plan_id: str) -> list[str]:
         return sorted(self._candidate_statuses(plan_id))
+
+    # --- running jobs: leases, the active index, the reaper's lock --------------------------------
+    def job_alive(self, plan_id: str, job: str, ttl_s: float, info: dict[str, Any]) -> None:
+        """A job of the plan runs: (re)take its lease and note when it was last seen."""
+        now = time.time()
+        jkey = self.keys.jobs(plan_id)
+        with self.redis.pipeline(transaction=True) as pipe:
+            pipe.set(
+                self.keys.lease(plan_id, job),
+                codec.dumps_json({**info, "seen_at": now}),
+                px=max(1, int(ttl_s * 1000)),
+            )
+            pipe.hset(jkey, job, repr(now))
+            pipe.expire(jkey, self.plan_ttl_s)
+            pipe.execute()
+
+    def job_finished(self, plan_id: str, job: str) -> None:
+        """The job ended (with whatever outcome it stored): drop its lease and its entry."""
+        with self.redis.pipeline(transaction=True) as pipe:
+            pipe.delete(self.keys.lease(plan_id, job))
+            pipe.hdel(self.keys.jobs(plan_id), job)
+            pipe.execute()
+
+    def running_jobs(self, plan_id: str) -> dict[str, tuple[float, bool]]:
+        """Jobs of the plan that started and did not finish: job → (last seen, lease live)."""
+        raw = self.redis.hgetall(self.keys.jobs(plan_id))
+        jobs = {_s(k): float(_s(v)) for k, v in raw.items()}
+        if not jobs:
+            return {}
+        names = sorted(jobs)
+        with self.redis.pipeline(transaction=False) as pipe:
+            for j in names:
+                pipe.exists(self.keys.lease(plan_id, j))
+            live = pipe.execute()
+        return {j: (jobs[j], bool(n)) for j, n in zip(names, live, strict=True)}
+
+    def clear_jobs(self, plan_id: str) -> None:
+        """Forget the plan's started jobs (the reaper queued its remaining work again)."""
+        self.redis.delete(self.keys.jobs(plan_id))
+
+    def bump_attempts(self, plan_id: str) -> int:
+        """Count one more re-run of the plan's remaining work; the new count."""
+        return int(self.redis.hincrby(self.keys.plan(plan_id), "attempts", 1))
+
+    def active_plan_ids(self, limit: int = 10_000) -> list[str]:
+        """Ids in the active index, oldest first (it may hold a few finished or expired ones,
+        which :meth:`drop_inactive` removes)."""
+        members: list[Any] = list(self.redis.zrange(self.keys.active_plans, 0, limit - 1))
+        return [_s(m) for m in members]
+
+    def drop_inactive(self, plan_id: str) -> None:
+        self.redis.zrem(self.keys.active_plans, plan_id)
+
+    def try_lock(self, token: str, ttl_s: float) -> bool:
+        """Take the reaper's lock for ``ttl_s`` unless another process holds it."""
+        return bool(
+            self.redis.set(self.keys.reaper_lock, token, nx=True, px=max(1, int(ttl_s * 1000)))
+        )
+
+    def unlock(self, token: str) -> None:
+        """Release the reaper's lock if ``token`` still holds it."""
+        key = self.keys.reaper_lock
+        with self.redis.pipeline(transaction=True) as pipe:
+            try:
+                pipe.watch(key)
+                if _s(pipe.get(key) or b"") != token:
+                    pipe.unwatch()
+                    return
+                pipe.multi()
+                pipe.delete(key)
+                pipe.execute()
+            except redis.WatchError:
+                return
+
+    def fail_if_unchanged(self, plan_id: str, version: int, error: dict[str, Any]) -> bool:
+        """:meth:`fail_plan`, but only while the plan is still at ``version`` (nothing moved
+        since the reaper looked) and no job of it holds a lease."""
+        key = self.keys.plan(plan_id)
+        labels = self._labels(plan_id)
+        with self.redis.pipeline(transaction=True) as pipe:
+            try:
+                pipe.watch(key, self.keys.jobs(plan_id))
+                current = pipe.hget(key, "version")
+                status = pipe.hget(key, "status")
+                if current is None or int(_s(current)) != version:
+                    pipe.unwatch()
+                    return False
+                if status is None or _s(status) in TERMINAL_STATUSES:
+                    pipe.unwatch()
+                    return False
+                jobs = [_s(j) for j in pipe.hkeys(self.keys.jobs(plan_id))]
+                if jobs and pipe.exists(*[self.keys.lease(plan_id, j) for j in jobs]):
+                    pipe.unwatch()
+                    return False
+                pipe.multi()
+                fields = {
+                    "status": FAILED,
+                    "stage": "failed",
+                    "message": str(error.get("detail", "")),
+                    "error": codec.dumps_json(error),
+                    "updated_at": repr(time.time()),
+                }
+                pipe.hset(key, mapping=_m(fields))
+                pipe.hincrby(key, "version", 1)
+                for k in self.keys.plan_keys(plan_id, labels):
+                    pipe.expire(k, self.plan_ttl_s)
+                pipe.zrem(self.keys.active_plans, plan_id)
+                pipe.publish(self.keys.events(plan_id), "changed")
+                pipe.execute()
+                return True
+            except redis.WatchError:
+                return False  # something moved meanwhile: look again next sweep
 
     # --- workers ------------------------------------------------------------------------------
     def beat_worker(self, hostname: str, info: dict[str, Any], ttl_s: float) -> None:
