@@ -95,6 +95,9 @@ def stack(redis_url: str, tmp_path_factory: pytest.TempPathFactory) -> Iterator[
         "ROVERPATH_MAX_UPLOAD_BYTES": str(MAX_UPLOAD_BYTES),
         "ROVERPATH_MAX_GRID_CELLS": str(MAX_GRID_CELLS),
         "ROVERPATH_WORKER_HEARTBEAT_S": "1",
+        # a lost job is found in seconds, not minutes (tests/service/test_faults.py)
+        "ROVERPATH_REAPER_INTERVAL_S": "2",
+        "ROVERPATH_JOB_LOST_AFTER_S": "10",
         "PYTHONUNBUFFERED": "1",
     }
     env.pop("ROVERPATH_API_KEYS", None)

@@ -332,12 +332,6 @@ def test_many_readers_while_a_plan_runs(http: httpx.Client, stack: Any) -> None:
     assert wait_for_plan(http, plan_id)["status"] == "succeeded"
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="known defect, issue 7: passes when tests/service runs alone, but in the whole suite "
-    "the Celery master does not log the killed pool process as lost and the plan job is not "
-    "redelivered within 180 s (stays 'planning'); cause not found yet",
-)
 def test_a_job_whose_process_dies_runs_again_and_the_plan_still_succeeds(
     http: httpx.Client, stack: Any
 ) -> None:
@@ -363,6 +357,8 @@ def test_a_job_whose_process_dies_runs_again_and_the_plan_still_succeeds(
     pid = int(running[0]["worker_pid"])
     assert pid != os.getpid() and pid > 1
     os.kill(pid, signal.SIGKILL)  # the pool process, as an OOM kill
+    # Celery re-queues the job (reject on worker lost); where it did not (issue 7, seen only in
+    # the whole suite), the reaper finds the plan job's lease gone and queues planning again
     done = wait_for_plan(http, plan_id, timeout_s=180)
     assert done["status"] == "succeeded", done
     assert done["result"]["candidates"]

@@ -336,9 +336,7 @@ def test_api_stopped_while_plans_run_then_started_again_shows_them_finished(
     try:
         wait_until(
             "both plans finished with the API down",
-            lambda: all(
-                (rec := store.get_plan(pid)) is not None and rec.terminal for pid in ids
-            ),
+            lambda: all((rec := store.get_plan(pid)) is not None and rec.terminal for pid in ids),
             240,
             faults,
         )

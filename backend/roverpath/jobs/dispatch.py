@@ -54,7 +54,7 @@ class CeleryJobQueue:
         if pending_labels is None:
             self.submit_plan(plan_id)
             return
-        body = signature(EVALUATE_TASK, args=(plan_id,), app=self.app).set(
+        body = signature(EVALUATE_TASK, args=(plan_id,), app=self.app, immutable=True).set(
             task_id=evaluate_task_id(plan_id)
         )
         body.link_error(signature(CRASHED_TASK, args=(plan_id, "evaluation"), app=self.app))
@@ -62,7 +62,7 @@ class CeleryJobQueue:
             body.apply_async()
             return
         header = [
-            signature(SIMULATE_TASK, args=(plan_id, label), app=self.app).set(
+            signature(SIMULATE_TASK, args=(plan_id, label), app=self.app, immutable=True).set(
                 task_id=simulate_task_id(plan_id, label)
             )
             for label in pending_labels
