@@ -389,6 +389,11 @@ def test_reaper_fails_an_abandoned_plan_once_and_leaves_a_running_one(
         assert "ROVERPATH_QUEUE_WAIT_LIMIT_S" in record.error["detail"]
         assert record.version == abandoned.version + 1  # failed exactly once
         assert store.get_plan(running.id).status == "queued"  # type: ignore[union-attr]
+        # a lease renewed by the worker's main process never brings a finished job back
+        assert store.renew_job(running.id, "plan", 60.0, {"pid": 1})
+        store.job_finished(running.id, "plan")
+        assert not store.renew_job(running.id, "plan", 60.0, {"pid": 1})
+        assert store.running_jobs(running.id) == {}
         # the lock: while one reaper sweeps, another does not
         assert store.try_lock("someone-else", 5.0)
         assert reapers[1].sweep() is None

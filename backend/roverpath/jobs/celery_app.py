@@ -79,18 +79,29 @@ celery_app = app
 
 
 _reaper: Any = None
+_leases: Any = None
+
+
+def _active_jobs() -> list[tuple[str, Any, int | None]]:
+    """(task name, args, pool pid) of each job this worker's pool runs now."""
+    from celery.worker import state
+
+    return [(r.name, r.args, r.worker_pid) for r in list(state.active_requests)]
 
 
 @worker_ready.connect
 def _start_heartbeat(sender: Any = None, **_: Any) -> None:
-    global _reaper
+    global _reaper, _leases
     from roverpath.jobs.context import get_store
     from roverpath.jobs.dispatch import CeleryJobQueue
     from roverpath.jobs.heartbeat import start_heartbeat
+    from roverpath.jobs.lease import LeaseKeeper
     from roverpath.jobs.reaper import Reaper, ReaperThread
 
     start_heartbeat(getattr(sender, "hostname", None) or "worker")
     settings = get_settings()
+    _leases = LeaseKeeper(get_store, _active_jobs, settings.worker_heartbeat_s)
+    _leases.start()
     _reaper = ReaperThread(
         lambda: Reaper(get_store(), CeleryJobQueue(app), settings), settings.reaper_interval_s
     )
@@ -103,6 +114,8 @@ def _stop_heartbeat(sender: Any = None, **_: Any) -> None:
 
     if _reaper is not None:
         _reaper.stop()
+    if _leases is not None:
+        _leases.stop()
     stop_heartbeat()
 
 

@@ -1,10 +1,15 @@
 """A running job's lease: how the reaper tells a job that runs from one that died.
 
-While a job runs, a daemon thread in its process re-takes ``P:plan:{pid}:lease:{job}`` every
-``worker_heartbeat_s`` with a lifetime of three periods and notes the time in
-``P:plan:{pid}:jobs``. A job that ends (whatever its outcome) drops both. A process killed
-outright (SIGKILL, out of memory, the machine gone) drops nothing: its lease runs out within three
-periods while its entry stays, which is what :mod:`roverpath.jobs.reaper` looks for.
+A job takes its lease when it starts (``P:plan:{pid}:lease:{job}``, lifetime three
+``worker_heartbeat_s`` periods, with an entry in ``P:plan:{pid}:jobs``) and drops both when it
+ends, whatever its outcome. While it runs, the *worker's main process* renews the lease of every
+job its pool is running (:class:`LeaseKeeper`, a thread beside the heartbeat): not the job's own
+process, whose compiled simulation kernels can hold the interpreter for many seconds at a time.
+A pool process killed outright is not renewed for (the keeper checks that the process still
+runs, not only that the pool still counts the job as active), and a worker killed whole stops
+renewing: either way the lease runs out within three periods while the entry
+stays, which is what :mod:`roverpath.jobs.reaper` looks for. The renewal only extends an entry
+that exists, so a job that has just finished is never brought back.
 """
 
 from __future__ import annotations
@@ -14,38 +19,108 @@ import logging
 import os
 import socket
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from typing import Any
 
 import redis
 
+from roverpath.jobs.names import EVALUATE_TASK, PLAN_TASK, SIMULATE_TASK
 from roverpath.store import Store
 
 log = logging.getLogger(__name__)
 
 
+def job_of(task_name: str, args: Any) -> tuple[str, str] | None:
+    """(plan id, job name) of one of roverpath's tasks, from its name and arguments."""
+    try:
+        if task_name == PLAN_TASK:
+            return str(args[0]), "plan"
+        if task_name == SIMULATE_TASK:
+            return str(args[0]), f"simulate-{args[1]}"
+        if task_name == EVALUATE_TASK:
+            return str(args[0]), "evaluate"
+    except (IndexError, TypeError):
+        return None
+    return None
+
+
+def pid_alive(pid: int) -> bool:
+    """Whether the process runs (a zombie, dead but not yet reaped, does not)."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as f:
+            # the state follows the command name, which is in parentheses
+            return f.read().rsplit(b")", 1)[1].split()[0] not in (b"Z", b"X")
+    except FileNotFoundError:
+        return False
+    except OSError:  # no /proc: ask the kernel
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        except PermissionError:
+            return True
+        return True
+
+
 @contextlib.contextmanager
 def holding_lease(store: Store, plan_id: str, job: str, period_s: float) -> Iterator[None]:
+    """Take the job's lease for the time the block runs (in the job's own process)."""
     info = {"job": job, "pid": os.getpid(), "host": socket.gethostname()}
-    ttl_s = 3 * period_s
-    stop = threading.Event()
-
-    def renew() -> None:
-        while not stop.wait(period_s):
-            try:
-                store.job_alive(plan_id, job, ttl_s, info)
-            except redis.RedisError as exc:  # Redis away for a moment: next period
-                log.warning("plan %s: lease of %s not renewed: %s", plan_id, job, exc)
-
     try:
-        store.job_alive(plan_id, job, ttl_s, info)
+        store.job_alive(plan_id, job, 3 * period_s, info)
     except redis.RedisError as exc:
         log.warning("plan %s: lease of %s not taken: %s", plan_id, job, exc)
-    thread = threading.Thread(target=renew, name=f"roverpath-lease-{job}", daemon=True)
-    thread.start()
     try:
         yield
     finally:
-        stop.set()
-        thread.join(timeout=2.0)
         with contextlib.suppress(redis.RedisError):
             store.job_finished(plan_id, job)
+
+
+class LeaseKeeper:
+    """In the worker's main process: every period, renew the leases of the jobs its pool runs."""
+
+    def __init__(
+        self,
+        store: Callable[[], Store],
+        active: Callable[[], list[tuple[str, Any, int | None]]],
+        period_s: float,
+    ) -> None:
+        self._store = store
+        self._active = active  # (task name, args, pool pid) of each running job
+        self._period_s = period_s
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def start(self) -> None:
+        if self._thread is None:
+            self._stop.clear()
+            self._thread = threading.Thread(target=self._run, name="roverpath-leases", daemon=True)
+            self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+            self._thread = None
+
+    def renew_once(self) -> int:
+        store = self._store()
+        renewed = 0
+        for name, args, pid in self._active():
+            found = job_of(name, args)
+            if found is None or pid is None or not pid_alive(pid):
+                continue  # not started in a pool process yet, or that process died
+            plan_id, job = found
+            info = {"job": job, "pid": pid, "host": socket.gethostname()}
+            renewed += store.renew_job(plan_id, job, 3 * self._period_s, info)
+        return renewed
+
+    def _run(self) -> None:
+        while not self._stop.wait(self._period_s):
+            try:
+                self.renew_once()
+            except redis.RedisError as exc:  # Redis away for a moment: next period
+                log.warning("job leases not renewed: %s", exc)
+            except Exception:
+                log.exception("job leases not renewed")

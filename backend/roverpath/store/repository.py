@@ -422,6 +422,28 @@ class Store:
             pipe.expire(jkey, self.plan_ttl_s)
             pipe.execute()
 
+    _RENEW = (
+        "if redis.call('HEXISTS', KEYS[1], ARGV[1]) == 1 then "
+        "redis.call('SET', KEYS[2], ARGV[2], 'PX', ARGV[3]); "
+        "redis.call('HSET', KEYS[1], ARGV[1], ARGV[4]); return 1 end return 0"
+    )
+
+    def renew_job(self, plan_id: str, job: str, ttl_s: float, info: dict[str, Any]) -> bool:
+        """Renew a running job's lease, only while its entry exists (a job that finished a
+        moment ago is not brought back); False when it has finished."""
+        now = time.time()
+        done = self.redis.eval(
+            self._RENEW,
+            2,
+            self.keys.jobs(plan_id),
+            self.keys.lease(plan_id, job),
+            job,
+            codec.dumps_json({**info, "seen_at": now}),
+            str(max(1, int(ttl_s * 1000))),
+            repr(now),
+        )
+        return bool(done)
+
     def job_finished(self, plan_id: str, job: str) -> None:
         """The job ended (with whatever outcome it stored): drop its lease and its entry."""
         with self.redis.pipeline(transaction=True) as pipe:
