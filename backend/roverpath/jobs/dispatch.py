@@ -8,15 +8,21 @@ from __future__ import annotations
 
 from typing import Protocol
 
-from celery import Celery, signature
+from celery import Celery, chord, signature
 
 from roverpath.jobs.names import (
     CRASHED_TASK,
+    EVALUATE_TASK,
+    MONTE_CARLO_TASK,
     OPERATOR_PATH_TASK,
     PLAN_TASK,
+    SIMULATE_TASK,
+    evaluate_task_id,
+    monte_carlo_task_id,
     operator_path_task_id,
     plan_task_id,
     plan_task_ids,
+    simulate_task_id,
 )
 
 
@@ -26,6 +32,13 @@ class JobQueue(Protocol):
     def revoke_plan(self, plan_id: str, labels: list[str], samples: int = 0) -> None: ...
 
     def submit_operator_path(self, plan_id: str, path_id: str) -> None: ...
+
+    def resume_plan(
+        self,
+        plan_id: str,
+        pending_labels: list[str] | None,
+        pending_chunks: list[tuple[str, int, int]] | None = None,
+    ) -> None: ...
 
 
 class CeleryJobQueue:
@@ -54,3 +67,37 @@ class CeleryJobQueue:
         self.app.control.revoke(
             plan_task_ids(plan_id, labels, samples), terminate=True, signal="SIGTERM"
         )
+
+    def resume_plan(
+        self,
+        plan_id: str,
+        pending_labels: list[str] | None,
+        pending_chunks: list[tuple[str, int, int]] | None = None,
+    ) -> None:
+        """Queue a plan's remaining work again (the reaper, after a job was lost): planning when
+        ``pending_labels`` is None, else the simulations and soil-uncertainty chunks still
+        pending and the evaluation."""
+        if pending_labels is None:
+            self.submit_plan(plan_id)
+            return
+        body = signature(EVALUATE_TASK, args=(plan_id,), app=self.app, immutable=True).set(
+            task_id=evaluate_task_id(plan_id)
+        )
+        body.link_error(signature(CRASHED_TASK, args=(plan_id, "evaluation"), app=self.app))
+        chunks = pending_chunks or []
+        if not pending_labels and not chunks:
+            body.apply_async()
+            return
+        header = [
+            signature(SIMULATE_TASK, args=(plan_id, label), app=self.app, immutable=True).set(
+                task_id=simulate_task_id(plan_id, label)
+            )
+            for label in pending_labels
+        ]
+        header += [
+            signature(
+                MONTE_CARLO_TASK, args=(plan_id, label, a, b), app=self.app, immutable=True
+            ).set(task_id=monte_carlo_task_id(plan_id, label, a))
+            for label, a, b in chunks
+        ]
+        chord(header, app=self.app)(body)

@@ -19,6 +19,7 @@ from celery.exceptions import SoftTimeLimitExceeded
 from roverpath.jobs import steps
 from roverpath.jobs.celery_app import app
 from roverpath.jobs.context import get_store
+from roverpath.jobs.lease import holding_lease
 from roverpath.jobs.names import (
     CRASHED_TASK,
     EVALUATE_TASK,
@@ -49,6 +50,11 @@ def crashed_signature(plan_id: str, stage: str) -> Any:
 )
 def plan(plan_id: str) -> list[str] | None:
     store = get_store()
+    with holding_lease(store, plan_id, "plan", _settings.worker_heartbeat_s):
+        return _plan(store, plan_id)
+
+
+def _plan(store: Any, plan_id: str) -> list[str] | None:
     try:
         labels = steps.run_planning(store, plan_id)
     except SoftTimeLimitExceeded:
@@ -70,11 +76,18 @@ def plan(plan_id: str) -> list[str] | None:
         return None
     if labels is None:
         return None
+    fan_out(store, plan_id, labels)
+    return labels
+
+
+def fan_out(store: Any, plan_id: str, labels: list[str]) -> None:
+    """One ``simulate`` per label and one ``monte_carlo`` per chunk of soil samples still to
+    run, as a chord whose callback is ``evaluate`` (no labels: only ``evaluate``)."""
     body = evaluate.si(plan_id).set(task_id=evaluate_task_id(plan_id))
     body.link_error(crashed_signature(plan_id, "evaluation"))
     if not labels:
         body.apply_async()
-        return labels
+        return
     header = [
         simulate.si(plan_id, label).set(task_id=simulate_task_id(plan_id, label))
         for label in labels
@@ -84,7 +97,6 @@ def plan(plan_id: str) -> list[str] | None:
         for label, a, b in steps.monte_carlo_jobs(store, plan_id, labels)
     ]
     chord(header)(body)
-    return labels
 
 
 @app.task(
@@ -95,7 +107,9 @@ def plan(plan_id: str) -> list[str] | None:
     time_limit=_settings.simulate_time_limit_s,
 )
 def simulate(plan_id: str, label: str) -> str | None:
-    return steps.run_simulation(get_store(), plan_id, label)
+    store = get_store()
+    with holding_lease(store, plan_id, f"simulate-{label}", _settings.worker_heartbeat_s):
+        return steps.run_simulation(store, plan_id, label)
 
 
 @app.task(
@@ -107,7 +121,9 @@ def simulate(plan_id: str, label: str) -> str | None:
 )
 def monte_carlo(plan_id: str, label: str, start: int, stop: int) -> int | None:
     """Drive one candidate on soil samples start..stop-1 (one chunk of its Monte Carlo)."""
-    return steps.run_monte_carlo(get_store(), plan_id, label, start, stop)
+    store = get_store()
+    with holding_lease(store, plan_id, f"mc-{label}-{start}", _settings.worker_heartbeat_s):
+        return steps.run_monte_carlo(store, plan_id, label, start, stop)
 
 
 @app.task(
@@ -131,12 +147,13 @@ def operator_path(plan_id: str, path_id: str) -> str | None:
 )
 def evaluate(plan_id: str) -> bool:
     store = get_store()
-    try:
-        return steps.run_evaluation(store, plan_id)
-    except Exception as exc:  # SoftTimeLimitExceeded included
-        log.exception("plan %s: evaluation failed", plan_id)
-        steps.job_crashed(store, plan_id, "evaluation", exc)
-        return False
+    with holding_lease(store, plan_id, "evaluate", _settings.worker_heartbeat_s):
+        try:
+            return steps.run_evaluation(store, plan_id)
+        except Exception as exc:  # SoftTimeLimitExceeded included
+            log.exception("plan %s: evaluation failed", plan_id)
+            steps.job_crashed(store, plan_id, "evaluation", exc)
+            return False
 
 
 @app.task(name=CRASHED_TASK)

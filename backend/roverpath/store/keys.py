@@ -32,6 +32,11 @@ key                                        type    holds
                                                    the evaluated path and its simulation block;
                                                    field ``next`` counts the ids given out
 ``P:plan:{pid}:trajectory:{path id}``      string  an operator path's time series, as above
+``P:plan:{pid}:jobs``                      hash    job (``plan``, ``simulate-A``, ``evaluate``)
+                                                   → last time it was seen alive, while it runs
+``P:plan:{pid}:lease:{job}``               string  a running job's lease (TTL three heartbeats)
+``P:plans:active``                         zset    ids of the plans not finished, by creation
+``P:reaper:lock``                          string  held by the process sweeping (short TTL)
 ``P:worker:{hostname}``                    string  JSON heartbeat of a live worker (short TTL)
 =========================================  ======  ===============================================
 
@@ -92,6 +97,20 @@ class KeyLayout:
     def events(self, plan_id: str) -> str:
         return f"{self.prefix}:plan:{plan_id}:events"
 
+    def jobs(self, plan_id: str) -> str:
+        return f"{self.prefix}:plan:{plan_id}:jobs"
+
+    def lease(self, plan_id: str, job: str) -> str:
+        return f"{self.prefix}:plan:{plan_id}:lease:{job}"
+
+    @property
+    def active_plans(self) -> str:
+        return f"{self.prefix}:plans:active"
+
+    @property
+    def reaper_lock(self) -> str:
+        return f"{self.prefix}:reaper:lock"
+
     def worker(self, hostname: str) -> str:
         return f"{self.prefix}:worker:{hostname}"
 
@@ -105,6 +124,7 @@ class KeyLayout:
             self.samples(plan_id),
             self.operator_paths(plan_id),
             self.result(plan_id),
+            self.jobs(plan_id),
             *(self.trajectory(plan_id, label) for label in labels),
         ]
 
