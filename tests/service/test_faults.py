@@ -400,3 +400,53 @@ def test_reaper_fails_an_abandoned_plan_once_and_leaves_a_running_one(
         store.unlock("someone-else")
     finally:
         store.close()
+
+
+def running_monte_carlo(stack: FaultStack, plan_id: str) -> bool:
+    store = stack.store()
+    try:
+        return any(job.startswith("mc-") for job in store.running_jobs(plan_id))
+    finally:
+        store.close()
+
+
+def test_a_worker_lost_during_the_soil_monte_carlo_gives_the_same_distributions(
+    faults: FaultStack, undisturbed: tuple[str, dict[str, Any]]
+) -> None:
+    """The reaper re-queues the Monte Carlo chunks not stored yet (not the stored ones) and the
+    distributions equal an undisturbed run's, sample for sample."""
+    terrain_id, _ = undisturbed
+    body = {
+        "terrain_id": terrain_id,
+        "start_m": list(DEFAULT_DEMO_START_M),
+        "goal_m": list(DEFAULT_DEMO_GOAL_M),
+        "uncertainty": {"samples": 12, "seed": 5},
+    }
+    with faults.client() as http:
+        first = http.post("/api/v1/plans", json=body).json()["id"]
+        reference = wait_for_plan(http, first, timeout_s=300)
+        assert reference["status"] == "succeeded", reference
+        spare = faults.start_worker()
+        victim = faults.workers[0]
+        try:
+            plan_id = http.post("/api/v1/plans", json=body).json()["id"]
+            wait_until(
+                "a Monte Carlo job running",
+                lambda: running_monte_carlo(faults, plan_id),
+                180,
+                faults,
+            )
+            os.killpg(victim.pid, signal.SIGKILL)
+            victim.wait(timeout=10)
+            done = wait_for_plan(http, plan_id, timeout_s=300)
+        finally:
+            faults.workers.remove(victim)
+    assert done["status"] == "succeeded", done
+    blocks = [c["uncertainty"] for c in done["result"]["candidates"]]
+    assert blocks == [c["uncertainty"] for c in reference["result"]["candidates"]]
+    assert (
+        done["result"]["uncertainty"]["recommended"]
+        == (reference["result"]["uncertainty"]["recommended"])
+    )
+    assert done["progress"]["samples"]["done"] == done["progress"]["samples"]["total"]
+    assert spare.poll() is None, faults.log_tail()
