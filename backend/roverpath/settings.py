@@ -15,6 +15,7 @@ from typing import Annotated, Any
 from pydantic import AliasChoices, Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
+from roverpath.planning.sweep import MAX_SWEEP_POINTS
 from roverpath.terrain.model import MIN_SIDE_CELLS
 
 MiB = 1024 * 1024
@@ -50,6 +51,38 @@ class Settings(BaseSettings):
     )
     max_grid_cells: int = Field(
         default=2048 * 2048, description="Largest DEM (rows × cols) accepted.", gt=0
+    )
+    max_sweep_points: int = Field(
+        default=1001,
+        ge=2,
+        le=MAX_SWEEP_POINTS,
+        description="Most weight sets one plan's sweep may have ((w_l_max - w_l_min) / "
+        "w_l_step + 1).",
+    )
+    max_drive_s: float = Field(
+        default=3600.0,
+        gt=0,
+        description="Largest simulation.max_drive_s (simulated seconds of driving) a plan may ask.",
+    )
+    idempotency_ttl_s: int = Field(
+        default=24 * 3600,
+        gt=0,
+        description="How long an Idempotency-Key is remembered after its first request.",
+    )
+    rate_limit_window_s: int = Field(
+        default=60, gt=0, description="Length of a rate-limit window (fixed windows)."
+    )
+    rate_limit_reads: int = Field(
+        default=12_000,
+        ge=0,
+        description="Reads (GET) one API key (or client address, without keys) may make per "
+        "window; 0: unlimited.",
+    )
+    rate_limit_writes: int = Field(
+        default=1_200,
+        ge=0,
+        description="Writes (POST, DELETE) one API key (or client address) may make per window; "
+        "0: unlimited.",
     )
     plan_soft_time_limit_s: float = Field(default=300.0, gt=0)
     plan_time_limit_s: float = Field(default=330.0, gt=0)

@@ -1,8 +1,9 @@
 """The FastAPI application: ``create_app()`` builds it from :class:`~roverpath.settings.Settings`.
 
 Run it with ``roverpath serve`` or ``uvicorn roverpath.api.app:create_app --factory``.
-Everything under ``/api/v1`` needs an API key when ``ROVERPATH_API_KEYS`` is set; ``/healthz``,
-``/readyz``, ``/docs`` and ``/openapi.json`` never do.
+Everything under ``/api/v1`` needs an API key when ``ROVERPATH_API_KEYS`` is set (and each key
+sees only what it made) and counts against the caller's rate limits; ``/healthz``, ``/readyz``,
+``/docs`` and ``/openapi.json`` never do.
 """
 
 from __future__ import annotations
@@ -14,14 +15,14 @@ from fastapi import Depends, FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 
 from roverpath import __version__
-from roverpath.api.deps import require_api_key
+from roverpath.api.deps import rate_limited
 from roverpath.api.limits import BodySizeLimit
 from roverpath.api.problems import install_problem_handlers
 from roverpath.api.routers import health, plans, presets, terrains
 from roverpath.jobs.celery_app import create_celery_app
 from roverpath.jobs.dispatch import CeleryJobQueue
 from roverpath.settings import Settings, get_settings
-from roverpath.store import Store
+from roverpath.store import RateLimiter, Store
 
 API_PREFIX = "/api/v1"
 
@@ -31,6 +32,11 @@ Plans rover paths on an uploaded DEM and judges them by simulation (DESIGN.md §
 1. `POST /api/v1/terrains` (multipart `file`) or `POST /api/v1/terrains/fractal` → terrain id.
 2. `POST /api/v1/plans` with `terrain_id`, `start_m`, `goal_m` → `202` and a `Location`.
 3. Follow `GET /api/v1/plans/{id}` or `GET /api/v1/plans/{id}/events` until `succeeded`.
+
+`GET /api/v1/plans` and `GET /api/v1/terrains` list the caller's own records, newest first.
+With API keys configured (`X-API-Key`), each key sees only the terrains and plans it made.
+The creating POSTs take an `Idempotency-Key` header; every key has a budget of reads and
+writes per minute (429 with `Retry-After` past it).
 
 Coordinates are metres in the DEM frame: origin at the centre of the lower-left cell, x east,
 y north. Errors are RFC 9457 `application/problem+json`.
@@ -56,9 +62,15 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             plan_ttl_s=settings.plan_ttl_s,
         )
         app.state.jobs = CeleryJobQueue(create_celery_app(settings))
+        app.state.limiter = RateLimiter.from_url(
+            settings.redis_url,
+            key_prefix=settings.key_prefix,
+            window_s=settings.rate_limit_window_s,
+        )
         try:
             yield
         finally:
+            await app.state.limiter.aclose()
             app.state.store.close()
 
     app = FastAPI(
@@ -71,7 +83,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.settings = settings
     install_problem_handlers(app)
 
-    secured = [Depends(require_api_key)]
+    secured = [Depends(rate_limited)]
     app.include_router(terrains.router, prefix=API_PREFIX, dependencies=secured)
     app.include_router(plans.router, prefix=API_PREFIX, dependencies=secured)
     app.include_router(presets.router, prefix=API_PREFIX, dependencies=secured)
@@ -88,7 +100,20 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             CORSMiddleware,
             allow_origins=settings.cors_origins,
             allow_methods=["GET", "POST", "DELETE"],
-            allow_headers=["Content-Type", "X-API-Key", "Authorization", "Last-Event-ID"],
-            expose_headers=["Location"],
+            allow_headers=[
+                "Content-Type",
+                "X-API-Key",
+                "Authorization",
+                "Last-Event-ID",
+                "Idempotency-Key",
+            ],
+            expose_headers=[
+                "Location",
+                "Idempotent-Replayed",
+                "Retry-After",
+                "RateLimit-Limit",
+                "RateLimit-Remaining",
+                "RateLimit-Reset",
+            ],
         )
     return app

@@ -1,9 +1,15 @@
 """Dependencies of the routes, as ``Annotated`` aliases.
 
-The app's lifespan puts one :class:`Store` and one job queue on ``app.state``; the services are
-built per request from them (they hold no state of their own). The dependencies are ``async``
-because they never block: FastAPI would run a plain ``def`` one in its thread pool, a thread
-hop per dependency per request.
+The app's lifespan puts one :class:`Store`, one job queue and one :class:`RateLimiter` on
+``app.state``; the services are built per request from them for the caller (:class:`Access`).
+The dependencies are ``async`` because they never block: FastAPI would run a plain ``def`` one
+in its thread pool, a thread hop per dependency per request. The rate limiter's Redis client is
+the asyncio one for that reason.
+
+Every /api/v1 route depends on :func:`rate_limited`, which first authenticates
+(:func:`require_api_key`) and then counts the request against the caller's budget; FastAPI
+caches a dependency per request, so a route that also asks for :data:`AccessDep` gets the same
+:class:`Access` without a second check.
 """
 
 from __future__ import annotations
@@ -14,11 +20,27 @@ from typing import Annotated
 from fastapi import Depends, Header, Request
 from starlette.exceptions import HTTPException
 
+from roverpath.api.problems import RateLimitedError
 from roverpath.jobs.dispatch import JobQueue
-from roverpath.services.plans import PlanService
+from roverpath.services.access import SHARED, Access, owner_of_key
+from roverpath.services.plans import PlanLimits, PlanService
 from roverpath.services.terrains import TerrainService
 from roverpath.settings import Settings
-from roverpath.store import Store
+from roverpath.store import RateLimiter, Store
+
+#: the header a client sends to make a creating POST safe to repeat
+IDEMPOTENCY_HEADER = "Idempotency-Key"
+IdempotencyKey = Annotated[
+    str | None,
+    Header(
+        alias=IDEMPOTENCY_HEADER,
+        min_length=1,
+        max_length=255,
+        pattern=r"^[\x21-\x7e]+$",
+        description="any 1–255 printable ASCII characters, new for each new request; a repeat "
+        "with the same key and body gets the first answer (ROVERPATH_IDEMPOTENCY_TTL_S)",
+    ),
+]
 
 
 async def _settings(request: Request) -> Settings:
@@ -45,35 +67,22 @@ async def _jobs(request: Request) -> JobQueue:
 JobsDep = Annotated[JobQueue, Depends(_jobs)]
 
 
-async def _terrain_service(store: StoreDep, settings: SettingsDep) -> TerrainService:
-    return TerrainService(store, max_grid_cells=settings.max_grid_cells)
-
-
-TerrainServiceDep = Annotated[TerrainService, Depends(_terrain_service)]
-
-
-async def _plan_service(store: StoreDep, jobs: JobsDep, settings: SettingsDep) -> PlanService:
-    return PlanService(store, jobs, redis_url=settings.redis_url, key_prefix=settings.key_prefix)
-
-
-PlanServiceDep = Annotated[PlanService, Depends(_plan_service)]
-
-
 async def require_api_key(
     settings: SettingsDep,
     x_api_key: Annotated[str | None, Header(description="an API key, when keys are set")] = None,
     authorization: Annotated[str | None, Header(include_in_schema=False)] = None,
-) -> None:
-    """With ``ROVERPATH_API_KEYS`` set, every /api/v1 request needs one of the keys."""
+) -> Access:
+    """With ``ROVERPATH_API_KEYS`` set, every /api/v1 request needs one of the keys; the
+    caller is then the owner of that key."""
     if not settings.api_keys:
-        return
+        return SHARED
     given = x_api_key
     if given is None and authorization and authorization.lower().startswith("bearer "):
         given = authorization[7:].strip()
     if given is not None and any(
         hmac.compare_digest(given.encode(), key.encode()) for key in settings.api_keys
     ):
-        return
+        return Access(owner=owner_of_key(given), enforced=True)
     raise HTTPException(
         status_code=401,
         detail="this API needs a key: send it in the X-API-Key header (or as "
@@ -82,4 +91,64 @@ async def require_api_key(
     )
 
 
-ApiKeyDep = Annotated[None, Depends(require_api_key)]
+READ_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
+
+
+async def rate_limited(
+    request: Request,
+    settings: SettingsDep,
+    access: Annotated[Access, Depends(require_api_key)],
+) -> Access:
+    """Count the request against the caller's budget of reads or writes per window: 429 with
+    ``Retry-After`` once it is spent. The budget is the API key's (its owner id) or, without
+    keys, the client address's."""
+    kind = "read" if request.method in READ_METHODS else "write"
+    limit = settings.rate_limit_reads if kind == "read" else settings.rate_limit_writes
+    if limit <= 0:
+        return access
+    limiter: RateLimiter = request.app.state.limiter
+    bucket = access.owner if access.enforced else f"ip-{_client(request)}"
+    decision = await limiter.hit(kind, bucket, limit)
+    if not decision.allowed:
+        raise RateLimitedError(kind, decision, settings.rate_limit_window_s)
+    return access
+
+
+def _client(request: Request) -> str:
+    return request.client.host if request.client is not None else "unknown"
+
+
+AccessDep = Annotated[Access, Depends(rate_limited)]
+
+
+async def _terrain_service(
+    store: StoreDep, settings: SettingsDep, access: AccessDep
+) -> TerrainService:
+    return TerrainService(
+        store,
+        max_grid_cells=settings.max_grid_cells,
+        access=access,
+        idempotency_ttl_s=settings.idempotency_ttl_s,
+    )
+
+
+TerrainServiceDep = Annotated[TerrainService, Depends(_terrain_service)]
+
+
+async def _plan_service(
+    store: StoreDep, jobs: JobsDep, settings: SettingsDep, access: AccessDep
+) -> PlanService:
+    return PlanService(
+        store,
+        jobs,
+        redis_url=settings.redis_url,
+        key_prefix=settings.key_prefix,
+        access=access,
+        limits=PlanLimits(
+            max_sweep_points=settings.max_sweep_points, max_drive_s=settings.max_drive_s
+        ),
+        idempotency_ttl_s=settings.idempotency_ttl_s,
+    )
+
+
+PlanServiceDep = Annotated[PlanService, Depends(_plan_service)]

@@ -17,8 +17,10 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
+from roverpath.api.schemas import FIELD_RANGES
 from roverpath.errors import InputError, PlacementError, TerrainFormatError, TerrainTooLargeError
 from roverpath.services.errors import ServiceError
+from roverpath.store import RateDecision
 
 log = logging.getLogger(__name__)
 
@@ -71,6 +73,39 @@ class BodyTooLargeError(StarletteHTTPException):
         )
 
 
+class RateLimitedError(Exception):
+    """The caller has spent its budget of reads or writes for this window (429)."""
+
+    def __init__(self, kind: str, decision: RateDecision, window_s: int) -> None:
+        super().__init__(kind)
+        self.kind = kind
+        self.decision = decision
+        self.window_s = window_s
+
+    @property
+    def detail(self) -> str:
+        what = "reads (GET)" if self.kind == "read" else "writes (POST, DELETE)"
+        setting = (
+            "ROVERPATH_RATE_LIMIT_READS" if self.kind == "read" else ("ROVERPATH_RATE_LIMIT_WRITES")
+        )
+        return (
+            f"too many {what}: this key may make {self.decision.limit} per "
+            f"{self.window_s} s ({setting}); wait {self.decision.reset_s} s (Retry-After) "
+            "and try again."
+        )
+
+    @property
+    def headers(self) -> dict[str, str]:
+        reset = str(self.decision.reset_s)
+        return {
+            "Retry-After": reset,
+            "RateLimit-Limit": str(self.decision.limit),
+            "RateLimit-Remaining": "0",
+            "RateLimit-Reset": reset,
+            "RateLimit-Policy": f"{self.decision.limit};w={self.window_s}",
+        }
+
+
 def body_too_large_detail(limit_bytes: int, what: str) -> str:
     return (
         f"the {what} is larger than the limit of {_size(limit_bytes)}; send a smaller file "
@@ -89,6 +124,17 @@ def _size(n: int) -> str:
     return f"{n} bytes"
 
 
+_BOUND_ERRORS = frozenset(
+    {"greater_than", "greater_than_equal", "less_than", "less_than_equal", "finite_number"}
+)
+
+
+def _where(error: dict[str, Any]) -> str:
+    """The dotted location of a validation error without its part (body, query ...)."""
+    loc = [str(p) for p in error.get("loc", ())[1:]] if error.get("loc") else []
+    return ".".join(loc) or "body"
+
+
 def _validation_detail(errors: list[dict[str, Any]]) -> str:
     if any(e.get("type") == "json_invalid" for e in errors):
         err = next(e for e in errors if e.get("type") == "json_invalid")
@@ -100,9 +146,11 @@ def _validation_detail(errors: list[dict[str, Any]]) -> str:
         )
     parts = []
     for e in errors[:5]:
-        loc = [str(p) for p in e.get("loc", ()) if p not in ("body", "query", "path", "form")]
-        where = ".".join(loc) or "body"
-        parts.append(f"{where}: {e.get('msg', 'invalid')}")
+        where = _where(e)
+        allowed = FIELD_RANGES.get(where) if e.get("type") in _BOUND_ERRORS else None
+        parts.append(
+            f"{where}: {e.get('msg', 'invalid')}" + (f" (allowed: {allowed})" if allowed else "")
+        )
     more = f" (and {len(errors) - 5} more)" if len(errors) > 5 else ""
     return "the request does not match the schema: " + "; ".join(parts) + more + "; see /docs."
 
@@ -119,6 +167,17 @@ def install_problem_handlers(app: FastAPI) -> None:
     async def _service(request: Request, exc: ServiceError) -> JSONResponse:
         return problem_response(request, exc.status, exc.title, exc.detail, slug=exc.slug)
 
+    @app.exception_handler(RateLimitedError)
+    async def _rate_limited(request: Request, exc: RateLimitedError) -> JSONResponse:
+        return problem_response(
+            request,
+            429,
+            "Too many requests",
+            exc.detail,
+            slug="rate-limited",
+            headers=exc.headers,
+        )
+
     @app.exception_handler(RequestValidationError)
     async def _validation(request: Request, exc: RequestValidationError) -> JSONResponse:
         errors = [
@@ -131,6 +190,7 @@ def install_problem_handlers(app: FastAPI) -> None:
             "Invalid request",
             _validation_detail(list(exc.errors())),
             slug="invalid-request",
+            field=_where(exc.errors()[0]) if exc.errors() else None,
             errors=errors,
         )
 

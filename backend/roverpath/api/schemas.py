@@ -120,19 +120,55 @@ class FractalRequest(BaseModel):
 
 
 class PlannerOptions(BaseModel):
-    """The weight sweep and candidate settings (``roverpath plan`` options)."""
+    """The weight sweep and candidate settings (``roverpath plan`` options).
+
+    Every number is bounded; the sweep's size, (w_l_max − w_l_min) / w_l_step + 1, is bounded
+    too, by ``ROVERPATH_MAX_SWEEP_POINTS`` (checked when the plan is submitted)."""
 
     model_config = ConfigDict(extra="forbid")
 
-    w_b: FiniteFloat | None = Field(default=None, ge=0, description="roughness weight (0.25)")
-    w_l_min: FiniteFloat | None = Field(default=None, ge=0, description="sweep start (0.00)")
-    w_l_max: FiniteFloat | None = Field(default=None, ge=0, description="sweep end (0.75)")
-    w_l_step: FiniteFloat | None = Field(default=None, gt=0, description="sweep step (0.01)")
-    inclination_total: FiniteFloat | None = Field(default=None, ge=0)
+    w_b: FiniteFloat | None = Field(
+        default=None, ge=0, le=100, description="roughness weight (0.25)"
+    )
+    w_l_min: FiniteFloat | None = Field(default=None, ge=0, le=100, description="sweep start (0)")
+    w_l_max: FiniteFloat | None = Field(default=None, ge=0, le=100, description="sweep end (0.75)")
+    w_l_step: FiniteFloat | None = Field(
+        default=None, ge=1e-4, le=100, description="sweep step (0.01)"
+    )
+    inclination_total: FiniteFloat | None = Field(
+        default=None, ge=0, le=100, description="W_L + W_roll + W_pitch (0.75)"
+    )
     roll_share: FiniteFloat | None = Field(default=None, ge=0, le=1)
     max_candidates: int | None = Field(default=None, ge=1, le=26)
-    similarity_m: FiniteFloat | None = Field(default=None, gt=0)
+    similarity_m: FiniteFloat | None = Field(default=None, gt=0, le=1000)
     max_inclination_deg: FiniteFloat | None = Field(default=None, gt=0, lt=90)
+
+
+class SimulationOptions(BaseModel):
+    """Options of each candidate's dynamic simulation; every one bounded.
+
+    Without ``max_drive_s`` a run stops at 3 × path length / speed + 60 s of simulated time
+    (the ``timeout`` outcome); the worker's time limit (``ROVERPATH_SIMULATE_TIME_LIMIT_S``)
+    bounds the wall time in every case."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    dt_s: FiniteFloat | None = Field(
+        default=None, ge=1e-4, le=0.02, description="integration time step (0.004 s)"
+    )
+    output_hz: FiniteFloat | None = Field(
+        default=None, ge=10, le=1000, description="recording rate, at most 1/dt_s (10 Hz)"
+    )
+    speed_m_s: FiniteFloat | None = Field(
+        default=None, ge=0.005, le=1.0, description="driving speed (0.06 m/s)"
+    )
+    max_drive_s: FiniteFloat | None = Field(
+        default=None,
+        gt=0,
+        le=86_400,
+        description="simulated driving time after which a run times out; at most "
+        "ROVERPATH_MAX_DRIVE_S (3600 s by default)",
+    )
 
 
 class PlanRequest(BaseModel):
@@ -161,9 +197,9 @@ class PlanRequest(BaseModel):
     rover: str = Field(default="default", max_length=64, description="rover preset")
     soil: str | None = Field(default=None, max_length=64, description="soil preset")
     planner: PlannerOptions | None = None
-    simulation: dict[str, Any] | None = Field(
+    simulation: SimulationOptions | None = Field(
         default=None,
-        description="options passed to the dynamic simulation of each candidate",
+        description="options of the dynamic simulation of each candidate",
     )
 
 
@@ -227,6 +263,32 @@ class Plan(BaseModel):
     links: dict[str, str]
 
 
+class PlanSummary(BaseModel):
+    """A plan in the list: where it stands and what it was for, not its result."""
+
+    id: str
+    status: PlanStatus
+    created_at: float
+    updated_at: float
+    terrain_id: str
+    start_m: tuple[float, float] | None
+    goal_m: tuple[float, float] | None
+    recommended: str | None = Field(description="the recommended candidate, once succeeded")
+    links: dict[str, str]
+
+
+class PlanList(BaseModel):
+    items: list[PlanSummary] = Field(description="the caller's plans, newest first")
+    count: int
+    limit: int
+
+
+class TerrainList(BaseModel):
+    items: list[Terrain] = Field(description="the caller's terrains, newest first")
+    count: int
+    limit: int
+
+
 class Trajectory(BaseModel):
     plan_id: str
     label: str
@@ -253,3 +315,35 @@ class Ready(BaseModel):
     workers: int
     worker_names: list[str]
     detail: str | None = None
+
+
+def _bounds_text(metadata: list[Any]) -> str:
+    parts = []
+    for item in metadata:
+        for attr, sign in (("ge", "≥"), ("gt", ">"), ("le", "≤"), ("lt", "<")):
+            value = getattr(item, attr, None)
+            if value is not None:
+                parts.append(f"{sign} {value}" if isinstance(value, int) else f"{sign} {value:g}")
+    return " and ".join(parts)
+
+
+def field_ranges(model: type[BaseModel], prefix: str = "") -> dict[str, str]:
+    """Dotted field path → its allowed range in words ("≥ 0.0001 and ≤ 0.02"), for the
+    validation problems (nested models included)."""
+    out: dict[str, str] = {}
+    for name, info in model.model_fields.items():
+        path = f"{prefix}{name}"
+        text = _bounds_text(list(info.metadata))
+        if text:
+            out[path] = text
+        for arg in (info.annotation, *getattr(info.annotation, "__args__", ())):
+            if isinstance(arg, type) and issubclass(arg, BaseModel):
+                out.update(field_ranges(arg, f"{path}."))
+    return out
+
+
+#: the allowed ranges of every bounded request field, by dotted path
+FIELD_RANGES: dict[str, str] = {
+    **field_ranges(PlanRequest),
+    **field_ranges(FractalRequest),
+}

@@ -1,15 +1,24 @@
-"""Plans: check a request, store it, queue its jobs; read progress and results; cancel."""
+"""Plans: check a request, store it, queue its jobs; read progress and results; cancel.
+
+A service is built per request for one caller (:class:`Access`): a plan of another owner reads
+as unknown (404), and a plan may use only a terrain its caller can see.
+"""
 
 from __future__ import annotations
 
 import json
 from collections.abc import AsyncIterator
+from dataclasses import dataclass
 from typing import Any
 
-from roverpath.errors import PlacementError
+from roverpath.errors import InputError, PlacementError
 from roverpath.jobs.dispatch import JobQueue
+from roverpath.pipeline import simulation_params
 from roverpath.planning.planner import cell_of_point
+from roverpath.planning.sweep import MAX_SWEEP_POINTS
+from roverpath.services.access import SHARED, Access
 from roverpath.services.errors import ConflictError, NotFoundError
+from roverpath.services.idempotency import Idempotency, fingerprint
 from roverpath.services.plan_inputs import planning_inputs
 from roverpath.services.terrains import unknown_terrain
 from roverpath.store import PlanRecord, Store, watch_plan
@@ -20,25 +29,71 @@ from roverpath.terrain import Terrain
 API_PREFIX = "/api/v1"
 
 
+@dataclass(frozen=True)
+class PlanLimits:
+    """Bounds on a plan's work that depend on the deployment (settings)."""
+
+    max_sweep_points: int = 1001
+    max_drive_s: float = 3600.0
+
+
 class PlanService:
-    def __init__(self, store: Store, jobs: JobQueue, *, redis_url: str, key_prefix: str) -> None:
+    def __init__(
+        self,
+        store: Store,
+        jobs: JobQueue,
+        *,
+        redis_url: str,
+        key_prefix: str,
+        access: Access = SHARED,
+        limits: PlanLimits | None = None,
+        idempotency_ttl_s: int = 24 * 3600,
+    ) -> None:
         self.store = store
         self.jobs = jobs
         self.redis_url = redis_url
         self.key_prefix = key_prefix
+        self.access = access
+        self.limits = limits or PlanLimits()
+        self.idempotency = Idempotency(store, ttl_s=idempotency_ttl_s)
 
     # --- submit -------------------------------------------------------------------------------
-    def submit(self, request: dict[str, Any]) -> PlanRecord:
+    def submit(
+        self, request: dict[str, Any], *, idempotency_key: str | None = None
+    ) -> tuple[PlanRecord, bool]:
+        """Check, store and queue a plan once per ``idempotency_key``: (record, replayed)."""
+
+        def exists(plan_id: str) -> bool:
+            return self.store.get_plan(plan_id) is not None
+
+        plan_id, replayed = self.idempotency.run(
+            self.access,
+            idempotency_key,
+            fingerprint("plans", request),
+            lambda: self._submit(request).id,
+            exists,
+        )
+        return self.get(plan_id), replayed
+
+    def _submit(self, request: dict[str, Any]) -> PlanRecord:
         """Check everything that can be checked without planning, then store and queue.
 
-        Refused before anything is stored: an unknown terrain, rover or soil, planner settings
-        the core rejects, a start or goal outside the map or on nodata, both on one cell.
+        Refused before anything is stored: an unknown terrain (or another owner's), rover or
+        soil, planner or simulation settings out of bounds, a start or goal outside the map or
+        on nodata, both on one cell.
         """
         terrain_id = str(request["terrain_id"])
-        terrain = self.store.load_terrain(terrain_id) if ID_PATTERN.match(terrain_id) else None
+        owned = self.store.get_terrain_record(terrain_id) if ID_PATTERN.match(terrain_id) else None
+        terrain = (
+            self.store.load_terrain(terrain_id)
+            if owned is not None and self.access.can_see(owned.owner)
+            else None
+        )
         if terrain is None:
             raise NotFoundError(unknown_terrain(terrain_id))
         inputs = planning_inputs(request)
+        self._check_bounds(inputs.spec.sweep.n_points, inputs.simulation_options)
+        simulation_params(inputs.rover, inputs.simulation_options)  # the core's own checks
         start = check_on_terrain(terrain, inputs.start_m, "start")
         goal = check_on_terrain(terrain, inputs.goal_m, "goal")
         if start == goal:
@@ -47,16 +102,38 @@ class PlanService:
                 f"one cell ({terrain.resolution_m:g} m) apart.",
                 field="goal_m",
             )
-        record = self.store.create_plan(terrain_id, request)
+        record = self.store.create_plan(terrain_id, request, owner=self.access.owner)
         self.jobs.submit_plan(record.id)
         return record
 
+    def _check_bounds(self, sweep_points: int, simulation: dict[str, Any]) -> None:
+        limit = self.limits.max_sweep_points
+        if sweep_points > limit:
+            raise InputError(
+                f"planner.w_l_step gives a sweep of {sweep_points:,} weight sets; this service "
+                f"allows 2 to {limit:,} (ROVERPATH_MAX_SWEEP_POINTS, at most "
+                f"{MAX_SWEEP_POINTS:,}): use a larger w_l_step or a narrower w_l_min–w_l_max.",
+                field="planner.w_l_step",
+            )
+        drive = simulation.get("max_drive_s")
+        if drive is not None and float(drive) > self.limits.max_drive_s:
+            raise InputError(
+                f"simulation.max_drive_s must lie in (0, {self.limits.max_drive_s:g}] s on this "
+                f"service (ROVERPATH_MAX_DRIVE_S), got {float(drive):g} s.",
+                field="simulation.max_drive_s",
+            )
+
     # --- read ---------------------------------------------------------------------------------
     def get(self, plan_id: str) -> PlanRecord:
+        """The caller's plan; NotFoundError when it does not exist or is another's."""
         record = self.store.get_plan(plan_id) if ID_PATTERN.match(plan_id) else None
-        if record is None:
+        if record is None or not self.access.can_see(record.owner):
             raise NotFoundError(unknown_plan(plan_id))
         return record
+
+    def owned(self, limit: int) -> list[dict[str, Any]]:
+        """The caller's plans, newest first, as small summaries (no results)."""
+        return [summary(record) for record in self.store.list_plans(self.access.owner, limit)]
 
     def view(self, record: PlanRecord, *, with_result: bool = True) -> dict[str, Any]:
         """The plan as GET /api/v1/plans/{id} shows it."""
@@ -145,6 +222,21 @@ class PlanService:
             return record
         self.jobs.revoke_plan(plan_id, list(record.candidates))
         return self.get(plan_id)
+
+
+def summary(record: PlanRecord) -> dict[str, Any]:
+    """A plan in a list: enough to pick it, not its result."""
+    return {
+        "id": record.id,
+        "status": record.status,
+        "created_at": record.created_at,
+        "updated_at": record.updated_at,
+        "terrain_id": record.terrain_id,
+        "start_m": record.request.get("start_m"),
+        "goal_m": record.request.get("goal_m"),
+        "recommended": record.recommended,
+        "links": {"self": f"{API_PREFIX}/plans/{record.id}"},
+    }
 
 
 def check_on_terrain(terrain: Terrain, xy_m: tuple[float, float], which: str) -> tuple[int, int]:

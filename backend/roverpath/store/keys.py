@@ -9,11 +9,13 @@ key                                        type    holds
 ``P:terrain:{tid}``                        hash    ``record`` (JSON terrain record),
                                                    ``grid`` (JSON: resolution, origin, CRS ...),
                                                    ``elevation`` (zlib-compressed ``.npy`` bytes
-                                                   of the float64 elevations, NaN = nodata)
+                                                   of the float64 elevations, NaN = nodata),
+                                                   ``owner`` (owner id)
 ``P:plan:{pid}``                           hash    ``status``, ``terrain_id``, ``request`` (JSON),
                                                    ``stage``, ``fraction``, ``message``, ``error``
                                                    (JSON problem or empty), ``created_at``,
-                                                   ``updated_at`` (Unix s), ``version`` (counter)
+                                                   ``updated_at`` (Unix s), ``version`` (counter),
+                                                   ``owner``, ``recommended`` (label or empty)
 ``P:plan:{pid}:candidates``                hash    label → candidate status (``queued``,
                                                    ``running``, ``reached``, ``stuck`` ...,
                                                    ``not_simulated``, ``failed``)
@@ -22,7 +24,15 @@ key                                        type    holds
 ``P:plan:{pid}:trajectory:{label}``        string  zlib JSON time series of that run
 ``P:plan:{pid}:result``                    string  zlib JSON of the finished plan's result
 ``P:worker:{hostname}``                    string  JSON heartbeat of a live worker (short TTL)
+``P:owner:{oid}:terrains``                 zset    terrain id → created_at: the owner's terrains
+``P:owner:{oid}:plans``                    zset    plan id → created_at: the owner's plans
+``P:idem:{oid}:{digest}``                  string  JSON of an Idempotency-Key's first request
+                                                   (``digest``: SHA-256 of the header's value)
+``P:rate:{kind}:{bucket}:{window}``        string  request counter of one rate-limit window
 =========================================  ======  ===============================================
+
+``oid`` is the owner id: a hash of the API key that made the record (never the key itself), or
+``public`` when the service runs without keys. Terrain and plan hashes carry it as ``owner``.
 
 Channel ``P:plan:{pid}:events`` (pub/sub, not a key) carries the plan's ``version`` after every
 change; the events stream re-reads the record when it hears one.
@@ -70,6 +80,22 @@ class KeyLayout:
 
     def worker(self, hostname: str) -> str:
         return f"{self.prefix}:worker:{hostname}"
+
+    def owner_terrains(self, owner: str) -> str:
+        return f"{self.prefix}:owner:{owner}:terrains"
+
+    def owner_plans(self, owner: str) -> str:
+        return f"{self.prefix}:owner:{owner}:plans"
+
+    def idempotency(self, owner: str, digest: str) -> str:
+        return f"{self.prefix}:idem:{owner}:{digest}"
+
+    def rate(self, kind: str, bucket: str, window: int) -> str:
+        return f"{self.prefix}:rate:{kind}:{bucket}:{window}"
+
+    @property
+    def rate_pattern(self) -> str:
+        return f"{self.prefix}:rate:*"
 
     def plan_keys(self, plan_id: str, labels: list[str]) -> list[str]:
         """Every key of one plan (the trajectories of ``labels`` included)."""

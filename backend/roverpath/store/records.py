@@ -59,6 +59,8 @@ class PlanRecord:
     updated_at: float
     version: int
     has_result: bool = False
+    owner: str = ""
+    recommended: str | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -94,6 +96,8 @@ class PlanRecord:
             updated_at=float(text("updated_at", "0")),
             version=int(text("version", "0")),
             has_result=text("has_result") == "1",
+            owner=text("owner"),
+            recommended=text("recommended") or None,
         )
 
 
@@ -103,6 +107,7 @@ class TerrainRecord:
 
     id: str
     record: dict[str, Any]
+    owner: str = ""
 
     def to_dict(self) -> dict[str, Any]:
         return {"id": self.id, **self.record}

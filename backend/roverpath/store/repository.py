@@ -6,7 +6,12 @@ policy:
 - a terrain expires ``terrain_ttl_s`` after it was stored or last used by a plan;
 - every key of a plan expires ``plan_ttl_s`` after the plan's last change (each write sets the
   TTL of what it writes, and the final write re-sets it on all the plan's keys together);
-- a worker heartbeat lives three heartbeat periods, so a dead worker drops out within seconds.
+- a worker heartbeat lives three heartbeat periods, so a dead worker drops out within seconds;
+- an owner's index of terrains (plans) lives as long as its newest entry; entries whose record
+  expired are dropped when the index is read, and entries older than the TTL plus a day are
+  trimmed on every write;
+- an Idempotency-Key's entry lives ``idempotency_ttl_s`` (set per call) after its first
+  request, and only ``PENDING_IDEMPOTENCY_TTL_S`` while that request is still being handled.
 
 Writes that move a plan forward (stage, candidate results, the result) are conditional: they
 happen only while the plan is still active (not succeeded, failed or cancelled), checked and
@@ -41,6 +46,13 @@ from roverpath.store.records import (
 from roverpath.terrain.model import Terrain
 
 Writer = Callable[[Pipeline], None]
+
+#: the owner of records made while the service runs without API keys
+PUBLIC_OWNER = "public"
+#: an index entry this much older than the record TTL is trimmed whatever its record does
+_INDEX_SLACK_S = 24 * 3600
+#: a claimed Idempotency-Key whose request never completes (its process died) frees itself
+PENDING_IDEMPOTENCY_TTL_S = 300
 
 
 def _b(raw: bytes | str) -> bytes:
@@ -103,12 +115,15 @@ class Store:
             return False
 
     # --- terrains -------------------------------------------------------------------------
-    def save_terrain(self, terrain: Terrain, *, name: str | None = None) -> TerrainRecord:
+    def save_terrain(
+        self, terrain: Terrain, *, name: str | None = None, owner: str = PUBLIC_OWNER
+    ) -> TerrainRecord:
         terrain_id = new_id()
+        now = time.time()
         record: dict[str, Any] = {
             **terrain.summary(),
             "name": name,
-            "created_at": time.time(),
+            "created_at": now,
         }
         key = self.keys.terrain(terrain_id)
         with self.redis.pipeline(transaction=True) as pipe:
@@ -118,17 +133,73 @@ class Store:
                     "record": codec.dumps_json(record),
                     "grid": codec.dumps_json(codec.terrain_grid(terrain)),
                     "elevation": codec.pack_elevation(terrain.elevation_m),
+                    "owner": owner,
                 },
             )
             pipe.expire(key, self.terrain_ttl_s)
+            self._index(pipe, self.keys.owner_terrains(owner), terrain_id, now, self.terrain_ttl_s)
             pipe.execute()
-        return TerrainRecord(id=terrain_id, record=record)
+        return TerrainRecord(id=terrain_id, record=record, owner=owner)
 
     def get_terrain_record(self, terrain_id: str) -> TerrainRecord | None:
-        raw = self.redis.hget(self.keys.terrain(terrain_id), "record")
+        raw, owner = self.redis.hmget(self.keys.terrain(terrain_id), ["record", "owner"])
         if raw is None:
             return None
-        return TerrainRecord(id=terrain_id, record=json.loads(raw))
+        return TerrainRecord(
+            id=terrain_id, record=json.loads(raw), owner=_s(owner) if owner else PUBLIC_OWNER
+        )
+
+    def list_terrains(self, owner: str, limit: int) -> list[TerrainRecord]:
+        """The owner's terrains that still exist, newest first, at most ``limit``."""
+        index = self.keys.owner_terrains(owner)
+        ids, rows = self._read_index(
+            index, limit, lambda pipe, tid: pipe.hmget(self.keys.terrain(tid), ["record"])
+        )
+        out = []
+        for tid, (raw,) in zip(ids, rows, strict=True):
+            if raw is not None:
+                out.append(TerrainRecord(id=tid, record=json.loads(raw), owner=owner))
+        return out
+
+    # --- owner indexes ----------------------------------------------------------------------
+    @staticmethod
+    def _index(pipe: Pipeline, index: str, record_id: str, now: float, ttl_s: int) -> None:
+        pipe.zadd(index, {record_id: now})
+        pipe.zremrangebyscore(index, "-inf", now - ttl_s - _INDEX_SLACK_S)
+        pipe.expire(index, ttl_s + _INDEX_SLACK_S)
+
+    def _read_index(
+        self, index: str, limit: int, read: Callable[[Pipeline, str], Any]
+    ) -> tuple[list[str], list[Any]]:
+        """Up to ``limit`` ids of an index, newest first, each with what ``read`` fetched;
+        ids whose record is gone are dropped from the index (and from the answer)."""
+        ids: list[str] = []
+        rows: list[Any] = []
+        seen: set[str] = set()
+        start = 0
+        while len(ids) < limit:
+            found: Any = self.redis.zrevrange(index, start, start + limit - 1)
+            raw = [_s(r) for r in found]
+            batch = [r for r in raw if r not in seen]
+            if not raw:
+                break
+            seen.update(batch)
+            start += len(raw)
+            with self.redis.pipeline(transaction=False) as pipe:
+                for record_id in batch:
+                    read(pipe, record_id)
+                fetched = pipe.execute()
+            gone = []
+            for record_id, row in zip(batch, fetched, strict=True):
+                if not row or (isinstance(row, list) and row[0] is None):
+                    gone.append(record_id)
+                elif len(ids) < limit:
+                    ids.append(record_id)
+                    rows.append(row)
+            if gone:
+                self.redis.zrem(index, *gone)
+                start -= len(gone)
+        return ids, rows
 
     def load_terrain(self, terrain_id: str) -> Terrain | None:
         grid, elevation = self.redis.hmget(self.keys.terrain(terrain_id), ["grid", "elevation"])
@@ -141,7 +212,9 @@ class Store:
         return bool(self.redis.expire(self.keys.terrain(terrain_id), self.terrain_ttl_s))
 
     # --- plans: creation and reading --------------------------------------------------------
-    def create_plan(self, terrain_id: str, request: dict[str, Any]) -> PlanRecord:
+    def create_plan(
+        self, terrain_id: str, request: dict[str, Any], *, owner: str = PUBLIC_OWNER
+    ) -> PlanRecord:
         plan_id = new_id()
         now = time.time()
         key = self.keys.plan(plan_id)
@@ -159,10 +232,12 @@ class Store:
                     "created_at": repr(now),
                     "updated_at": repr(now),
                     "version": "1",
+                    "owner": owner,
                 },
             )
             pipe.expire(key, self.plan_ttl_s)
             pipe.expire(self.keys.terrain(terrain_id), self.terrain_ttl_s)
+            self._index(pipe, self.keys.owner_plans(owner), plan_id, now, self.plan_ttl_s)
             pipe.execute()
         record = self.get_plan(plan_id)
         assert record is not None
@@ -176,6 +251,14 @@ class Store:
         if not plan:
             return None
         return PlanRecord.from_hashes(plan_id, plan, candidates)
+
+    def list_plans(self, owner: str, limit: int) -> list[PlanRecord]:
+        """The owner's plans that still exist, newest first, at most ``limit`` (records
+        without their candidates' statuses)."""
+        ids, rows = self._read_index(
+            self.keys.owner_plans(owner), limit, lambda pipe, pid: pipe.hgetall(self.keys.plan(pid))
+        )
+        return [PlanRecord.from_hashes(pid, row, {}) for pid, row in zip(ids, rows, strict=True)]
 
     def get_planning(self, plan_id: str) -> dict[str, Any] | None:
         raw = self.redis.get(self.keys.planning(plan_id))
@@ -346,6 +429,7 @@ class Store:
             "fraction": "1.0",
             "message": message,
             "has_result": "1",
+            "recommended": str(result.get("recommended") or ""),
         }
         return self._write_if_active(plan_id, fields, writer, touch_labels=labels)
 
@@ -387,6 +471,34 @@ class Store:
     def _labels(self, plan_id: str) -> list[str]:
         return sorted(self._candidate_statuses(plan_id))
 
+    # --- idempotency keys --------------------------------------------------------------------
+    def claim_idempotency(self, owner: str, digest: str, fingerprint: str) -> dict[str, Any] | None:
+        """Claim a key for a first request (SET NX): None when claimed here, else the entry a
+        request before this one left (``state`` ``pending`` or ``done``)."""
+        key = self.keys.idempotency(owner, digest)
+        entry = codec.dumps_json({"fingerprint": fingerprint, "state": "pending"})
+        while True:
+            if self.redis.set(key, entry, nx=True, ex=PENDING_IDEMPOTENCY_TTL_S):
+                return None
+            existing = self.get_idempotency(owner, digest)
+            if existing is not None:  # else it expired or was released in between: again
+                return existing
+
+    def get_idempotency(self, owner: str, digest: str) -> dict[str, Any] | None:
+        raw = self.redis.get(self.keys.idempotency(owner, digest))
+        return None if raw is None else dict(json.loads(raw))
+
+    def complete_idempotency(
+        self, owner: str, digest: str, entry: dict[str, Any], ttl_s: int
+    ) -> None:
+        """Record the first request's answer; it is what every repeat gets for ``ttl_s``."""
+        key = self.keys.idempotency(owner, digest)
+        self.redis.set(key, codec.dumps_json({**entry, "state": "done"}), ex=ttl_s)
+
+    def release_idempotency(self, owner: str, digest: str) -> None:
+        """Forget a claim whose request failed, so a retry runs it again."""
+        self.redis.delete(self.keys.idempotency(owner, digest))
+
     # --- workers ------------------------------------------------------------------------------
     def beat_worker(self, hostname: str, info: dict[str, Any], ttl_s: float) -> None:
         payload = codec.dumps_json({**info, "hostname": hostname, "seen_at": time.time()})
@@ -420,12 +532,12 @@ class Store:
         return deleted
 
     def fingerprint(self) -> dict[str, str]:
-        """A digest of every stored value but the heartbeats: equal before and after means
-        nothing changed."""
+        """A digest of every stored value but the heartbeats and rate counters: equal before
+        and after means nothing changed."""
         out: dict[str, str] = {}
         for key in self.redis.scan_iter(match=self.keys.all_pattern, count=500):
             name = key.decode()
-            if name.startswith(self.keys.worker_pattern[:-1]):
+            if name.startswith((self.keys.worker_pattern[:-1], self.keys.rate_pattern[:-1])):
                 continue
             dumped = self.redis.dump(key)
             if dumped is not None:

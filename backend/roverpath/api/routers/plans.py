@@ -12,8 +12,9 @@ from fastapi import APIRouter, Response
 from fastapi.responses import StreamingResponse
 from starlette.concurrency import run_in_threadpool
 
-from roverpath.api.deps import PlanServiceDep
-from roverpath.api.schemas import Plan, PlanRequest, Problem, Trajectory
+from roverpath.api.deps import IdempotencyKey, PlanServiceDep
+from roverpath.api.routers.terrains import IDEMPOTENCY_TEXT, ListLimit
+from roverpath.api.schemas import Plan, PlanList, PlanRequest, Problem, Trajectory
 
 router = APIRouter(prefix="/plans", tags=["plans"])
 
@@ -28,14 +29,34 @@ _PROBLEM = {"model": Problem, "content": {"application/problem+json": {}}}
     description="Queues planning on the terrain, one simulation per candidate path, then the "
     "evaluation. Answers 202 with `Location: /api/v1/plans/{id}`; follow it with GET or "
     "`/events`. Start and goal are checked against the map first (422 when off the map or on "
-    "nodata).",
-    responses={404: _PROBLEM, 422: _PROBLEM},
+    "nodata), and every planner and simulation setting against its bounds (422 naming the "
+    "field and its range)." + IDEMPOTENCY_TEXT,
+    responses={404: _PROBLEM, 409: _PROBLEM, 422: _PROBLEM},
 )
-def submit_plan(service: PlanServiceDep, response: Response, body: PlanRequest) -> dict[str, Any]:
+def submit_plan(
+    service: PlanServiceDep,
+    response: Response,
+    body: PlanRequest,
+    idempotency_key: IdempotencyKey = None,
+) -> dict[str, Any]:
     request = body.model_dump(mode="json", exclude_none=True)
-    record = service.submit(request)
+    record, replayed = service.submit(request, idempotency_key=idempotency_key)
     response.headers["Location"] = f"/api/v1/plans/{record.id}"
+    if replayed:
+        response.headers["Idempotent-Replayed"] = "true"
     return service.view(record)
+
+
+@router.get(
+    "",
+    response_model=PlanList,
+    summary="The caller's plans",
+    description="The plans this API key submitted (all plans when the service runs without "
+    "keys), newest first, as summaries without results; expired ones drop out.",
+)
+def list_plans(service: PlanServiceDep, limit: ListLimit = 50) -> dict[str, Any]:
+    items = service.owned(limit)
+    return {"items": items, "count": len(items), "limit": limit}
 
 
 @router.get(

@@ -12,13 +12,40 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from fastapi import APIRouter, File, Form, Query, Response, UploadFile
 
-from roverpath.api.deps import TerrainServiceDep
-from roverpath.api.schemas import Elevation, FractalRequest, Problem, Terrain
+from roverpath.api.deps import IdempotencyKey, TerrainServiceDep
+from roverpath.api.schemas import Elevation, FractalRequest, Problem, Terrain, TerrainList
 from roverpath.terrain.io import SUPPORTED_FORMATS_TEXT
 
 router = APIRouter(prefix="/terrains", tags=["terrains"])
 
 _PROBLEM = {"model": Problem, "content": {"application/problem+json": {}}}
+MAX_LIST = 500
+ListLimit = Annotated[
+    int, Query(ge=1, le=MAX_LIST, description=f"how many, newest first (1–{MAX_LIST})")
+]
+IDEMPOTENCY_TEXT = (
+    " With an `Idempotency-Key` header, a repeat of the same request (same key, same body) "
+    "answers the first answer again (same id, `Idempotent-Replayed: true`) and stores nothing "
+    "new; the same key with another body is a 422."
+)
+
+
+def _created(response: Response, terrain_id: str, replayed: bool) -> None:
+    response.headers["Location"] = f"/api/v1/terrains/{terrain_id}"
+    if replayed:
+        response.headers["Idempotent-Replayed"] = "true"
+
+
+@router.get(
+    "",
+    response_model=TerrainList,
+    summary="The caller's terrains",
+    description="The terrains this API key made (all terrains when the service runs without "
+    "keys), newest first; expired ones drop out.",
+)
+def list_terrains(service: TerrainServiceDep, limit: ListLimit = 50) -> dict[str, Any]:
+    items = [record.to_dict() for record in service.owned(limit)]
+    return {"items": items, "count": len(items), "limit": limit}
 
 
 @router.post(
@@ -28,30 +55,44 @@ _PROBLEM = {"model": Problem, "content": {"application/problem+json": {}}}
     summary="Upload a DEM",
     description=f"Multipart upload (field `file`). Formats: {SUPPORTED_FORMATS_TEXT}. The "
     "format is recognised by content, then extension. Cell size comes from georeferencing "
-    "where present; give `resolution_m` otherwise (and `z_scale_m` for PNG height maps).",
+    "where present; give `resolution_m` otherwise (and `z_scale_m` for PNG height maps)."
+    + IDEMPOTENCY_TEXT,
     responses={
         413: {**_PROBLEM, "description": "body over the upload limit, or grid over max cells"},
         415: {**_PROBLEM, "description": "not a DEM roverpath can read (wrong or corrupt)"},
         422: {**_PROBLEM, "description": "a grid roverpath cannot plan on, or a bad field"},
+        409: {
+            **_PROBLEM,
+            "description": "the first request with this Idempotency-Key is still being handled",
+        },
     },
 )
 def upload_terrain(
     service: TerrainServiceDep,
     response: Response,
     file: Annotated[UploadFile, File(description="the DEM file")],
-    resolution_m: Annotated[float | None, Form(gt=0, description="cell size in metres")] = None,
-    z_scale_m: Annotated[float | None, Form(description="metres per stored unit (PNG)")] = None,
-    z_offset_m: Annotated[float, Form(description="metres added after scaling")] = 0.0,
+    resolution_m: Annotated[
+        float | None, Form(gt=0, le=1e6, allow_inf_nan=False, description="cell size in metres")
+    ] = None,
+    z_scale_m: Annotated[
+        float | None,
+        Form(allow_inf_nan=False, description="metres per stored unit (PNG)"),
+    ] = None,
+    z_offset_m: Annotated[
+        float, Form(allow_inf_nan=False, description="metres added after scaling")
+    ] = 0.0,
+    idempotency_key: IdempotencyKey = None,
 ) -> dict[str, Any]:
     data = file.file.read()
-    record = service.upload(
+    record, replayed = service.upload(
         data,
         file.filename or "",
         resolution_m=resolution_m,
         z_scale_m=z_scale_m,
         z_offset_m=z_offset_m,
+        idempotency_key=idempotency_key,
     )
-    response.headers["Location"] = f"/api/v1/terrains/{record.id}"
+    _created(response, record.id, replayed)
     return record.to_dict()
 
 
@@ -60,14 +101,20 @@ def upload_terrain(
     status_code=201,
     response_model=Terrain,
     summary="Make a fractal terrain",
-    responses={413: _PROBLEM, 422: _PROBLEM},
+    description="The generator of `roverpath terrain fractal`." + IDEMPOTENCY_TEXT,
+    responses={409: _PROBLEM, 413: _PROBLEM, 422: _PROBLEM},
 )
 def fractal_terrain(
-    service: TerrainServiceDep, response: Response, body: FractalRequest
+    service: TerrainServiceDep,
+    response: Response,
+    body: FractalRequest,
+    idempotency_key: IdempotencyKey = None,
 ) -> dict[str, Any]:
     overrides = body.model_dump(exclude={"demo"}, exclude_none=True)
-    record = service.fractal(demo=body.demo, overrides=overrides)
-    response.headers["Location"] = f"/api/v1/terrains/{record.id}"
+    record, replayed = service.fractal(
+        demo=body.demo, overrides=overrides, idempotency_key=idempotency_key
+    )
+    _created(response, record.id, replayed)
     return record.to_dict()
 
 
