@@ -18,7 +18,13 @@ KEY = "k3y-for-the-tests-0123456789"
 
 
 def test_requests_without_a_matching_key_are_401_and_health_stays_open() -> None:
-    app = create_app(Settings(api_keys=[KEY], cors_origins=["https://ops.example"]))
+    settings = Settings(
+        api_keys=[KEY],
+        cors_origins=["https://ops.example"],
+        rate_limit_reads=0,
+        rate_limit_writes=0,
+    )
+    app = create_app(settings)
     with TestClient(app) as client:
         body = assert_problem(client.get("/api/v1/presets"), 401, mentions="X-API-Key")
         assert body["title"] == "Unauthorized"

@@ -93,7 +93,12 @@ class PlanService:
             raise NotFoundError(unknown_terrain(terrain_id))
         inputs = planning_inputs(request)
         self._check_bounds(inputs.spec.sweep.n_points, inputs.simulation_options)
-        simulation_params(inputs.rover, inputs.simulation_options)  # the core's own checks
+        try:  # the core's own checks (output_hz against dt_s ...)
+            simulation_params(inputs.rover, inputs.simulation_options)
+        except InputError as exc:
+            if exc.field and not exc.field.startswith("simulation"):
+                exc.field = f"simulation.{exc.field}"
+            raise
         start = check_on_terrain(terrain, inputs.start_m, "start")
         goal = check_on_terrain(terrain, inputs.goal_m, "goal")
         if start == goal:
