@@ -63,17 +63,20 @@ class PlanService:
     ) -> tuple[PlanRecord, bool]:
         """Check, store and queue a plan once per ``idempotency_key``: (record, replayed)."""
 
+        created: list[PlanRecord] = []
+
+        def create() -> str:
+            created.append(self._submit(request))
+            return created[0].id
+
         def exists(plan_id: str) -> bool:
             return self.store.get_plan(plan_id) is not None
 
         plan_id, replayed = self.idempotency.run(
-            self.access,
-            idempotency_key,
-            fingerprint("plans", request),
-            lambda: self._submit(request).id,
-            exists,
+            self.access, idempotency_key, fingerprint("plans", request), create, exists
         )
-        return self.get(plan_id), replayed
+        # the first answer is the record as stored (queued), not as a worker may have moved it
+        return (created[0] if created else self.get(plan_id)), replayed
 
     def _submit(self, request: dict[str, Any]) -> PlanRecord:
         """Check everything that can be checked without planning, then store and queue.
