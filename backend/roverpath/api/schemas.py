@@ -88,10 +88,10 @@ class Elevation(BaseModel):
 class Hill(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    x_m: FiniteFloat
-    y_m: FiniteFloat
-    height_m: FiniteFloat
-    sigma_m: FiniteFloat = Field(gt=0)
+    x_m: FiniteFloat = Field(ge=-1e6, le=1e6)
+    y_m: FiniteFloat = Field(ge=-1e6, le=1e6)
+    height_m: FiniteFloat = Field(ge=-1e4, le=1e4)
+    sigma_m: FiniteFloat = Field(gt=0, le=1e6)
 
 
 class FractalRequest(BaseModel):
@@ -114,7 +114,7 @@ class FractalRequest(BaseModel):
     size_m: FiniteFloat | None = Field(default=None, gt=0, le=100_000)
     nodes: int | None = Field(default=None, ge=3, le=8192)
     hurst: FiniteFloat | None = Field(default=None, gt=0, lt=1)
-    sigma_m: FiniteFloat | None = Field(default=None, ge=0)
+    sigma_m: FiniteFloat | None = Field(default=None, ge=0, le=1e4)
     seed: int | None = Field(default=None, ge=0, le=2**32 - 1)
     hill: Hill | None = None
 
