@@ -316,7 +316,7 @@ def test_a_malformed_idempotency_key_is_422(
 def test_rate_limits_answer_429_with_retry_after_per_key_and_kind(stack: Any) -> None:
     # fresh keys: budgets other tests spent in this window do not count
     alice, bob = f"alice-{uuid.uuid4().hex}", f"bob-{uuid.uuid4().hex}"
-    ALICE, BOB = {"X-API-Key": alice}, {"X-API-Key": bob}  # noqa: N806
+    ALICE, BOB = {"X-API-Key": alice}, {"X-API-Key": bob}
     limits = {"rate_limit_reads": 3, "rate_limit_writes": 2, "rate_limit_window_s": 60}
     with keyed_app(stack, (alice, bob), **limits) as c:
         for _ in range(3):
