@@ -11,7 +11,7 @@ from typing import Any
 import httpx
 
 sys.path.insert(0, str(Path(__file__).parents[2]))
-from bench.bench_service import ACTIVE, TERMINAL, run_load  # noqa: E402
+from bench.bench_service import ACTIVE, TERMINAL, run_load
 
 
 def test_mixed_submissions_and_reads_lose_nothing(stack: Any, http: httpx.Client) -> None:
