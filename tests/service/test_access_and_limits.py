@@ -82,6 +82,19 @@ def keyed(stack: Any) -> Iterator[TestClient]:
         yield client
 
 
+@pytest.fixture(scope="module", autouse=True)
+def no_plans_left_running(stack: Any, keyed: TestClient) -> Iterator[None]:
+    """Cancel what this module's plans still have to do, so no worker writes into the store
+    while the next module's tests compare it before and after."""
+    yield
+    with stack.client() as http:
+        for client, headers in ((http, {}), (keyed, ALICE), (keyed, BOB)):
+            listed = client.get("/api/v1/plans", params={"limit": 500}, headers=headers)
+            for plan in listed.json()["items"]:
+                if plan["status"] in ("queued", "planning", "simulating"):
+                    client.delete(f"/api/v1/plans/{plan['id']}", headers=headers)
+
+
 @pytest.fixture(scope="module")
 def terrain_id(stack: Any) -> str:
     with stack.client() as http:
@@ -350,6 +363,14 @@ def test_without_keys_the_budget_is_the_client_address(stack: Any) -> None:
         assert [c.get("/api/v1/presets").status_code for _ in range(3)] == [200, 200, 429]
 
 
+def plan_records(stack: Any) -> set[str]:
+    return {
+        k.decode()
+        for k in stack.store.redis.scan_iter(match=f"{stack.key_prefix}:plan:*")
+        if k.decode().count(":") == 2
+    }
+
+
 # --- parameter bounds -------------------------------------------------------------------------
 @pytest.mark.parametrize(
     ("extra", "field", "mentions"),
@@ -378,11 +399,13 @@ def test_every_plan_parameter_is_bounded(
     field: str,
     mentions: str,
 ) -> None:
-    before = stack.store.fingerprint()
+    # nothing stored: no new plan record (this module's earlier plans may still be running,
+    # so the store as a whole is not compared)
+    before = plan_records(stack)
     r = http.post("/api/v1/plans", json=plan_body(terrain_id, **extra))
     body = assert_problem(r, 422, mentions=mentions)
     assert body["field"] == field, body
-    assert stack.store.fingerprint() == before
+    assert plan_records(stack) == before
 
 
 def test_plan_parameters_inside_the_bounds_are_accepted(
