@@ -65,6 +65,8 @@ class PlanRecord:
     has_result: bool = False
     samples_done: int = 0
     samples_total: int = 0
+    owner: str = ""
+    recommended: str | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -104,6 +106,8 @@ class PlanRecord:
             has_result=text("has_result") == "1",
             samples_done=min(samples_done, samples_total),
             samples_total=samples_total,
+            owner=text("owner"),
+            recommended=text("recommended") or None,
         )
 
 
@@ -113,6 +117,7 @@ class TerrainRecord:
 
     id: str
     record: dict[str, Any]
+    owner: str = ""
 
     def to_dict(self) -> dict[str, Any]:
         return {"id": self.id, **self.record}
