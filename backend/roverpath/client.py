@@ -185,8 +185,12 @@ class RoverpathClient:
         planner: dict[str, Any] | None = None,
         simulation: dict[str, Any] | None = None,
         uncertainty: dict[str, Any] | None = None,
+        soil_map_id: str | None = None,
+        idempotency_key: str | None = None,
     ) -> PlanRecord:
-        """Queue a plan; ``uncertainty={"samples": N, "seed": S}`` adds the soil Monte Carlo."""
+        """Queue a plan; ``uncertainty={"samples": N, "seed": S}`` adds the soil Monte Carlo,
+        ``soil_map_id`` plans on a stored soil map, and ``idempotency_key`` makes a retry of
+        this call safe (a repeat gets the first plan, not a second one)."""
         body: dict[str, Any] = {
             "terrain_id": terrain_id,
             "start_m": [float(start_m[0]), float(start_m[1])],
@@ -198,10 +202,46 @@ class RoverpathClient:
             ("planner", planner),
             ("simulation", simulation),
             ("uncertainty", uncertainty),
+            ("soil_map_id", soil_map_id),
         ):
             if value is not None:
                 body[name] = value
-        return cast(PlanRecord, self._json("POST", "/api/v1/plans", json=body))
+        headers = {"Idempotency-Key": idempotency_key} if idempotency_key else {}
+        return cast(PlanRecord, self._json("POST", "/api/v1/plans", json=body, headers=headers))
+
+    def list_plans(self, *, limit: int = 50) -> list[dict[str, Any]]:
+        """The caller's plans, newest first, as small summaries (no results)."""
+        return list(self._json("GET", "/api/v1/plans", params={"limit": limit})["items"])
+
+    def list_terrains(self, *, limit: int = 50) -> list[TerrainRecord]:
+        return list(self._json("GET", "/api/v1/terrains", params={"limit": limit})["items"])
+
+    def upload_soil_map(
+        self, terrain_id: str, path: str | Path, legend: dict[int, str] | str
+    ) -> dict[str, Any]:
+        """Store a soil-class raster beside a terrain; ``legend`` maps class id → soil preset."""
+        p = Path(path)
+        text = (
+            legend if isinstance(legend, str) else ",".join(f"{k}={v}" for k, v in legend.items())
+        )
+        files = {"file": (p.name, p.read_bytes(), "application/octet-stream")}
+        return dict(
+            self._json(
+                "POST",
+                f"/api/v1/terrains/{terrain_id}/soil-maps",
+                files=files,
+                data={"legend": text},
+            )
+        )
+
+    def paint_soil_map(
+        self, terrain_id: str, default_soil: str, regions: list[dict[str, Any]]
+    ) -> dict[str, Any]:
+        """A soil map from polygons: ``[{"polygon_m": [[x, y], ...], "soil": name}, ...]``."""
+        body = {"default_soil": default_soil, "regions": regions}
+        return dict(
+            self._json("POST", f"/api/v1/terrains/{terrain_id}/soil-maps/regions", json=body)
+        )
 
     def get_plan(self, plan_id: str) -> PlanRecord:
         return cast(PlanRecord, self._json("GET", f"/api/v1/plans/{plan_id}"))

@@ -152,3 +152,20 @@ def test_a_plan_on_a_half_loose_map_takes_the_firm_side_as_in_process(
     for remote, mine in zip(result["candidates"], local["candidates"], strict=True):
         assert remote["nodes"] == mine["nodes"]
         assert remote["simulation"]["energy_wh"] == mine["simulation"]["energy_wh"]
+
+
+def test_the_python_client_paints_a_map_and_submits_on_it_once(stack: Any, terrain_id: str) -> None:
+    from roverpath.client import RoverpathClient
+
+    with RoverpathClient(stack.base_url) as api:
+        record = api.paint_soil_map(
+            terrain_id,
+            LOOSE,
+            [{"polygon_m": [[-1, -1], [9, -1], [9, 2.95], [-1, 2.95]], "soil": FIRM}],
+        )
+        kwargs: dict[str, Any] = {"soil_map_id": record["id"], "idempotency_key": "soil-run-1"}
+        first = api.submit_plan(terrain_id, START_M, GOAL_M, **kwargs)
+        again = api.submit_plan(terrain_id, START_M, GOAL_M, **kwargs)
+        assert again["id"] == first["id"]  # a retried call made no second plan
+        assert first["id"] in [p["id"] for p in api.list_plans()]
+        api.cancel_plan(first["id"])

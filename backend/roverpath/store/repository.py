@@ -846,12 +846,19 @@ class Store:
         return deleted
 
     def fingerprint(self) -> dict[str, str]:
-        """A digest of every stored value but the heartbeats and rate counters: equal before
-        and after means nothing changed."""
+        """A digest of every stored value but the housekeeping (heartbeats, rate counters, job
+        leases and the reaper's lock, which running jobs and sweeps change on their own): equal
+        before and after means nothing a user stored changed."""
         out: dict[str, str] = {}
+        housekeeping = (self.keys.worker_pattern[:-1], self.keys.rate_pattern[:-1])
         for key in self.redis.scan_iter(match=self.keys.all_pattern, count=500):
             name = key.decode()
-            if name.startswith((self.keys.worker_pattern[:-1], self.keys.rate_pattern[:-1])):
+            if (
+                name.startswith(housekeeping)
+                or name == self.keys.reaper_lock
+                or ":lease:" in name
+                or name.endswith(":jobs")
+            ):
                 continue
             dumped = self.redis.dump(key)
             if dumped is not None:
