@@ -286,6 +286,36 @@ class RoverpathClient:
         data = {"name": name} if name else {}
         return self._json("POST", f"/api/v1/plans/{plan_id}/paths/upload", files=files, data=data)
 
+    def upload_path_bytes(
+        self, plan_id: str, content: bytes, filename: str, *, name: str | None = None
+    ) -> dict[str, Any]:
+        """:meth:`upload_path` from bytes in memory (the viewer's upload button)."""
+        files = {"file": (filename, content, "application/octet-stream")}
+        data = {"name": name} if name else {}
+        return dict(
+            self._json("POST", f"/api/v1/plans/{plan_id}/paths/upload", files=files, data=data)
+        )
+
+    def operator_trajectory(self, plan_id: str, path_id: str) -> dict[str, list[Any]]:
+        """A driven operator path's time series as columns (the candidates' columns)."""
+        body = self._json("GET", f"/api/v1/plans/{plan_id}/paths/{path_id}/trajectory")
+        return dict(body["columns"])
+
+    def export_csv(self, plan_id: str, label: str, what: str) -> bytes:
+        """``what`` = ``trajectory`` or ``waypoints``: the CSV export of a candidate or (label
+        ``op-N``) an operator path, as the API's bytes."""
+        if what not in ("trajectory", "waypoints"):
+            raise ValueError(f"unknown export {what!r}: trajectory or waypoints")
+        kind = "paths" if label.startswith("op-") else "candidates"
+        suffix = "trajectory.csv" if what == "trajectory" else "waypoints.csv"
+        if kind == "paths" and what == "waypoints":
+            raise ValueError("the API serves an operator path's waypoints as JSON only")
+        return self._request("GET", f"/api/v1/plans/{plan_id}/{kind}/{label}/{suffix}").content
+
+    def paths_geojson_bytes(self, plan_id: str) -> bytes:
+        """``GET /plans/{id}/paths.geojson`` as the API's bytes (422: not georeferenced)."""
+        return self._request("GET", f"/api/v1/plans/{plan_id}/paths.geojson").content
+
     def get_path(self, plan_id: str, path_id: str) -> dict[str, Any]:
         return dict(self._json("GET", f"/api/v1/plans/{plan_id}/paths/{path_id}"))
 

@@ -2,8 +2,15 @@
 
 The table is the paper's Table 2 (the dynamic mobility index of each run: max roll, max pitch,
 max slip ratio, max slip angle, elapsed time, energy) with the outcome, path length and mean
-power, and the weight ranges of its Table 1 (W_L, W_roll, W_pitch of each candidate). The charts
-are its Figs. 7 (roll and pitch against time) and 8 (power against time).
+power, and the weight ranges of its Table 1 (W_L, W_roll, W_pitch of each candidate); driven
+operator paths (``GET /plans/{id}/paths``) follow the candidates with the same columns. The
+charts are its Figs. 7 (roll and pitch against time) and 8 (power against time).
+
+Past the paper (docs/uncertainty.md, docs/comparison.md): a second, transposed table with a
+column per path and the rows "Pareto-optimal" and, when the plan ran the soil Monte Carlo,
+"P(reach goal)" (with Wilson's 95 % interval), "energy p50 Wh" and "energy p90 Wh"; the
+risk-aware recommendation beside the deterministic one; a box per candidate of its energy over
+the soil samples; and the Pareto scatter (energy against max tilt).
 
 Everything here reads the plan result of ``GET /api/v1/plans/{id}`` as the API sends it; a
 candidate without a ``simulation`` block, or whose status is ``not-simulated``, shows
@@ -30,9 +37,16 @@ CANDIDATE_RGB: tuple[tuple[int, int, int], ...] = (
     (250, 230, 0),  # yellow
 )
 
+# operator paths: drawn white and dashed on the terrain, dashed grey in the charts
+OPERATOR_RGB = (250, 250, 250)
+OPERATOR_CHART_RGB = (90, 90, 90)
+OPERATOR_DASHES = ("dash", "dot", "dashdot", "longdash")
+
 NOT_SIMULATED = "not simulated"
 ATTITUDE_HEIGHT_PX = 380
 POWER_HEIGHT_PX = 250
+ENERGY_HEIGHT_PX = 300
+PARETO_HEIGHT_PX = 340
 SIMULATED_OUTCOMES = ("reached", "stuck", "rollover", "deviated", "timeout")
 
 # (heading, key in simulation, decimals): the paper's Table 2 plus mean power
@@ -100,10 +114,32 @@ def _range(weights: dict[str, Any], name: str) -> str:
     return f"{_fmt(lo, 2)}–{_fmt(hi, 2)}"
 
 
+def is_operator(label: str) -> bool:
+    return label.startswith("op-")
+
+
+def operator_row(path: dict[str, Any]) -> dict[str, str]:
+    """A driven (or queued, or failed) operator path with the candidates' columns."""
+    sim = simulation_of(path)
+    row = {
+        "path": str(path.get("id") or path.get("label")),
+        "W_L": "operator",
+        "W_roll": "–",
+        "W_pitch": "–",
+        "length m": _fmt(path.get("length_m"), 2),
+        "outcome": str(sim["status"]) if sim else str(path.get("status", "?")),
+    }
+    for heading, key, decimals in SIM_COLUMNS:
+        row[heading] = _fmt(sim.get(key), decimals) if sim else "–"
+    return row
+
+
 def table_rows(
-    result: dict[str, Any], progress: dict[str, str] | None = None
+    result: dict[str, Any],
+    progress: dict[str, str] | None = None,
+    operator_paths: list[dict[str, Any]] | None = None,
 ) -> list[dict[str, str]]:
-    """One row per candidate: every cell as the text the table shows."""
+    """One row per candidate, then one per operator path: every cell as the table shows it."""
     rows = []
     recommended = recommended_label(result)
     for candidate in result.get("candidates", []):
@@ -121,11 +157,16 @@ def table_rows(
         for heading, key, decimals in SIM_COLUMNS:
             row[heading] = _fmt(sim.get(key), decimals) if sim else "–"
         rows.append(row)
+    rows += [operator_row(p) for p in operator_paths or []]
     return rows
 
 
-def table_markdown(result: dict[str, Any], progress: dict[str, str] | None = None) -> str:
-    rows = table_rows(result, progress)
+def table_markdown(
+    result: dict[str, Any],
+    progress: dict[str, str] | None = None,
+    operator_paths: list[dict[str, Any]] | None = None,
+) -> str:
+    rows = table_rows(result, progress, operator_paths)
     if not rows:
         return "_No candidate path: the planner found no way from the start to the goal._"
     headings = list(rows[0])
@@ -147,7 +188,7 @@ def recommendation_markdown(result: dict[str, Any]) -> str:
         reason = reason.get("reason") or reason.get("explanation")
     if label:
         head = f"**Recommended: path {label}** ★"
-        return f"{head}  \n{reason}" if reason else head
+        return (f"{head}  \n{reason}" if reason else head) + risk_aware_markdown(result)
     if not candidates:
         return "**No recommendation**: there is no candidate path."
     if not simulated:
@@ -156,11 +197,107 @@ def recommendation_markdown(result: dict[str, Any]) -> str:
             "driven, so there is no energy to compare; the table shows their planning "
             "figures." + (f"  \nThe API says: {reason}" if reason else "")
         )
-    return f"**No recommendation**  \n{reason or 'no run reached the goal.'}"
+    return f"**No recommendation**  \n{reason or 'no run reached the goal.'}" + (
+        risk_aware_markdown(result)
+    )
 
 
-def legend_html(result: dict[str, Any]) -> str:
-    """Each candidate's label in its path colour (HTML spans inside the markdown)."""
+def risk_aware_markdown(result: dict[str, Any]) -> str:
+    """The risk-aware verdict of the soil Monte Carlo, as a paragraph to append ('' without)."""
+    block = result.get("uncertainty")
+    if not isinstance(block, dict):
+        return ""
+    label = block.get("recommended")
+    samples = block.get("samples")
+    head = (
+        f"**Risk-aware ({samples} soil samples): path {label}**"
+        if label
+        else f"**Risk-aware ({samples} soil samples): no path is reliable enough**"
+    )
+    sentence = block.get("recommendation") or ""
+    return f"\n\n{head}  \n{sentence}"
+
+
+def uncertainty_of(candidate: dict[str, Any]) -> dict[str, Any] | None:
+    block = candidate.get("uncertainty")
+    return block if isinstance(block, dict) and block.get("samples") else None
+
+
+def _pareto_cell(result: dict[str, Any], label: str) -> str:
+    pareto = result.get("pareto")
+    if not isinstance(pareto, dict):
+        return "–"
+    if label in (pareto.get("front") or []):
+        return "yes"
+    dominated = (pareto.get("dominated_by") or {}).get(label)
+    if dominated:
+        return "no (by " + ", ".join(str(d) for d in dominated) + ")"
+    if label in (pareto.get("not_eligible") or {}):
+        return "not eligible"
+    return "–"
+
+
+def _stat(block: dict[str, Any] | None, key: str, decimals: int) -> str:
+    energy = (block or {}).get("energy_wh")
+    return _fmt(energy.get(key), decimals) if isinstance(energy, dict) else "–"
+
+
+def risk_rows(
+    result: dict[str, Any], operator_paths: list[dict[str, Any]] | None = None
+) -> dict[str, dict[str, str]]:
+    """The transposed table: row name → {path label → cell}. Rows: "Pareto-optimal" always;
+    "P(reach goal)", "energy p50 Wh", "energy p90 Wh" when the plan sampled the soil.
+    Operator paths are in no Pareto set and were not sampled: their cells read "–"."""
+    candidates = result.get("candidates", [])
+    labels = [str(c["label"]) for c in candidates]
+    ops = [str(p.get("id") or p.get("label")) for p in operator_paths or []]
+    rows: dict[str, dict[str, str]] = {
+        "Pareto-optimal": {lb: _pareto_cell(result, lb) for lb in labels}
+        | {op: "– (operator)" for op in ops}
+    }
+    blocks = {str(c["label"]): uncertainty_of(c) for c in candidates}
+    if any(blocks.values()):
+        reach, p50, p90 = {}, {}, {}
+        for lb in labels:
+            b = blocks[lb]
+            if b is None:
+                reach[lb] = p50[lb] = p90[lb] = "–"
+                continue
+            lo, hi = (b.get("success_probability_95") or [None, None])[:2]
+            reach[lb] = (
+                f"{_fmt(b.get('success_probability'), 2)} ({_fmt(lo, 2)}–{_fmt(hi, 2)}) "
+                f"{b.get('reached')}/{b.get('samples')}"
+            )
+            p50[lb], p90[lb] = _stat(b, "p50", 3), _stat(b, "p90", 3)
+        for op in ops:
+            reach[op] = p50[op] = p90[op] = "–"
+        rows["P(reach goal) (95 %)"] = reach
+        rows["energy p50 Wh"] = p50
+        rows["energy p90 Wh"] = p90
+    return rows
+
+
+def risk_table_markdown(
+    result: dict[str, Any], operator_paths: list[dict[str, Any]] | None = None
+) -> str:
+    rows = risk_rows(result, operator_paths)
+    labels = list(next(iter(rows.values())))
+    if not labels:
+        return ""
+    lines = [
+        "| | " + " | ".join(labels) + " |",
+        "|:---|" + "|".join("---:" for _ in labels) + "|",
+    ]
+    lines += [
+        f"| {name} | " + " | ".join(cells[lb] for lb in labels) + " |"
+        for name, cells in rows.items()
+    ]
+    return "\n".join(lines)
+
+
+def legend_html(result: dict[str, Any], operator_paths: list[dict[str, Any]] | None = None) -> str:
+    """Each candidate's label in its path colour (HTML spans inside the markdown), then each
+    operator path (dashed white on the terrain)."""
     recommended = recommended_label(result)
     parts = []
     for i, candidate in enumerate(result.get("candidates", [])):
@@ -171,24 +308,42 @@ def legend_html(result: dict[str, Any]) -> str:
             f'<span style="color:{colour};font-weight:700">━━ {label}</span>'
             f" {_fmt(candidate.get('length_m'), 2)} m{star}"
         )
+    for path in operator_paths or []:
+        label = str(path.get("id") or path.get("label"))
+        name = f" “{path['name']}”" if path.get("name") else ""
+        parts.append(
+            f'<span style="color:#444;font-weight:700">╌╌ {label}</span>{name} '
+            f"{_fmt(path.get('length_m'), 2)} m, operator path ({path.get('status', '?')})"
+        )
     return "<br/>".join(parts) if parts else "_no candidates_"
 
 
+def line_style(label: str, index: int) -> dict[str, Any]:
+    """The plotly line of a candidate (its path colour) or an operator path (grey, dashed)."""
+    if is_operator(label):
+        dash = OPERATOR_DASHES[index % len(OPERATOR_DASHES)]
+        return {"color": hex_of(OPERATOR_CHART_RGB), "width": 1.5, "dash": dash}
+    return {"color": hex_of(colour_of(index)), "width": 1.5}
+
+
 def charts(
-    trajectories: dict[str, dict[str, list[Any]]], labels: list[str]
+    trajectories: dict[str, dict[str, list[Any]]],
+    labels: list[str],
+    operator_labels: list[str] | None = None,
 ) -> tuple[go.Figure, go.Figure]:
-    """Fig. 7 (roll and pitch against time) and Fig. 8 (total power against time)."""
+    """Fig. 7 (roll and pitch against time) and Fig. 8 (total power against time); operator
+    paths after the candidates, dashed."""
     attitude = make_subplots(
         rows=2, cols=1, shared_xaxes=True, vertical_spacing=0.08, subplot_titles=("roll", "pitch")
     )
     power = go.Figure()
-    for i, label in enumerate(labels):
+    series = list(enumerate(labels)) + list(enumerate(operator_labels or []))
+    for i, label in series:
         columns = trajectories.get(label)
         if not columns or "t_s" not in columns:
             continue
-        colour = hex_of(colour_of(i))
         t = columns["t_s"]
-        line = {"color": colour, "width": 1.5}
+        line = line_style(label, i)
         for row, key in ((1, "roll_deg"), (2, "pitch_deg")):
             if key in columns:
                 attitude.add_trace(
@@ -222,3 +377,120 @@ def charts(
         legend={"orientation": "h", "y": -0.3},
     )
     return attitude, power
+
+
+def energy_figure(result: dict[str, Any]) -> go.Figure | None:
+    """A box per sampled candidate: p10–p90 box, p50 line, min–max whiskers, mean dashed
+    (the API gives the summary, not the samples). None when no candidate was sampled."""
+    fig = go.Figure()
+    for i, candidate in enumerate(result.get("candidates", [])):
+        block = uncertainty_of(candidate)
+        energy = (block or {}).get("energy_wh")
+        if not isinstance(energy, dict) or energy.get("p50") is None:
+            continue
+        label = str(candidate["label"])
+        colour = hex_of(colour_of(i))
+        fig.add_trace(
+            go.Box(
+                name=label,
+                x=[label],
+                q1=[energy["p10"]],
+                median=[energy["p50"]],
+                q3=[energy["p90"]],
+                lowerfence=[energy.get("min", energy["p10"])],
+                upperfence=[energy.get("max", energy["p90"])],
+                mean=[energy.get("mean", energy["p50"])],
+                marker_color=colour,
+                line_color=colour,
+                boxpoints=False,
+                hovertemplate=(
+                    f"{label}: P(reach) {_fmt(block.get('success_probability'), 2)} "  # type: ignore[union-attr]
+                    f"({block.get('reached')}/{block.get('samples')})<extra></extra>"  # type: ignore[union-attr]
+                ),
+            )
+        )
+    if not fig.data:
+        return None
+    fig.update_layout(
+        margin={"l": 45, "r": 10, "t": 40, "b": 35},
+        height=ENERGY_HEIGHT_PX,
+        title={"text": "energy over the soil samples (box p10–p90, whiskers min–max)", "x": 0.5},
+        yaxis_title="Wh (runs that reached the goal)",
+        showlegend=False,
+    )
+    return fig
+
+
+def pareto_figure(result: dict[str, Any]) -> go.Figure | None:
+    """Energy against max tilt (max of max roll and max pitch) of the runs in the Pareto view:
+    the front in full colour with a black rim, dominated runs faded; marker size grows with the
+    elapsed time, hover gives time and slip. None when no run is eligible."""
+    pareto = result.get("pareto")
+    if not isinstance(pareto, dict) or not pareto.get("values"):
+        return None
+    front = set(pareto.get("front") or [])
+    index = {str(c["label"]): i for i, c in enumerate(result.get("candidates", []))}
+    values: dict[str, dict[str, float]] = pareto["values"]
+    times = [float(v.get("elapsed_s", 0.0)) for v in values.values()]
+    t_lo, t_hi = min(times), max(times)
+    fig = go.Figure()
+    for on_front, name in ((True, "Pareto front"), (False, "dominated")):
+        labels = [lb for lb in values if (lb in front) == on_front]
+        if not labels:
+            continue
+        v = [values[lb] for lb in labels]
+        sizes = [
+            14 + 14 * ((x["elapsed_s"] - t_lo) / (t_hi - t_lo) if t_hi > t_lo else 0.5) for x in v
+        ]
+        dominated_by = pareto.get("dominated_by") or {}
+        fig.add_trace(
+            go.Scatter(
+                name=name,
+                x=[x["energy_wh"] for x in v],
+                y=[x["max_tilt_deg"] for x in v],
+                mode="markers+text",
+                text=labels,
+                textposition="top center",
+                customdata=[
+                    [
+                        x["elapsed_s"],
+                        x["max_slip_ratio"],
+                        ", ".join(dominated_by.get(lb) or []) or "none",
+                    ]
+                    for lb, x in zip(labels, v, strict=True)
+                ],
+                hovertemplate=(
+                    "%{text}: %{x:.3f} Wh, tilt %{y:.2f}°<br>time %{customdata[0]:.1f} s, "
+                    "max slip %{customdata[1]:.3f}<br>dominated by %{customdata[2]}"
+                    "<extra></extra>"
+                ),
+                marker={
+                    "size": sizes,
+                    "color": [hex_of(colour_of(index.get(lb, 0))) for lb in labels],
+                    "opacity": 1.0 if on_front else 0.3,
+                    "line": {"color": "#000000" if on_front else "#999999", "width": 2},
+                },
+            )
+        )
+    left_out = pareto.get("not_eligible") or {}
+    note = "; ".join(f"{k}: {v}" for k, v in left_out.items())
+    fig.update_layout(
+        margin={"l": 45, "r": 10, "t": 40, "b": 60 if note else 35},
+        height=PARETO_HEIGHT_PX,
+        title={"text": "Pareto view: energy vs max tilt (size: time)", "x": 0.5},
+        xaxis_title="energy Wh",
+        yaxis_title="max tilt ° (max of roll, pitch)",
+        legend={"orientation": "h", "y": -0.25},
+    )
+    if note:
+        fig.add_annotation(
+            text=f"not in the view: {note}",
+            showarrow=False,
+            xref="paper",
+            yref="paper",
+            x=0,
+            y=-0.32,
+            xanchor="left",
+            font={"size": 10},
+        )
+    return fig

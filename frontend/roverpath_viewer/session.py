@@ -17,6 +17,7 @@ here carries ``# type: ignore[misc]`` for that alone (the assignment is viser's 
 from __future__ import annotations
 
 import contextlib
+import json
 import math
 import threading
 import time
@@ -25,6 +26,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import plotly.graph_objects as go
 import trimesh
 import viser
 
@@ -55,7 +57,10 @@ FRAME_S = 1 / 20  # playback refresh of the rover poses
 TEXT_EVERY = 4  # slider and readout every 4th frame (5 Hz): GUI re-renders cost more
 PATH_LIFT_M = 0.03  # paths float this far above the surface, so the mesh never hides them
 ALL_SIDE_BY_SIDE = "all side by side"
-CLICK_MODES = ("off", "start", "goal")
+PATH_MODE = "path waypoint"
+SOIL_MODE = "soil vertex"
+CLICK_MODES = ("off", "start", "goal", PATH_MODE, SOIL_MODE)
+PATH_DONE = ("queued", "running")  # an operator path in these is still on its way
 POLL_S = 0.5
 PLAN_WAIT_S = 6 * 3600.0
 
@@ -118,11 +123,18 @@ class Session:
         self.tracks: dict[str, Track] = {}
         self.rovers: dict[str, RoverNodes] = {}
         self.paths: dict[str, viser.LineSegmentsHandle] = {}
+        self.operator_paths: list[dict[str, Any]] = []  # this plan's, as the API lists them
+        self.series: dict[str, dict[str, list[Any]]] = {}  # label → trajectory columns
+        self.scene_extras: dict[str, Any] = {}  # operator-path labels and other plan nodes
+        self.draft: list[tuple[float, float]] = []  # the operator path being drawn
+        self.draft_nodes: list[Any] = []
         self.shape = RoverShape()
         self.t_s = 0.0
         self.playing = False
         self._setting_slider = False
         self._follow_token = 0
+        self._view_token = 0  # bumped whenever the shown plan is cleared
+        self._runs_lock = threading.RLock()  # runs arrive from several API threads
         # before the upload button exists, so that no transfer can start ungated
         self.upload_gate = UploadGate(client, shared.limits.current, self._refuse_upload)
         self.gated_uploads = self.upload_gate.install()
@@ -204,6 +216,16 @@ class Session:
             self.click_mode.on_update(lambda _: self._update_picking())
             self.rover = gui.add_dropdown("rover", ("default",), initial_value="default")
             self.soil = gui.add_dropdown("soil", ("(default)",), initial_value="(default)")
+            self.samples = gui.add_number(
+                "soil samples",
+                0,
+                min=0,
+                max=500,
+                step=1,
+                hint="soil Monte Carlo: runs per candidate on soils drawn around the preset "
+                "(0 = off; each is a full simulation)",
+            )
+            self.seed = gui.add_number("seed", 1, min=0, step=1, hint="seed of the soil draws")
             self.run_button = gui.add_button("Run plan", icon=viser.Icon.PLAYER_PLAY, color="teal")
             self.run_button.on_click(lambda _: self._run_plan())
             self.progress = gui.add_progress_bar(0.0, animated=False)
@@ -214,6 +236,47 @@ class Session:
             self.plan_id_text = gui.add_text("or plan id", "")
             open_button = gui.add_button("Open plan", icon=viser.Icon.FOLDER_OPEN)
             open_button.on_click(lambda _: self._open_chosen_plan())
+
+        with gui.add_folder("4 · Operator path"):
+            gui.add_markdown(
+                "**Draw path**, then click waypoints on the terrain (DEM frame, driven as "
+                "drawn, no smoothing); **Evaluate path** drives it on the open plan."
+            )
+            self.draw_button = gui.add_button("Draw path", icon=viser.Icon.PENCIL)
+            self.draw_button.on_click(lambda _: self._set_click_mode(PATH_MODE))
+            self.path_name = gui.add_text("path name", "")
+            self.draft_md = gui.add_markdown("_No waypoints._")
+            clear_button = gui.add_button("Clear path", icon=viser.Icon.ERASER)
+            clear_button.on_click(lambda _: self._clear_draft())
+            self.evaluate_button = gui.add_button(
+                "Evaluate path", icon=viser.Icon.ROUTE, color="teal"
+            )
+            self.evaluate_button.on_click(lambda _: self._evaluate_draft())
+            self.path_upload = gui.add_upload_button(
+                "Upload path file",
+                icon=viser.Icon.UPLOAD,
+                hint="CSV x_m,y_m (DEM frame) or GeoJSON",
+            )
+            self.path_upload.on_upload(lambda _: self._on_path_upload())
+            self.paths_md = gui.add_markdown("")
+
+        with gui.add_folder("Export"):
+            self.export_choice = gui.add_dropdown(
+                "export path", ("(none)",), initial_value="(none)"
+            )
+            self.waypoints_button = gui.add_button(
+                "Waypoints CSV", icon=viser.Icon.DOWNLOAD, disabled=True
+            )
+            self.waypoints_button.on_click(lambda _: self._download("waypoints"))
+            self.trajectory_button = gui.add_button(
+                "Trajectory CSV", icon=viser.Icon.DOWNLOAD, disabled=True
+            )
+            self.trajectory_button.on_click(lambda _: self._download("trajectory"))
+            self.geojson_button = gui.add_button(
+                "GeoJSON of all paths", icon=viser.Icon.DOWNLOAD, disabled=True
+            )
+            self.geojson_button.on_click(lambda _: self._download("geojson"))
+            self.export_md = gui.add_markdown("_Open a plan to export its paths._")
 
         with gui.add_folder("View"):
             self.colour_mode = gui.add_dropdown(
@@ -243,6 +306,19 @@ class Session:
         with panel.add_tab("Comparison", viser.Icon.TABLE):
             self.recommend_md = gui.add_markdown("_Run or open a plan to compare its candidates._")
             self.table_md = gui.add_markdown("")
+            self.risk_md = gui.add_markdown("")
+            self.energy_plot = gui.add_plotly(
+                go.Figure(),
+                config={"displayModeBar": False},
+                aspect=cmp.ENERGY_HEIGHT_PX / COMPARISON_WIDTH_PX,
+                visible=False,
+            )
+            self.pareto_plot = gui.add_plotly(
+                go.Figure(),
+                config={"displayModeBar": False},
+                aspect=cmp.PARETO_HEIGHT_PX / COMPARISON_WIDTH_PX,
+                visible=False,
+            )
             attitude, power = cmp.charts({}, [])
             # viser 1.1.1 sizes the plot as height = width × aspect (not width / height)
             quiet = {"displayModeBar": False}
@@ -471,12 +547,281 @@ class Session:
         if hit is None:
             self.notify("Not on the terrain", "that click missed the map; click on the surface.")
             return
+        if mode == PATH_MODE:
+            self.draft.append((round(hit[0], 3), round(hit[1], 3)))
+            self._draw_draft()
+            return
+        if mode == SOIL_MODE:
+            self._add_soil_vertex((round(hit[0], 3), round(hit[1], 3)))
+            return
         target = self.start if mode == "start" else self.goal
         target.value = (round(hit[0], 2), round(hit[1], 2))  # type: ignore[misc]
         # start, then goal, then done: the usual order of picking (off this callback's thread,
         # since switching to "off" removes the callback that is running)
         following = "goal" if mode == "start" else "off"
         self.runner.run_in_background(lambda: setattr(self.click_mode, "value", following))
+
+    def _add_soil_vertex(self, xy: tuple[float, float]) -> None:
+        """A vertex of the soil region being painted (see the soil-map folder)."""
+        self.soil_polygon.append(xy)
+        self._draw_soil_polygon()
+
+    def _set_click_mode(self, mode: str) -> None:
+        self.click_mode.value = mode  # type: ignore[misc]
+
+    # --- operator paths ---------------------------------------------------------------------
+    def _draw_draft(self) -> None:
+        """The waypoints being drawn: a white sphere each and a white polyline through them."""
+        for node in self.draft_nodes:
+            with contextlib.suppress(Exception):
+                node.remove()
+        self.draft_nodes = []
+        if self.grid is None or not self.draft:
+            self.draft_md.content = "_No waypoints._"
+            return
+        scene = self.client.scene
+        xy = np.asarray(self.draft, dtype=np.float64)
+        z = self.grid.height_at(xy[:, 0], xy[:, 1])
+        for i, ((x, y), h) in enumerate(zip(self.draft, z, strict=True)):
+            self.draft_nodes.append(
+                scene.add_icosphere(
+                    f"/draft/wp{i}",
+                    radius=0.05,
+                    color=cmp.OPERATOR_RGB,
+                    position=(x, y, float(h) + 0.05),
+                )
+            )
+        if len(self.draft) >= 2:
+            points = drape(self.grid, xy, PATH_LIFT_M)
+            self.draft_nodes.append(
+                scene.add_line_segments(
+                    "/draft/line",
+                    np.stack([points[:-1], points[1:]], axis=1),
+                    cmp.OPERATOR_RGB,
+                    thickness=3.0,
+                    thickness_units="screen",
+                )
+            )
+        length = float(np.hypot(*np.diff(xy, axis=0).T).sum()) if len(xy) > 1 else 0.0
+        self.draft_md.content = (
+            f"{len(self.draft)} waypoint(s), {length:.2f} m: "
+            + " → ".join(f"({x:.2f}, {y:.2f})" for x, y in self.draft[:6])
+            + (" → …" if len(self.draft) > 6 else "")
+        )
+
+    def _clear_draft(self) -> None:
+        self.draft = []
+        self._draw_draft()
+
+    def _plan_for_paths(self) -> str | None:
+        if self.plan is None or self.plan.get("status") != "succeeded":
+            self.notify(
+                "No plan to drive it on",
+                "an operator path is driven with a finished plan's rover, soil and terrain: "
+                "run or open a plan first.",
+                error=True,
+            )
+            return None
+        return str(self.plan["id"])
+
+    def _evaluate_draft(self) -> None:
+        plan_id = self._plan_for_paths()
+        if plan_id is None:
+            return
+        if len(self.draft) < 2:
+            self.notify(
+                "Too few waypoints",
+                "click at least two waypoints on the terrain (Draw path) first.",
+                error=True,
+            )
+            return
+        waypoints = list(self.draft)
+        name = self.path_name.value.strip() or None
+
+        def submitted(path: dict[str, Any]) -> None:
+            self._set_click_mode("off")
+            self._clear_draft()
+            self._follow_path(plan_id, path)
+
+        self.call(
+            lambda api: api.submit_path(plan_id, waypoints, name=name),
+            submitted,
+            "submitting the operator path",
+        )
+
+    def _on_path_upload(self) -> None:
+        file = self.path_upload.value
+        plan_id = self._plan_for_paths()
+        if plan_id is None:
+            return
+        if not file.content:
+            self.notify("Upload refused", f"{file.name} is empty.", error=True)
+            return
+        name = self.path_name.value.strip() or None
+        content, filename = file.content, file.name
+        self.call(
+            lambda api: api.upload_path_bytes(plan_id, content, filename, name=name),
+            lambda path: self._follow_path(plan_id, path),
+            f"uploading the path {filename}",
+        )
+
+    def _follow_path(self, plan_id: str, path: dict[str, Any]) -> None:
+        """Poll one operator path until it has been driven, then show it beside the
+        candidates (only while this tab still shows its plan)."""
+        self._upsert_path(path)
+        self._show_path_lines()
+        token = self._view_token
+        path_id = str(path["id"])
+
+        def current() -> bool:
+            return token == self._view_token and not self.closed.is_set()
+
+        def wait(api: RoverpathClient) -> tuple[dict[str, Any], dict[str, list[Any]] | None]:
+            record = dict(path)
+            deadline = time.monotonic() + PLAN_WAIT_S
+            while record["status"] in PATH_DONE and current() and time.monotonic() < deadline:
+                self.closed.wait(POLL_S)
+                record = api.get_path(plan_id, path_id)
+            columns = None
+            if cmp.simulation_of(record):
+                columns = api.operator_trajectory(plan_id, path_id)
+            return record, columns
+
+        def done(answer: tuple[dict[str, Any], dict[str, list[Any]] | None]) -> None:
+            if not current():
+                return
+            record, columns = answer
+            with self._runs_lock:
+                self._upsert_path(record)
+            if record["status"] == "failed":
+                self.notify(
+                    f"Operator path {path_id} failed",
+                    record.get("message") or "the API gave no reason.",
+                    error=True,
+                )
+            if columns is not None:
+                self._add_run(path_id, columns)
+            self._show_path_lines()
+
+        self.call(wait, done, f"driving operator path {path_id}")
+
+    def _upsert_path(self, path: dict[str, Any]) -> None:
+        others = [p for p in self.operator_paths if p["id"] != path["id"]]
+        self.operator_paths = sorted(
+            [*others, path], key=lambda p: int(str(p["id"]).split("-")[-1] or 0)
+        )
+
+    def _show_path_lines(self) -> None:
+        with self._runs_lock:
+            self._show_path_lines_locked()
+
+    def _show_path_lines_locked(self) -> None:
+        """Every operator path of this plan: dashed white lines, the table, legend, exports."""
+        if self.grid is None or self.result is None:
+            return
+        scene = self.client.scene
+        for path in self.operator_paths:
+            label = str(path["id"])
+            xyz = path.get("smoothed_xyz") or []
+            if len(xyz) < 2 or label in self.paths:
+                continue
+            points = drape(self.grid, np.asarray(xyz, dtype=np.float64), PATH_LIFT_M)
+            segments = np.stack([points[:-1], points[1:]], axis=1)
+            dashed = segments[(np.arange(len(segments)) // 2) % 2 == 0]  # 2 on, 2 off
+            self.paths[label] = scene.add_line_segments(
+                f"/paths/{label}",
+                dashed,
+                cmp.OPERATOR_RGB,
+                thickness=3.0,
+                thickness_units="screen",
+            )
+            end = points[len(points) // 2]
+            self.scene_extras[label] = scene.add_label(
+                f"/path_labels/{label}", label, position=(end[0], end[1], end[2] + 0.15)
+            )
+        self._show_tables()
+        lines = [
+            f"`{p['id']}`{' “' + p['name'] + '”' if p.get('name') else ''}: **{p['status']}**"
+            + (f" — {p['message']}" if p.get("message") else "")
+            for p in self.operator_paths
+        ]
+        self.paths_md.content = "  \n".join(lines)
+
+    def _show_tables(self) -> None:
+        if self.result is None or self.plan is None:
+            return
+        result = self.result
+        progress = (self.plan.get("progress") or {}).get("candidates") or {}
+        self.legend.content = cmp.legend_html(result, self.operator_paths)
+        self.table_md.content = cmp.table_markdown(result, progress, self.operator_paths)
+        risk = cmp.risk_table_markdown(result, self.operator_paths)
+        self.risk_md.content = (
+            "**Past the paper**: Pareto set over energy, time, max tilt and max slip"
+            + (
+                "; soil Monte Carlo (Wilson 95 % interval, energy over the runs that reached)"
+                if cmp.risk_rows(result).get("energy p50 Wh")
+                else ""
+            )
+            + f"\n\n{risk}"
+            if risk
+            else ""
+        )
+        labels = [str(c["label"]) for c in result.get("candidates", [])]
+        driven = [str(p["id"]) for p in self.operator_paths if cmp.simulation_of(p)]
+        choices = [*labels, *driven] or ["(none)"]
+        keep = self.export_choice.value if self.export_choice.value in choices else None
+        self.export_choice.options = choices
+        self.export_choice.value = keep or cmp.recommended_label(result) or choices[0]  # type: ignore[misc]
+        rovers = (ALL_SIDE_BY_SIDE, *labels, *[lb for lb in driven if lb in self.tracks])
+        if tuple(self.rover_choice.options) != rovers:
+            choice = self.rover_choice.value
+            self.rover_choice.options = rovers
+            self.rover_choice.value = choice if choice in rovers else ALL_SIDE_BY_SIDE  # type: ignore[misc]
+
+    # --- exports ----------------------------------------------------------------------------
+    def _update_exports(self) -> None:
+        has_plan = self.result is not None and bool(self.result.get("candidates"))
+        self.waypoints_button.disabled = not has_plan
+        self.trajectory_button.disabled = not has_plan
+        georeferenced = bool((self.terrain or {}).get("georeferenced"))
+        self.geojson_button.disabled = not (has_plan and georeferenced)
+        if not has_plan:
+            self.export_md.content = "_Open a plan to export its paths._"
+        elif not georeferenced:
+            self.export_md.content = (
+                "GeoJSON is off: **this terrain is not georeferenced**, so there is no map "
+                "to put the paths on. The CSVs are in the DEM frame (x east, y north, metres)."
+            )
+        else:
+            self.export_md.content = "GeoJSON: every path in the DEM's map coordinates and CRS."
+
+    def _download(self, what: str) -> None:
+        if self.plan is None:
+            return
+        plan_id = str(self.plan["id"])
+        label = self.export_choice.value
+        if what == "geojson":
+            filename = f"{plan_id[:8]}-paths.geojson"
+
+            def fetch(api: RoverpathClient) -> bytes:
+                return api.paths_geojson_bytes(plan_id)
+
+        elif what == "waypoints" and cmp.is_operator(label):
+            filename = f"{plan_id[:8]}-{label}-waypoints.json"
+
+            def fetch(api: RoverpathClient) -> bytes:
+                return json.dumps(api.waypoints(plan_id, label), indent=1).encode()
+
+        else:
+            filename = f"{plan_id[:8]}-{label}-{what}.csv"
+
+            def fetch(api: RoverpathClient) -> bytes:
+                return api.export_csv(plan_id, label, what)
+
+        def send(content: bytes) -> None:
+            self.client.send_file_download(filename, content, save_immediately=False)
+
+        self.call(fetch, send, f"exporting {filename}")
 
     # --- plans ------------------------------------------------------------------------------
     def _run_plan(self) -> None:
@@ -488,12 +833,18 @@ class Session:
         goal = (float(self.goal.value[0]), float(self.goal.value[1]))
         rover = self.rover.value
         soil = None if self.soil.value == "(default)" else self.soil.value
+        samples = int(self.samples.value or 0)
+        uncertainty = {"samples": samples, "seed": int(self.seed.value or 0)} if samples else None
         self._update_shape()
         self.run_button.disabled = True
         self.progress_md.content = "submitting…"
 
         def submit(api: RoverpathClient) -> dict[str, Any]:
-            return dict(api.submit_plan(terrain_id, start, goal, rover=rover, soil=soil))
+            return dict(
+                api.submit_plan(
+                    terrain_id, start, goal, rover=rover, soil=soil, uncertainty=uncertainty
+                )
+            )
 
         def submitted(plan: dict[str, Any]) -> None:
             self.run_button.disabled = False
@@ -548,10 +899,17 @@ class Session:
         self.progress.animated = plan.get("status") not in TERMINAL
         candidates = progress.get("candidates") or {}
         per = " · ".join(f"{k}: {v}" for k, v in candidates.items())
+        samples = progress.get("samples") or {}
+        sampled = (
+            f"  \nsoil samples {samples.get('done', 0)}/{samples.get('total', 0)}"
+            if samples.get("total")
+            else ""
+        )
         self.progress_md.content = (
             f"plan `{plan['id']}` **{plan.get('status')}** — {progress.get('stage', '')} "
             f"{100 * fraction:.0f}%  \n{progress.get('message', '')}"
             + (f"  \n{per}" if per else "")
+            + sampled
         )
 
     def _refresh_plan_list(self) -> None:
@@ -616,6 +974,16 @@ class Session:
         for handle in self.paths.values():
             handle.remove()
         self.paths.clear()
+        for node in self.scene_extras.values():
+            with contextlib.suppress(Exception):
+                node.remove()
+        self.scene_extras.clear()
+        self.operator_paths, self.series = [], {}
+        self._view_token += 1
+        self.paths_md.content = ""
+        self.risk_md.content = ""
+        self.energy_plot.visible = False
+        self.pareto_plot.visible = False
         self.plan, self.result, self.tracks = None, None, {}
         self.playing = False
         self.play_button.disabled = True
@@ -627,6 +995,7 @@ class Session:
         self.attitude_plot.visible = False
         self.power_plot.visible = False
         self.charts_md.content = ""
+        self._update_exports()
 
     def _show_result(self, plan: dict[str, Any], request: dict[str, Any]) -> None:
         self._clear_plan()
@@ -658,21 +1027,29 @@ class Session:
                 thickness=7.0 if best else 4.0,
                 thickness_units="screen",
             )
-        self.legend.content = cmp.legend_html(result)
-        progress = (plan.get("progress") or {}).get("candidates") or {}
         self.recommend_md.content = cmp.recommendation_markdown(result)
-        self.table_md.content = cmp.table_markdown(result, progress)
+        self._show_tables()
+        self._update_exports()
+        energy = cmp.energy_figure(result)
+        if energy is not None:
+            self.energy_plot.figure = energy
+            self.energy_plot.visible = True
+        pareto = cmp.pareto_figure(result)
+        if pareto is not None:
+            self.pareto_plot.figure = pareto
+            self.pareto_plot.visible = True
         labels = [str(c["label"]) for c in candidates]
         self.rover_choice.options = (ALL_SIDE_BY_SIDE, *labels)
         self.rover_choice.value = ALL_SIDE_BY_SIDE  # type: ignore[misc]
         simulated = [str(c["label"]) for c in candidates if cmp.simulation_of(c)]
+        plan_id = plan["id"]
+        self._load_operator_paths(plan_id)
         if not simulated:
             self.time_md.content = "t = – (**not simulated**: no trajectories in this plan)"
             self.charts_md.content = (
                 "_Charts of roll, pitch and power appear once the candidates are simulated._"
             )
             return
-        plan_id = plan["id"]
 
         def fetch(api: RoverpathClient) -> dict[str, dict[str, list[Any]]]:
             out = {}
@@ -685,44 +1062,75 @@ class Session:
 
         self.call(fetch, lambda series: self._show_runs(series, labels), "reading the trajectories")
 
+    def _load_operator_paths(self, plan_id: str) -> None:
+        """The plan's operator paths (made in this tab, another, or through the API)."""
+
+        def got(paths: list[dict[str, Any]]) -> None:
+            if self.plan is None or self.plan["id"] != plan_id:
+                return
+            for path in paths:
+                self._follow_path(plan_id, path)
+
+        self.runner.submit(lambda api: api.paths(plan_id), on_done=got, on_error=lambda _: None)
+
     def _show_runs(self, series: dict[str, dict[str, list[Any]]], labels: list[str]) -> None:
-        self.tracks = {}
         for label, columns in series.items():
-            try:
-                self.tracks[label] = Track(columns)
-            except ValueError:
-                continue
+            self._add_run(label, columns)
         if not self.tracks:
             self.time_md.content = "t = – (**not simulated**: the API has no trajectory)"
+
+    def _add_run(self, label: str, columns: dict[str, list[Any]]) -> None:
+        with self._runs_lock:
+            self._add_run_locked(label, columns)
+
+    def _add_run_locked(self, label: str, columns: dict[str, list[Any]]) -> None:
+        """One simulated run (a candidate or an operator path): its rover, the charts and the
+        slider's range."""
+        if self.result is None:
             return
+        try:
+            track = Track(columns)
+        except ValueError:
+            return
+        labels = [str(c["label"]) for c in self.result.get("candidates", [])]
+        self.series[label] = columns
+        self.tracks[label] = track
+        ops = [str(p["id"]) for p in self.operator_paths if str(p["id"]) in self.series]
+        if label not in self.rovers:
+            index = labels.index(label) if label in labels else ops.index(label)
+            self._add_rover(label, index)
         missing = [lb for lb in labels if lb not in self.tracks]
-        attitude, power = cmp.charts(series, labels)
+        attitude, power = cmp.charts(self.series, labels, ops)
         self.attitude_plot.figure = attitude
         self.power_plot.figure = power
         self.attitude_plot.visible = True
         self.power_plot.visible = True
         self.charts_md.content = (
-            "Roll and pitch (the paper's Fig. 7) and power (Fig. 8) against time."
+            "Roll and pitch (the paper's Fig. 7) and power (Fig. 8) against time"
+            + ("; operator paths dashed" if ops else "")
+            + "."
             + (f"  \nNot simulated: {', '.join(missing)}." if missing else "")
         )
-        for label in self.tracks:
-            self._add_rover(label, labels.index(label))
-        duration = max(track.duration_s for track in self.tracks.values())
+        duration = max(t.duration_s for t in self.tracks.values())
+        first = len(self.tracks) == 1
         self._setting_slider = True
         self.time_slider.max = max(duration, 0.1)
         self.time_slider.step = max(round(duration / 500, 2), 0.01)
-        self.time_slider.value = 0.0  # type: ignore[misc]
+        if first:
+            self.time_slider.value = 0.0  # type: ignore[misc]
         self._setting_slider = False
         self.time_slider.disabled = False
         self.play_button.disabled = False
-        self.t_s = 0.0
+        if first:
+            self.t_s = 0.0
+        self._show_tables()
         self._apply_visibility()
         self._place_rovers()
 
     def _add_rover(self, label: str, index: int) -> None:
         scene = self.client.scene
         shape = self.shape
-        colour = cmp.colour_of(index)
+        colour = cmp.OPERATOR_RGB if cmp.is_operator(label) else cmp.colour_of(index)
         frame = scene.add_frame(f"/rovers/{label}", show_axes=False)
         scene.add_box(f"/rovers/{label}/body", colour, shape.body_size_m)
         scene.add_label(
@@ -804,8 +1212,11 @@ class Session:
     def _place_rovers(self, *, text: bool = True) -> None:
         parts = []
         with self.client.atomic():
-            for label, nodes in self.rovers.items():
-                pose = self.tracks[label].pose_at(self.t_s)
+            for label, nodes in list(self.rovers.items()):
+                track = self.tracks.get(label)
+                if track is None:
+                    continue
+                pose = track.pose_at(self.t_s)
                 nodes.frame.position = pose.position_m
                 nodes.frame.wxyz = pose.wxyz
                 for wheel, steer in zip(nodes.wheels, pose.steer_rad, strict=True):
