@@ -173,6 +173,51 @@ class RoverpathClient:
     def elevation(self, terrain_id: str) -> dict[str, Any]:
         return dict(self._json("GET", f"/api/v1/terrains/{terrain_id}/elevation"))
 
+    # --- soil maps ----------------------------------------------------------------------------
+    def upload_soil_map_bytes(
+        self, terrain_id: str, content: bytes, filename: str, legend: str
+    ) -> dict[str, Any]:
+        """A soil-class raster of the DEM's shape with its legend (``0=lete-sand,1=…``)."""
+        files = {"file": (filename, content, "application/octet-stream")}
+        return dict(
+            self._json(
+                "POST",
+                f"/api/v1/terrains/{terrain_id}/soil-maps",
+                files=files,
+                data={"legend": legend},
+            )
+        )
+
+    def paint_soil_map(
+        self,
+        terrain_id: str,
+        default_soil: str,
+        regions: list[dict[str, Any]],
+        *,
+        name: str | None = None,
+    ) -> dict[str, Any]:
+        """A soil map from polygons: ``regions`` = ``[{"polygon_m": [[x, y], …], "soil": …}]``."""
+        body: dict[str, Any] = {"default_soil": default_soil, "regions": regions}
+        if name:
+            body["name"] = name
+        return dict(
+            self._json("POST", f"/api/v1/terrains/{terrain_id}/soil-maps/regions", json=body)
+        )
+
+    def soil_map(
+        self, terrain_id: str, soil_map_id: str, *, classes: bool = False
+    ) -> dict[str, Any]:
+        return dict(
+            self._json(
+                "GET",
+                f"/api/v1/terrains/{terrain_id}/soil-maps/{soil_map_id}",
+                params={"classes": "true"} if classes else None,
+            )
+        )
+
+    def soil_maps(self, terrain_id: str) -> list[dict[str, Any]]:
+        return list(self._json("GET", f"/api/v1/terrains/{terrain_id}/soil-maps"))
+
     # --- plans --------------------------------------------------------------------------------
     def submit_plan(
         self,
@@ -185,6 +230,7 @@ class RoverpathClient:
         planner: dict[str, Any] | None = None,
         simulation: dict[str, Any] | None = None,
         uncertainty: dict[str, Any] | None = None,
+        soil_map_id: str | None = None,
     ) -> PlanRecord:
         """Queue a plan; ``uncertainty={"samples": N, "seed": S}`` adds the soil Monte Carlo."""
         body: dict[str, Any] = {
@@ -198,6 +244,7 @@ class RoverpathClient:
             ("planner", planner),
             ("simulation", simulation),
             ("uncertainty", uncertainty),
+            ("soil_map_id", soil_map_id),
         ):
             if value is not None:
                 body[name] = value

@@ -42,12 +42,16 @@ from roverpath_viewer.playback import (
 )
 from roverpath_viewer.terrain_view import (
     COLOUR_MODES,
+    SOIL_RGB,
+    UNKNOWN_SOIL_RGB,
     DisplayMesh,
+    SoilLayer,
     TerrainGrid,
     display_mesh,
     drape,
     legend_range,
     nice_scale_m,
+    soil_legend_html,
     vertex_colours,
 )
 from roverpath_viewer.uploads import UploadGate, UploadLimit, UploadLimits, human_bytes, refusal
@@ -128,6 +132,11 @@ class Session:
         self.scene_extras: dict[str, Any] = {}  # operator-path labels and other plan nodes
         self.draft: list[tuple[float, float]] = []  # the operator path being drawn
         self.draft_nodes: list[Any] = []
+        self.soil_layer: SoilLayer | None = None  # the soil map shown and used by the next run
+        self.soil_maps: dict[str, dict[str, Any]] = {}  # this terrain's, by id
+        self.soil_polygon: list[tuple[float, float]] = []  # the region being painted
+        self.soil_regions: list[dict[str, Any]] = []  # added, not saved yet
+        self.soil_nodes: list[Any] = []
         self.shape = RoverShape()
         self.t_s = 0.0
         self.playing = False
@@ -260,6 +269,38 @@ class Session:
             self.path_upload.on_upload(lambda _: self._on_path_upload())
             self.paths_md = gui.add_markdown("")
 
+        with gui.add_folder("5 · Soil map"):
+            self.soil_map_choice = gui.add_dropdown("soil map", ("(none)",), initial_value="(none)")
+            self.soil_map_choice.on_update(lambda _: self._choose_soil_map())
+            self.soil_map_md = gui.add_markdown(
+                "_No soil map: runs use the uniform soil preset. The chosen map colours the "
+                "terrain (colour by soil class) and is used by the next run._"
+            )
+            paint_button = gui.add_button("Paint soil region", icon=viser.Icon.BRUSH)
+            paint_button.on_click(lambda _: self._set_click_mode(SOIL_MODE))
+            self.region_soil = gui.add_dropdown(
+                "region soil", ("lete-sand",), initial_value="lete-sand"
+            )
+            self.region_md = gui.add_markdown("_No region vertices._")
+            add_region = gui.add_button("Add region", icon=viser.Icon.POLYGON)
+            add_region.on_click(lambda _: self._add_region())
+            clear_regions = gui.add_button("Clear regions", icon=viser.Icon.ERASER)
+            clear_regions.on_click(lambda _: self._clear_regions())
+            self.save_soil_button = gui.add_button(
+                "Save soil map", icon=viser.Icon.DEVICE_FLOPPY, color="teal"
+            )
+            self.save_soil_button.on_click(lambda _: self._save_soil_map())
+            self.soil_legend_text = gui.add_text(
+                "class legend", "0=lete-sand,1=lunar-regolith-simulant"
+            )
+            self.soil_upload = gui.add_upload_button(
+                "Upload soil classes",
+                icon=viser.Icon.UPLOAD,
+                hint="integer class raster of the DEM's shape (.npy, .tif, .csv, .png), "
+                "row 0 north",
+            )
+            self.soil_upload.on_upload(lambda _: self._on_soil_upload())
+
         with gui.add_folder("Export"):
             self.export_choice = gui.add_dropdown(
                 "export path", ("(none)",), initial_value="(none)"
@@ -346,6 +387,8 @@ class Session:
         if soils:
             self.soil.options = soils
             self.soil.value = presets.get("default_soil", soils[0])  # type: ignore[misc]
+            self.region_soil.options = soils
+            self.region_soil.value = "lete-sand" if "lete-sand" in soils else soils[0]  # type: ignore[misc]
         self._update_shape()
 
     def _update_shape(self) -> None:
@@ -421,6 +464,16 @@ class Session:
         record, grid = loaded
         self.terrain, self.grid = record, grid
         self.mesh = display_mesh(grid)
+        if (
+            reset
+            or self.soil_layer is None
+            or self.soil_layer.classes.shape
+            != (
+                grid.rows,
+                grid.cols,
+            )
+        ):
+            self._reset_soil()
         if reset:
             self._clear_plan()
             # an eighth of the map's size in from the lower-left and upper-right corners, in the
@@ -450,13 +503,18 @@ class Session:
             return
         mode = self.colour_mode.value
         soil = self.soil.value if self.soil.value != "(default)" else None
-        rgb = vertex_colours(self.grid, self.mesh, mode, soil)
+        layer = self.soil_layer
+        if layer is not None and layer.classes.shape != self.grid.elevation_m.shape:
+            layer = None
+        rgb = vertex_colours(self.grid, self.mesh, mode, soil, layer)
         rgba = np.column_stack([rgb, np.full(len(rgb), 255, np.uint8)])
         mesh = trimesh.Trimesh(
             vertices=self.mesh.vertices, faces=self.mesh.faces, vertex_colors=rgba, process=False
         )
         self.client.scene.add_mesh_trimesh("/terrain", mesh, cast_shadow=False)
         self.colour_md.content = legend_range(self.grid, mode)
+        if mode == "soil class":
+            self.colour_md.content += "  \n" + soil_legend_html(layer, soil)
 
     def _draw_grid(self) -> None:
         if self.grid is None:
@@ -561,10 +619,226 @@ class Session:
         following = "goal" if mode == "start" else "off"
         self.runner.run_in_background(lambda: setattr(self.click_mode, "value", following))
 
+    # --- soil maps --------------------------------------------------------------------------
+    def _reset_soil(self) -> None:
+        """A new terrain: no soil map chosen, no region being painted; list its maps."""
+        self.soil_layer = None
+        self.soil_maps = {}
+        self.soil_polygon, self.soil_regions = [], []
+        self._draw_soil_polygon()
+        self.soil_map_choice.options = ("(none)",)
+        self.soil_map_choice.value = "(none)"  # type: ignore[misc]
+        self._describe_soil_map()
+        if self.terrain is not None:
+            terrain_id = str(self.terrain["id"])
+
+            def got(maps: list[dict[str, Any]]) -> None:
+                if self.terrain is not None and self.terrain["id"] == terrain_id:
+                    for record in maps:
+                        self.soil_maps[str(record["id"])] = record
+                    self._refresh_soil_choices()
+
+            self.runner.submit(
+                lambda api: api.soil_maps(terrain_id), on_done=got, on_error=lambda _: None
+            )
+
+    def _soil_choice_of(self, record: dict[str, Any]) -> str:
+        names = "+".join(sorted(set(record.get("legend", {}).values())))
+        return f"{str(record['id'])[:8]} · {record.get('name') or names}"
+
+    def _refresh_soil_choices(self) -> None:
+        options = ["(none)", *(self._soil_choice_of(r) for r in self.soil_maps.values())]
+        current = self.soil_map_choice.value
+        self.soil_map_choice.options = options
+        if self.soil_layer is not None:
+            current = self._soil_choice_of(
+                self.soil_maps.get(self.soil_layer.id, {"id": self.soil_layer.id})
+            )
+        if current in options:
+            self.soil_map_choice.value = current  # type: ignore[misc]
+
+    def _choose_soil_map(self) -> None:
+        choice = self.soil_map_choice.value
+        if choice == "(none)":
+            if self.soil_layer is not None:
+                self.soil_layer = None
+                self._describe_soil_map()
+                self._draw_terrain()
+            return
+        prefix = choice.split(" ", 1)[0]
+        sid = next((k for k in self.soil_maps if k.startswith(prefix)), None)
+        if sid is None or self.terrain is None:
+            return
+        if self.soil_layer is None or self.soil_layer.id != sid:
+            self._load_soil_map(str(self.terrain["id"]), sid)
+
+    def _load_soil_map(self, terrain_id: str, soil_map_id: str) -> None:
+        def got(record: dict[str, Any]) -> None:
+            if self.terrain is None or self.terrain["id"] != terrain_id:
+                return
+            layer = SoilLayer.from_api(record)
+            if self.grid is not None and layer.classes.shape != self.grid.elevation_m.shape:
+                self.notify(
+                    "Soil map not shown",
+                    f"soil map {soil_map_id[:8]} is {layer.classes.shape[0]}×"
+                    f"{layer.classes.shape[1]}, the terrain {self.grid.rows}×{self.grid.cols}.",
+                    error=True,
+                )
+                return
+            record = {k: v for k, v in record.items() if k != "classes"}
+            self.soil_maps[str(record["id"])] = record
+            self.soil_layer = layer
+            self._refresh_soil_choices()
+            self._describe_soil_map()
+            self._draw_terrain()
+
+        self.call(
+            lambda api: api.soil_map(terrain_id, soil_map_id, classes=True),
+            got,
+            f"reading soil map {soil_map_id[:8]}",
+        )
+
+    def _describe_soil_map(self) -> None:
+        layer = self.soil_layer
+        if layer is None:
+            self.soil_map_md.content = (
+                "_No soil map: runs use the uniform soil preset. The chosen map colours the "
+                "terrain (colour by soil class) and is used by the next run._"
+            )
+            return
+        shares = ", ".join(f"{n} {100 * f:.0f} %" for n, f in sorted(layer.fractions().items()))
+        self.soil_map_md.content = (
+            f"Soil map `{layer.id[:8]}` ({shares}) colours the terrain and is used by the next run."
+        )
+
     def _add_soil_vertex(self, xy: tuple[float, float]) -> None:
-        """A vertex of the soil region being painted (see the soil-map folder)."""
+        """A vertex of the soil region being painted."""
         self.soil_polygon.append(xy)
         self._draw_soil_polygon()
+
+    def _draw_soil_polygon(self) -> None:
+        """The regions added (closed outlines in their soil's colour) and the one being
+        painted (white vertices and outline)."""
+        for node in self.soil_nodes:
+            with contextlib.suppress(Exception):
+                node.remove()
+        self.soil_nodes = []
+        if self.grid is None:
+            return
+        scene = self.client.scene
+        outlines = [
+            (r["polygon_m"], SOIL_RGB.get(r["soil"], UNKNOWN_SOIL_RGB)) for r in self.soil_regions
+        ]
+        if self.soil_polygon:
+            outlines.append((self.soil_polygon, cmp.OPERATOR_RGB))
+        for k, (polygon, rgb) in enumerate(outlines):
+            xy = np.asarray(polygon, dtype=np.float64)
+            z = self.grid.height_at(xy[:, 0], xy[:, 1])
+            for i, ((x, y), h) in enumerate(zip(polygon, z, strict=True)):
+                self.soil_nodes.append(
+                    scene.add_icosphere(
+                        f"/soil_regions/r{k}/v{i}",
+                        radius=0.04,
+                        color=rgb,
+                        position=(float(x), float(y), float(h) + 0.04),
+                    )
+                )
+            if len(xy) >= 2:
+                ring = np.vstack([xy, xy[:1]]) if len(xy) >= 3 else xy
+                points = drape(self.grid, ring, PATH_LIFT_M)
+                self.soil_nodes.append(
+                    scene.add_line_segments(
+                        f"/soil_regions/r{k}/outline",
+                        np.stack([points[:-1], points[1:]], axis=1),
+                        rgb,
+                        thickness=3.0,
+                        thickness_units="screen",
+                    )
+                )
+        added = "; ".join(
+            f"{r['soil']} ({len(r['polygon_m'])} vertices)" for r in self.soil_regions
+        )
+        self.region_md.content = (
+            f"painting: {len(self.soil_polygon)} vertex(es)"
+            if self.soil_polygon
+            else "_No region vertices._"
+        ) + (f"  \nregions to save: {added}" if added else "")
+
+    def _add_region(self) -> None:
+        if len(self.soil_polygon) < 3:
+            self.notify(
+                "Too few vertices",
+                "a region needs at least three vertices: press Paint soil region and click "
+                "its corners on the terrain.",
+                error=True,
+            )
+            return
+        self.soil_regions.append(
+            {"polygon_m": [list(v) for v in self.soil_polygon], "soil": self.region_soil.value}
+        )
+        self.soil_polygon = []
+        self._draw_soil_polygon()
+
+    def _clear_regions(self) -> None:
+        self.soil_polygon, self.soil_regions = [], []
+        self._draw_soil_polygon()
+
+    def _soil_saved(self, record: dict[str, Any]) -> None:
+        self.soil_maps[str(record["id"])] = record
+        self._refresh_soil_choices()
+        self.notify("Soil map saved", f"soil map {str(record['id'])[:8]} is used by the next run.")
+        self._load_soil_map(str(record["terrain_id"]), str(record["id"]))
+        self.colour_mode.value = "soil class"  # type: ignore[misc]
+
+    def _save_soil_map(self) -> None:
+        if self.terrain is None:
+            self.notify("No terrain", "pick the demo terrain or upload a DEM first.", error=True)
+            return
+        if len(self.soil_polygon) >= 3:  # the region still being painted counts too
+            self._add_region()
+        if not self.soil_regions:
+            self.notify(
+                "No regions",
+                "paint at least one region (Paint soil region, click three or more corners, "
+                "Add region) before saving.",
+                error=True,
+            )
+            return
+        terrain_id = str(self.terrain["id"])
+        presets = self.shared.presets or {}
+        default = (
+            self.soil.value
+            if self.soil.value != "(default)"
+            else presets.get("default_soil", "lunar-regolith-simulant")
+        )
+        regions = list(self.soil_regions)
+
+        def saved(record: dict[str, Any]) -> None:
+            self._clear_regions()
+            self._soil_saved(record)
+
+        self.call(
+            lambda api: api.paint_soil_map(terrain_id, str(default), regions),
+            saved,
+            "saving the soil map",
+        )
+
+    def _on_soil_upload(self) -> None:
+        file = self.soil_upload.value
+        if self.terrain is None:
+            self.notify("No terrain", "pick the demo terrain or upload a DEM first.", error=True)
+            return
+        if not file.content:
+            self.notify("Upload refused", f"{file.name} is empty.", error=True)
+            return
+        terrain_id = str(self.terrain["id"])
+        legend = self.soil_legend_text.value.strip()
+        content, filename = file.content, file.name
+        self.call(
+            lambda api: api.upload_soil_map_bytes(terrain_id, content, filename, legend),
+            self._soil_saved,
+            f"uploading the soil classes {filename}",
+        )
 
     def _set_click_mode(self, mode: str) -> None:
         self.click_mode.value = mode  # type: ignore[misc]
@@ -835,6 +1109,7 @@ class Session:
         soil = None if self.soil.value == "(default)" else self.soil.value
         samples = int(self.samples.value or 0)
         uncertainty = {"samples": samples, "seed": int(self.seed.value or 0)} if samples else None
+        soil_map_id = self.soil_layer.id if self.soil_layer is not None else None
         self._update_shape()
         self.run_button.disabled = True
         self.progress_md.content = "submitting…"
@@ -842,7 +1117,13 @@ class Session:
         def submit(api: RoverpathClient) -> dict[str, Any]:
             return dict(
                 api.submit_plan(
-                    terrain_id, start, goal, rover=rover, soil=soil, uncertainty=uncertainty
+                    terrain_id,
+                    start,
+                    goal,
+                    rover=rover,
+                    soil=soil,
+                    uncertainty=uncertainty,
+                    soil_map_id=soil_map_id,
                 )
             )
 
@@ -1028,6 +1309,9 @@ class Session:
                 thickness_units="screen",
             )
         self.recommend_md.content = cmp.recommendation_markdown(result)
+        plan_map = request.get("soil_map_id")
+        if plan_map and (self.soil_layer is None or self.soil_layer.id != plan_map):
+            self._load_soil_map(str(plan["terrain_id"]), str(plan_map))
         self._show_tables()
         self._update_exports()
         energy = cmp.energy_figure(result)

@@ -49,7 +49,41 @@ SOIL_RGB = {
     "lunar-regolith-simulant": (168, 160, 150),
     "apollo-lunar-soil": (140, 140, 148),
     "dry-sand": (200, 176, 130),
+    "lete-sand": (222, 196, 92),
 }
+UNKNOWN_SOIL_RGB = (160, 160, 160)
+
+
+@dataclass(frozen=True)
+class SoilLayer:
+    """A soil map as the API gives it (``GET …/soil-maps/{id}?classes=true``): the class of
+    every DEM cell (row 0 north) and the legend class → soil preset."""
+
+    id: str
+    classes: NDArray[np.int64]
+    legend: dict[int, str]
+
+    @classmethod
+    def from_api(cls, record: dict[str, Any]) -> SoilLayer:
+        classes = np.asarray(record["classes"], dtype=np.int64)
+        legend = {int(k): str(v) for k, v in record["legend"].items()}
+        return cls(str(record["id"]), classes, legend)
+
+    def rgb(self) -> NDArray[np.uint8]:
+        """(rows, cols, 3): each cell in the colour of its class's soil preset."""
+        out = np.empty((*self.classes.shape, 3), dtype=np.uint8)
+        out[:] = UNKNOWN_SOIL_RGB
+        for cls_id, name in self.legend.items():
+            out[self.classes == cls_id] = SOIL_RGB.get(name, UNKNOWN_SOIL_RGB)
+        return out
+
+    def fractions(self) -> dict[str, float]:
+        """Share of the cells under each soil preset."""
+        total = max(self.classes.size, 1)
+        shares: dict[str, float] = {}
+        for cls_id, name in self.legend.items():
+            shares[name] = shares.get(name, 0.0) + float((self.classes == cls_id).sum()) / total
+        return shares
 
 
 @dataclass(frozen=True)
@@ -244,9 +278,14 @@ def display_mesh(grid: TerrainGrid, max_cells: int = MAX_DISPLAY_CELLS) -> Displ
 
 
 def vertex_colours(
-    grid: TerrainGrid, mesh: DisplayMesh, mode: str, soil: str | None = None
+    grid: TerrainGrid,
+    mesh: DisplayMesh,
+    mode: str,
+    soil: str | None = None,
+    soil_layer: SoilLayer | None = None,
 ) -> NDArray[np.uint8]:
-    """Colour of each mesh vertex (V, 3) in one of :data:`COLOUR_MODES`."""
+    """Colour of each mesh vertex (V, 3) in one of :data:`COLOUR_MODES`; "soil class" uses
+    ``soil_layer`` when given (it must have the grid's shape), else the uniform ``soil``."""
     rr, cc = np.meshgrid(mesh.rows, mesh.cols, indexing="ij")
     if mode == "elevation":
         layer = grid.elevation_m
@@ -256,14 +295,40 @@ def vertex_colours(
     elif mode == "roughness":
         layer = grid.roughness_m()
         rgb = ramp_rgb(layer[rr, cc], _HAZARD_RAMP, 0.0, max(_finite_range(layer)[1], 1e-6))
+    elif mode == "soil class" and soil_layer is not None:
+        if soil_layer.classes.shape != grid.elevation_m.shape:
+            raise ValueError(
+                f"the soil map is {soil_layer.classes.shape}, the terrain {grid.elevation_m.shape}"
+            )
+        rgb = soil_layer.rgb()[rr, cc]
     elif mode == "soil class":
-        colour = SOIL_RGB.get(soil or "", (160, 160, 160))
+        colour = SOIL_RGB.get(soil or "", UNKNOWN_SOIL_RGB)
         rgb = np.broadcast_to(np.array(colour, dtype=np.uint8), (*rr.shape, 3)).copy()
     else:
         raise ValueError(f"unknown colour mode {mode!r}; choose one of {COLOUR_MODES}")
     nodata = ~np.isfinite(grid.elevation_m[rr, cc])
     rgb[nodata] = NODATA_RGB
     return rgb.reshape(-1, 3)
+
+
+def soil_legend_html(layer: SoilLayer | None, soil: str | None) -> str:
+    """A swatch per soil preset of the map (with its share of the cells), or the one uniform
+    soil when there is no map."""
+
+    def swatch(name: str) -> str:
+        r, g, b = SOIL_RGB.get(name, UNKNOWN_SOIL_RGB)
+        return (
+            f'<span style="display:inline-block;width:12px;height:12px;'
+            f'background:rgb({r},{g},{b});border:1px solid #555"></span> {name}'
+        )
+
+    if layer is None:
+        name = soil or "the default soil"
+        return f"{swatch(name)} everywhere (no soil map: the plan's uniform soil preset)"
+    parts = [
+        f"{swatch(name)} {100 * share:.0f} %" for name, share in sorted(layer.fractions().items())
+    ]
+    return f"soil map <code>{layer.id[:8]}</code>: " + " · ".join(parts)
 
 
 def legend_range(grid: TerrainGrid, mode: str) -> str:
@@ -276,7 +341,7 @@ def legend_range(grid: TerrainGrid, mode: str) -> str:
     if mode == "roughness":
         hi = _finite_range(grid.roughness_m())[1]
         return f"roughness (3×3 std. dev.) 0 to {hi * 100:.1f} cm"
-    return "soil class of the plan's soil preset (this terrain carries no soil-class layer)"
+    return "soil class: the colour of each cell's soil preset (legend below)"
 
 
 def _finite_range(layer: FloatArray) -> tuple[float, float]:

@@ -106,3 +106,159 @@ def test_charts_have_one_trace_per_simulated_candidate_and_series() -> None:
 
 def test_candidate_colours_are_distinct() -> None:
     assert len(set(cmp.CANDIDATE_RGB)) == len(cmp.CANDIDATE_RGB)
+
+
+# --- past the paper: soil uncertainty, Pareto, operator paths -------------------------------
+
+
+def sampled(p: float, ci: tuple[float, float], reached: int, energy: dict | None) -> dict:
+    return {
+        "samples": 3,
+        "reached": reached,
+        "success_probability": p,
+        "success_probability_95": list(ci),
+        "outcomes": {"reached": reached},
+        "energy_wh": energy,
+        "elapsed_s": None,
+    }
+
+
+ENERGY = {
+    "mean": 1.2,
+    "std": 0.1,
+    "min": 1.05,
+    "p10": 1.08,
+    "p50": 1.1834,
+    "p90": 1.3517,
+    "max": 1.4,
+}
+
+
+def beyond_result() -> dict[str, Any]:
+    a = candidate("A", 9.0, (0.5, 0.75), {**RUN, "status": "stuck"})
+    a["uncertainty"] = sampled(0.0, (0.0, 0.5615), 0, None)
+    b = candidate("B", 10.0, (0.2, 0.5), RUN)
+    b["uncertainty"] = sampled(2 / 3, (0.2077, 0.9385), 2, ENERGY)
+    c = candidate("C", 11.0, (0.0, 0.2), {**RUN, "energy_wh": 1.6})
+    c["uncertainty"] = sampled(1.0, (0.4385, 1.0), 3, {**ENERGY, "p50": 1.5, "p90": 1.7})
+    return {
+        "candidates": [a, b, c],
+        "recommended": "B",
+        "recommendation": "Path B needs the least energy.",
+        "pareto": {
+            "objectives": ["energy_wh", "elapsed_s", "max_tilt_deg", "max_slip_ratio"],
+            "front": ["B"],
+            "dominated_by": {"B": [], "C": ["B"]},
+            "not_eligible": {"A": "did not reach the goal (stuck)"},
+            "values": {
+                "B": {
+                    "energy_wh": 1.4984,
+                    "elapsed_s": 210.4,
+                    "max_tilt_deg": 10.3,
+                    "max_slip_ratio": 0.58,
+                },
+                "C": {
+                    "energy_wh": 1.6,
+                    "elapsed_s": 220.0,
+                    "max_tilt_deg": 10.3,
+                    "max_slip_ratio": 0.58,
+                },
+            },
+        },
+        "uncertainty": {
+            "samples": 3,
+            "recommended": "C",
+            "recommendation": "Path C reaches the goal in 100 % of 3 soil samples.",
+        },
+    }
+
+
+def test_risk_rows_give_reach_probability_interval_and_energy_percentiles() -> None:
+    rows = cmp.risk_rows(beyond_result())
+    assert list(rows) == [
+        "Pareto-optimal",
+        "P(reach goal) (95 %)",
+        "energy p50 Wh",
+        "energy p90 Wh",
+    ]
+    assert rows["P(reach goal) (95 %)"] == {
+        "A": "0.00 (0.00–0.56) 0/3",
+        "B": "0.67 (0.21–0.94) 2/3",
+        "C": "1.00 (0.44–1.00) 3/3",
+    }
+    assert rows["energy p50 Wh"] == {"A": "–", "B": "1.183", "C": "1.500"}
+    assert rows["energy p90 Wh"]["B"] == "1.352"
+    assert rows["Pareto-optimal"] == {"A": "not eligible", "B": "yes", "C": "no (by B)"}
+
+
+def test_without_samples_only_the_pareto_row_and_operator_paths_read_dash() -> None:
+    result = beyond_result()
+    for c in result["candidates"]:
+        del c["uncertainty"]
+    rows = cmp.risk_rows(result, [{"id": "op-1", "status": "reached"}])
+    assert list(rows) == ["Pareto-optimal"]
+    assert rows["Pareto-optimal"]["op-1"] == "– (operator)"
+    assert cmp.energy_figure(result) is None
+    table = cmp.risk_table_markdown(result, [{"id": "op-1"}])
+    assert table.splitlines()[0] == "| | A | B | C | op-1 |"
+
+
+def test_risk_aware_sentence_stands_beside_the_deterministic_one() -> None:
+    text = cmp.recommendation_markdown(beyond_result())
+    assert text.index("Recommended: path B") < text.index("Risk-aware (3 soil samples): path C")
+    assert "100 % of 3 soil samples" in text
+    result = beyond_result()
+    result["uncertainty"]["recommended"] = None
+    assert "no path is reliable enough" in cmp.recommendation_markdown(result)
+
+
+def test_energy_boxes_span_p10_to_p90_for_the_sampled_candidates_that_reached() -> None:
+    fig = cmp.energy_figure(beyond_result())
+    assert fig is not None
+    assert [t.name for t in fig.data] == ["B", "C"]  # A never reached: no energy to show
+    b = fig.data[0]
+    assert (b.q1, b.median, b.q3) == ((1.08,), (1.1834,), (1.3517,))
+    assert (b.lowerfence, b.upperfence) == ((1.05,), (1.4,))
+    assert b.marker.color == cmp.hex_of(cmp.colour_of(1))
+
+
+def test_pareto_chart_highlights_the_front_and_fades_the_dominated() -> None:
+    fig = cmp.pareto_figure(beyond_result())
+    assert fig is not None
+    front, dominated = fig.data
+    assert front.name == "Pareto front" and list(front.text) == ["B"]
+    assert list(front.x) == [1.4984] and list(front.y) == [10.3]
+    assert dominated.name == "dominated" and list(dominated.text) == ["C"]
+    assert dominated.marker.opacity < front.marker.opacity
+    assert "not in the view: A" in fig.layout.annotations[0].text
+    assert cmp.pareto_figure({"candidates": []}) is None
+
+
+def test_operator_paths_follow_the_candidates_with_the_same_columns() -> None:
+    path = {
+        "id": "op-1",
+        "name": "ridge",
+        "status": "reached",
+        "length_m": 8.756,
+        "simulation": RUN,
+    }
+    queued = {"id": "op-2", "status": "queued", "length_m": None, "simulation": None}
+    rows = cmp.table_rows(beyond_result(), None, [path, queued])
+    assert [r["path"] for r in rows] == ["A", "B ★", "C", "op-1", "op-2"]
+    assert list(rows[3]) == list(rows[0])
+    assert rows[3]["length m"] == "8.76" and rows[3]["energy Wh"] == "1.498"
+    assert rows[3]["W_L"] == "operator" and rows[4]["outcome"] == "queued"
+    html = cmp.legend_html(beyond_result(), [path])
+    assert "╌╌ op-1" in html and "ridge" in html
+
+
+def test_operator_paths_are_dashed_grey_in_the_charts() -> None:
+    series = {
+        lb: {"t_s": [0, 1], "roll_deg": [0, 1], "pitch_deg": [0, 2], "total_power_w": [9, 10]}
+        for lb in ("A", "op-1")
+    }
+    attitude, power = cmp.charts(series, ["A"], ["op-1"])
+    assert [t.name for t in attitude.data] == ["A", "A", "op-1", "op-1"]
+    assert [t.name for t in power.data] == ["A", "op-1"]
+    assert power.data[1].line.dash == "dash"
+    assert power.data[1].line.color == cmp.hex_of(cmp.OPERATOR_CHART_RGB)

@@ -6,11 +6,14 @@ import numpy as np
 import pytest
 from roverpath_viewer.terrain_view import (
     COLOUR_MODES,
+    SOIL_RGB,
+    SoilLayer,
     TerrainGrid,
     display_mesh,
     display_stride,
     drape,
     nice_scale_m,
+    soil_legend_html,
     vertex_colours,
 )
 
@@ -106,3 +109,30 @@ def test_draped_path_floats_just_above_the_surface() -> None:
 @pytest.mark.parametrize(("span", "bar"), [(8.0, 2.0), (100.0, 20.0), (0.7, 0.2), (30.0, 10.0)])
 def test_scale_bar_is_a_round_length(span: float, bar: float) -> None:
     assert nice_scale_m(span) == pytest.approx(bar)
+
+
+def test_soil_layer_colours_each_cell_by_its_class_preset() -> None:
+    grid = plane()
+    classes = np.zeros(grid.elevation_m.shape, dtype=np.int64)
+    classes[: grid.rows // 2] = 1  # the northern half
+    layer = SoilLayer.from_api(
+        {"id": "s1", "classes": classes.tolist(), "legend": {"0": "lete-sand", "1": "dry-sand"}}
+    )
+    mesh = display_mesh(grid)
+    rgb = vertex_colours(grid, mesh, "soil class", soil_layer=layer)
+    rr, _ = np.meshgrid(mesh.rows, mesh.cols, indexing="ij")
+    north = (rr < grid.rows // 2).ravel()
+    assert (rgb[north] == SOIL_RGB["dry-sand"]).all()
+    assert (rgb[~north] == SOIL_RGB["lete-sand"]).all()
+    shares = layer.fractions()
+    assert shares["dry-sand"] + shares["lete-sand"] == pytest.approx(1.0)
+    html = soil_legend_html(layer, None)
+    assert "lete-sand" in html and "dry-sand" in html and "%" in html
+    assert "everywhere" in soil_legend_html(None, "lete-sand")
+
+
+def test_soil_layer_of_another_shape_is_refused() -> None:
+    grid = plane()
+    layer = SoilLayer("s", np.zeros((2, 2), dtype=np.int64), {0: "lete-sand"})
+    with pytest.raises(ValueError, match="soil map"):
+        vertex_colours(grid, display_mesh(grid), "soil class", soil_layer=layer)

@@ -1,0 +1,389 @@
+"""Past the paper, in headless Chromium against the real stack: a plan with soil samples, the
+Pareto view, an operator path drawn by clicks, the exports, and a painted soil map.
+
+Everything is driven through the page (its inputs, buttons and clicks on the 3-D canvas), and
+every number the page shows is checked against what the API answers for the same plan.
+"""
+
+from __future__ import annotations
+
+import colorsys
+import math
+import time
+from typing import Any
+
+import httpx
+import numpy as np
+import pytest
+from PIL import Image
+from roverpath_viewer import comparison as cmp
+from roverpath_viewer.terrain_view import SOIL_RGB
+from test_browser import DOC_FIGURES, PLAN_TIMEOUT_S, read_table, save_for_docs
+from viewer_cdp import Browser
+from viewer_helpers import (
+    ARTIFACTS,
+    WIDTH,
+    Viewer,
+    _button,
+    canvas_rect,
+    choose,
+    click_button,
+    dismiss_notifications,
+    page_text,
+    poll,
+)
+
+pytestmark = pytest.mark.slow
+
+SAMPLES, SEED = 3, 4
+assert DOC_FIGURES  # the figures of docs/viewer.md are copies of this test's screenshots
+
+
+def set_input(browser: Browser, label: str, text: str) -> None:
+    """Type ``text`` into the viser text or number input labelled ``label``."""
+    browser.evaluate(
+        f"(() => {{ let r = [...document.querySelectorAll('label')]"
+        f".find(l => l.textContent.trim() === {label!r});"
+        " while (r && !r.querySelector('input')) r = r.parentElement;"
+        " const i = r.querySelector('input'); i.focus(); i.select(); })()"
+    )
+    browser.type_text(text)
+    browser.evaluate("document.activeElement.blur()")
+    time.sleep(0.5)  # the value reaches the server
+
+
+def risk_table(browser: Browser) -> dict[str, dict[str, str]]:
+    """The transposed table: row name → {path label → cell}."""
+    rows = browser.evaluate(
+        """(() => {
+            const t = [...document.querySelectorAll('table')]
+                .find(t => t.innerText.includes('Pareto-optimal'));
+            if (!t) return null;
+            const head = [...t.querySelectorAll('thead th')].map(c => c.innerText.trim());
+            return Object.fromEntries([...t.querySelectorAll('tbody tr')].map(tr => {
+                const cells = [...tr.querySelectorAll('td')].map(c => c.innerText.trim());
+                const by = head.slice(1).map((h, i) => [h, cells[i + 1]]);
+                return [cells[0], Object.fromEntries(by)];
+            }));
+        })()"""
+    )
+    return dict(rows or {})
+
+
+def plot_traces(browser: Browser) -> list[list[dict[str, Any]]]:
+    """The data of every plotly chart on the page (plotly keeps it on the chart's element)."""
+    return list(
+        browser.evaluate(
+            "[...document.querySelectorAll('.js-plotly-plot')].map(p => (p.data || []).map(d => "
+            "({type: d.type, name: d.name, x: d.x, y: d.y, q1: d.q1, median: d.median, q3: d.q3,"
+            " text: d.text, opacity: d.marker && d.marker.opacity})))"
+        )
+    )
+
+
+def _close(cell: str, value: float, decimals: int) -> bool:
+    return math.isclose(float(cell), value, abs_tol=0.5 * 10**-decimals + 1e-9)
+
+
+def api_get(viewer: Viewer, path: str) -> Any:
+    response = httpx.get(f"{viewer.api_url}/api/v1{path}", timeout=30)
+    response.raise_for_status()
+    return response.json()
+
+
+@pytest.fixture(scope="module")
+def sampled_plan(viewer: Viewer, browser: Browser) -> dict[str, Any]:
+    """The demo terrain and a plan with SAMPLES soil samples, all through the page."""
+    browser.navigate(viewer.url)
+    browser.wait_for(f"!!({_button('Demo terrain')})", 90, "the viser GUI")
+    click_button(browser, "Demo terrain")
+    browser.wait_for("document.body.innerText.includes('default demo terrain')", 60, "terrain")
+    set_input(browser, "soil samples", str(SAMPLES))
+    set_input(browser, "seed", str(SEED))
+    click_button(browser, "Run plan")
+    seen_samples = browser.wait_for(
+        "(() => { const m = document.body.innerText.match(/soil samples (\\d+)\\/(\\d+)/);"
+        " return m ? m[0] : null; })()",
+        PLAN_TIMEOUT_S,
+        "the samples' progress line",
+    )
+    text = browser.wait_for(
+        "(() => { const m = document.body.innerText.match(/plan ([0-9a-f]{32}) (succeeded|failed"
+        "|cancelled)/); return m ? m[0] : null; })()",
+        PLAN_TIMEOUT_S,
+        "the plan to finish in the page",
+    )
+    plan_id, status = text.split()[1:3]
+    assert status == "succeeded", f"the plan ended {status}:\n{page_text(browser)}"
+    plan = api_get(viewer, f"/plans/{plan_id}")
+    assert plan["request"]["uncertainty"]["samples"] == SAMPLES
+    assert plan["request"]["uncertainty"]["seed"] == SEED
+    total = SAMPLES * len(plan["result"]["candidates"])
+    assert seen_samples.endswith(f"/{total}"), seen_samples
+    browser.wait_for(
+        "document.body.innerText.includes('P(reach goal)')", 60, "the uncertainty rows"
+    )
+    browser.wait_for(_button("Play") + " && !" + _button("Play") + ".disabled", 120, "Play")
+    time.sleep(3.0)  # software WebGL: let a few frames render
+    dismiss_notifications(browser)
+    return dict(plan)
+
+
+def test_uncertainty_rows_and_chart_show_the_api_numbers(
+    browser: Browser, sampled_plan: dict[str, Any]
+) -> None:
+    result = sampled_plan["result"]
+    table = risk_table(browser)
+    reach = table["P(reach goal) (95 %)"]
+    for c in result["candidates"]:
+        u, label = c["uncertainty"], c["label"]
+        assert u["samples"] == SAMPLES
+        # "0.67 (0.21–0.94) 2/3"
+        p, interval, count = reach[label].split(" ")
+        lo, hi = interval.strip("()").split("–")
+        assert _close(p, u["success_probability"], 2), (label, reach[label], u)
+        assert _close(lo, u["success_probability_95"][0], 2), (label, reach[label], u)
+        assert _close(hi, u["success_probability_95"][1], 2), (label, reach[label], u)
+        assert count == f"{u['reached']}/{SAMPLES}"
+        for row, key in (("energy p50 Wh", "p50"), ("energy p90 Wh", "p90")):
+            if u["energy_wh"] is None:
+                assert table[row][label] == "–"
+            else:
+                assert _close(table[row][label], u["energy_wh"][key], 3), (label, row, u)
+    text = page_text(browser)
+    verdict = result["uncertainty"]
+    head = (
+        f"Risk-aware ({SAMPLES} soil samples): path {verdict['recommended']}"
+        if verdict["recommended"]
+        else f"Risk-aware ({SAMPLES} soil samples): no path is reliable enough"
+    )
+    assert head in text
+    assert verdict["recommendation"].split(";")[0] in text
+    assert f"Recommended: path {cmp.recommended_label(result)}" in text  # the paper's, beside
+    # the energy chart: a box per candidate that reached on some soil, p10–p90 and the median
+    sampled = {
+        c["label"]: c["uncertainty"]["energy_wh"]
+        for c in result["candidates"]
+        if c["uncertainty"]["energy_wh"]
+    }
+    boxes = next(
+        (p for p in plot_traces(browser) if p and all(t["type"] == "box" for t in p)), None
+    )
+    assert boxes is not None, "no energy chart on the page"
+    assert {t["name"] for t in boxes} == set(sampled)
+    for t in boxes:
+        e = sampled[t["name"]]
+        assert t["q1"] == [e["p10"]] and t["median"] == [e["p50"]] and t["q3"] == [e["p90"]]
+    left = browser.evaluate(
+        "Math.min(...[...document.querySelectorAll('table, .js-plotly-plot')]"
+        ".map(e => e.getBoundingClientRect().left))"
+    )
+    browser.evaluate(
+        "[...document.querySelectorAll('table')].find(t => t.innerText.includes("
+        "'Pareto-optimal')).scrollIntoView()"
+    )
+    time.sleep(1.0)
+    x0 = max(int(left) - 16, 0)
+    shot = browser.screenshot(ARTIFACTS / "viewer_uncertainty.png", clip=(x0, 0, WIDTH - x0, 1000))
+    save_for_docs(shot, "viewer_uncertainty.png")
+
+
+def test_pareto_row_and_chart_show_the_front(
+    browser: Browser, sampled_plan: dict[str, Any]
+) -> None:
+    result = sampled_plan["result"]
+    pareto = result["pareto"]
+    table = risk_table(browser)
+    for c in result["candidates"]:
+        cell = table["Pareto-optimal"][c["label"]]
+        assert (cell == "yes") == c["pareto_optimal"], (c["label"], cell)
+        for by in pareto["dominated_by"].get(c["label"]) or []:
+            assert by in cell
+    chart = next(
+        (p for p in plot_traces(browser) if any(t["name"] == "Pareto front" for t in p)), None
+    )
+    assert chart is not None, "no Pareto chart on the page"
+    front = next(t for t in chart if t["name"] == "Pareto front")
+    assert sorted(front["text"]) == sorted(pareto["front"])
+    for label, x, y in zip(front["text"], front["x"], front["y"], strict=True):
+        assert math.isclose(x, pareto["values"][label]["energy_wh"])
+        assert math.isclose(y, pareto["values"][label]["max_tilt_deg"])
+    dominated = [t for t in chart if t["name"] == "dominated"]
+    dominated_labels = [lb for lb, by in pareto["dominated_by"].items() if by]
+    if dominated_labels:
+        assert sorted(dominated[0]["text"]) == sorted(dominated_labels)
+        assert dominated[0]["opacity"] < front["opacity"]
+    else:
+        assert not dominated
+    browser.evaluate(
+        "[...document.querySelectorAll('.js-plotly-plot')].find(p => (p.data || [])"
+        ".some(d => d.name === 'Pareto front')).scrollIntoView()"
+    )
+    time.sleep(1.0)
+    rect = browser.evaluate(
+        "(() => { const r = [...document.querySelectorAll('.js-plotly-plot')].find(p => "
+        "(p.data || []).some(d => d.name === 'Pareto front')).getBoundingClientRect();"
+        " return [r.x, r.y, r.width, r.height]; })()"
+    )
+    x, y, w, h = (round(v) for v in rect)
+    shot = browser.screenshot(ARTIFACTS / "viewer_pareto.png", clip=(x - 8, y - 8, w + 16, h + 16))
+    save_for_docs(shot, "viewer_pareto.png")
+
+
+def test_an_operator_path_drawn_by_clicks_is_driven_and_listed(
+    viewer: Viewer, browser: Browser, sampled_plan: dict[str, Any]
+) -> None:
+    plan_id = sampled_plan["id"]
+    click_button(browser, "Draw path")
+    browser.wait_for(
+        "[...document.querySelectorAll('input')].some(i => i.value === 'path waypoint')",
+        10,
+        "the draw-path mode",
+    )
+    x, y, w, h = canvas_rect(browser)
+    for fx, fy in ((0.42, 0.66), (0.47, 0.52), (0.55, 0.42)):
+        before = page_text(browser)
+        browser.click_at(x + fx * w, y + fy * h)
+        poll(lambda b=before: page_text(browser) != b, bool, 20, "the waypoint to appear")
+    browser.wait_for("document.body.innerText.includes('3 waypoint(s)')", 20, "three waypoints")
+    set_input(browser, "path name", "ridge")
+    click_button(browser, "Evaluate path")
+    path = poll(
+        lambda: api_get(viewer, f"/plans/{plan_id}/paths"),
+        lambda paths: bool(paths) and paths[0]["status"] not in ("queued", "running"),
+        PLAN_TIMEOUT_S,
+        "the operator path to be driven",
+    )[0]
+    assert path["id"] == "op-1" and path["name"] == "ridge" and path["waypoint_count"] == 3
+    assert path["simulation"], path
+    rows = poll(
+        lambda: read_table(browser),
+        lambda rows: any(r["path"] == "op-1" and r["outcome"] != "queued" for r in rows),
+        60,
+        "op-1 in the table",
+    )
+    row = next(r for r in rows if r["path"] == "op-1")
+    assert [r["path"].replace("★", "").strip() for r in rows][:-1] == [
+        c["label"] for c in sampled_plan["result"]["candidates"]
+    ]
+    sim = path["simulation"]
+    assert row["outcome"] == sim["status"]
+    assert _close(row["length m"], path["length_m"], 2)
+    for heading, key, decimals in cmp.SIM_COLUMNS:
+        assert _close(row[heading], float(sim[key]), decimals), (heading, row, sim)
+    # animated like the candidates, and in the charts (dashed)
+    browser.wait_for(
+        "document.body.innerText.includes('op-1 roll')", 30, "op-1's rover in the readout"
+    )
+    traces = [t["name"] for p in plot_traces(browser) for t in p]
+    assert "op-1" in traces
+    browser.evaluate("document.querySelector('.js-plotly-plot').scrollIntoView()")
+    time.sleep(2.0)
+    dismiss_notifications(browser)
+    shot = browser.screenshot(ARTIFACTS / "viewer_operator_path.png")
+    save_for_docs(shot, "viewer_operator_path.png")
+
+
+def test_exports_download_the_api_files(
+    viewer: Viewer, browser: Browser, sampled_plan: dict[str, Any]
+) -> None:
+    plan_id = sampled_plan["id"]
+    # the demo terrain has no georeferencing: GeoJSON is off and the page says why
+    assert browser.evaluate(f"{_button('GeoJSON of all paths')}.disabled")
+    assert "this terrain is not georeferenced" in page_text(browser)
+    label = cmp.recommended_label(sampled_plan["result"]) or "A"
+    choose(browser, "export path", label)
+    for button, api_path in (
+        ("Waypoints CSV", f"/plans/{plan_id}/candidates/{label}/waypoints.csv"),
+        ("Trajectory CSV", f"/plans/{plan_id}/candidates/{label}/trajectory.csv"),
+    ):
+        dismiss_notifications(browser)
+        click_button(browser, button)
+        suffix = f"-{label}-{button.split()[0].lower()}.csv"
+        got = browser.wait_for(
+            "(async () => { const a = [...document.querySelectorAll('a[download]')]"
+            f".find(a => a.download.endsWith({suffix!r}));"
+            " if (!a) return null; return await (await fetch(a.href)).text(); })()",
+            60,
+            f"the {button} download link",
+        )
+        expected = httpx.get(f"{viewer.api_url}/api/v1{api_path}", timeout=30).text
+        assert got == expected, (button, got[:200], expected[:200])
+
+
+def _yellow_pixels(image: np.ndarray) -> int:
+    """Pixels of lete-sand's hue (about 48°), clearly saturated."""
+    rgb = image.reshape(-1, 3) / 255.0
+    mx, mn = rgb.max(axis=1), rgb.min(axis=1)
+    keep = (mx > 0.3) & ((mx - mn) / np.maximum(mx, 1e-9) > 0.35)
+    hue = np.array([colorsys.rgb_to_hsv(*p)[0] * 360 for p in rgb[keep]])
+    target = colorsys.rgb_to_hsv(*(c / 255 for c in SOIL_RGB["lete-sand"]))[0] * 360
+    return int((np.abs(hue - target) < 7).sum()) if hue.size else 0
+
+
+def _canvas(browser: Browser, name: str) -> np.ndarray:
+    dismiss_notifications(browser)
+    time.sleep(3.0)  # software WebGL: the new colours reach the canvas
+    shot = browser.screenshot(ARTIFACTS / name)
+    x, y, w, h = canvas_rect(browser)
+    return np.asarray(Image.open(shot).convert("RGB"))[y : y + h, x : x + w]
+
+
+def test_a_painted_soil_region_recolours_the_terrain_and_goes_into_the_next_run(
+    viewer: Viewer, browser: Browser, sampled_plan: dict[str, Any]
+) -> None:
+    terrain_id = sampled_plan["terrain_id"]
+    choose(browser, "rovers", sampled_plan["result"]["candidates"][0]["label"])
+    choose(browser, "colour by", "soil class")
+    browser.wait_for(
+        "document.body.innerText.includes('no soil map')", 20, "the uniform soil legend"
+    )
+    before = _canvas(browser, "soil_before.png")
+    click_button(browser, "Paint soil region")
+    browser.wait_for(
+        "[...document.querySelectorAll('input')].some(i => i.value === 'soil vertex')",
+        10,
+        "the soil-painting mode",
+    )
+    x, y, w, h = canvas_rect(browser)
+    for fx, fy in ((0.35, 0.75), (0.62, 0.75), (0.62, 0.5), (0.35, 0.5)):
+        before_text = page_text(browser)
+        browser.click_at(x + fx * w, y + fy * h)
+        poll(lambda b=before_text: page_text(browser) != b, bool, 20, "the vertex to appear")
+    browser.wait_for("document.body.innerText.includes('painting: 4 vertex')", 20, "4 vertices")
+    choose(browser, "region soil", "lete-sand")
+    click_button(browser, "Add region")
+    click_button(browser, "Save soil map")
+    sid = browser.wait_for(
+        "(() => { const m = document.body.innerText.match(/Soil map ([0-9a-f]{8}) \\(/);"
+        " return m ? m[1] : null; })()",
+        60,
+        "the saved soil map",
+    )
+    maps = api_get(viewer, f"/terrains/{terrain_id}/soil-maps")
+    record = next(m for m in maps if m["id"].startswith(sid))
+    assert set(record["legend"].values()) >= {"lete-sand"}
+    # the page's shares are the API's
+    text = page_text(browser)
+    fractions: dict[str, float] = {}
+    for key, share in record["soil_fractions"].items():
+        name = record["legend"].get(key, key)
+        fractions[name] = fractions.get(name, 0.0) + share
+    for name, share in fractions.items():
+        assert f"{name} {100 * share:.0f} %" in text, (name, share, text[-800:])
+    after = _canvas(browser, "viewer_soil_map.png")
+    assert _yellow_pixels(before) < 50, _yellow_pixels(before)
+    assert _yellow_pixels(after) > 2000, _yellow_pixels(after)
+    save_for_docs(ARTIFACTS / "viewer_soil_map.png", "viewer_soil_map.png")
+    # the next run names the soil map
+    set_input(browser, "soil samples", "0")
+    click_button(browser, "Run plan")
+    plan_id = browser.wait_for(
+        f"(() => {{ const m = document.body.innerText.match(/plan ([0-9a-f]{{32}})/);"
+        f" return m && m[1] !== {sampled_plan['id']!r} ? m[1] : null; }})()",
+        60,
+        "the next plan",
+    )
+    plan = api_get(viewer, f"/plans/{plan_id}")
+    assert plan["request"]["soil_map_id"] == record["id"]
+    httpx.delete(f"{viewer.api_url}/api/v1/plans/{plan_id}", timeout=30)
