@@ -271,7 +271,7 @@ def risk_rows(
             p50[lb], p90[lb] = _stat(b, "p50", 3), _stat(b, "p90", 3)
         for op in ops:
             reach[op] = p50[op] = p90[op] = "–"
-        rows["P(reach goal) (95 %)"] = reach
+        rows["P(reach goal)"] = reach
         rows["energy p50 Wh"] = p50
         rows["energy p90 Wh"] = p90
     return rows

@@ -1032,7 +1032,8 @@ class Session:
         self.risk_md.content = (
             "**Past the paper**: Pareto set over energy, time, max tilt and max slip"
             + (
-                "; soil Monte Carlo (Wilson 95 % interval, energy over the runs that reached)"
+                "; soil Monte Carlo: P(reach goal) with Wilson's 95 % interval and "
+                "reached/samples, energy over the runs that reached the goal"
                 if cmp.risk_rows(result).get("energy p50 Wh")
                 else ""
             )

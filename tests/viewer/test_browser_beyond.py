@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import colorsys
 import math
+import re
 import time
 from typing import Any
 
@@ -22,6 +23,7 @@ from test_browser import DOC_FIGURES, PLAN_TIMEOUT_S, read_table, save_for_docs
 from viewer_cdp import Browser
 from viewer_helpers import (
     ARTIFACTS,
+    HEIGHT,
     WIDTH,
     Viewer,
     _button,
@@ -52,6 +54,17 @@ def set_input(browser: Browser, label: str, text: str) -> None:
     time.sleep(0.5)  # the value reaches the server
 
 
+def pick(browser: Browser, label: str, option: str) -> None:
+    """:func:`choose`, after scrolling the dropdown into view (the left panel is long)."""
+    browser.evaluate(
+        f"(() => {{ const l = [...document.querySelectorAll('label')]"
+        f".find(l => l.textContent.trim() === {label!r});"
+        " document.getElementById(l.htmlFor).scrollIntoView({block: 'center'}); })()"
+    )
+    time.sleep(0.5)
+    choose(browser, label, option)
+
+
 def risk_table(browser: Browser) -> dict[str, dict[str, str]]:
     """The transposed table: row name → {path label → cell}."""
     rows = browser.evaluate(
@@ -78,6 +91,15 @@ def plot_traces(browser: Browser) -> list[list[dict[str, Any]]]:
             "({type: d.type, name: d.name, x: d.x, y: d.y, q1: d.q1, median: d.median, q3: d.q3,"
             " text: d.text, opacity: d.marker && d.marker.opacity})))"
         )
+    )
+
+
+def scroll_panel_to_top(browser: Browser) -> None:
+    """Scroll the comparison panel back to its top (the recommendation)."""
+    browser.evaluate(
+        "(() => { let e = [...document.querySelectorAll('table')].find(t => "
+        "t.innerText.includes('W_L')); while (e && e.scrollHeight <= e.clientHeight + 1)"
+        " e = e.parentElement; if (e) e.scrollTop = 0; })()"
     )
 
 
@@ -134,7 +156,7 @@ def test_uncertainty_rows_and_chart_show_the_api_numbers(
 ) -> None:
     result = sampled_plan["result"]
     table = risk_table(browser)
-    reach = table["P(reach goal) (95 %)"]
+    reach = table["P(reach goal)"]
     for c in result["candidates"]:
         u, label = c["uncertainty"], c["label"]
         assert u["samples"] == SAMPLES
@@ -178,13 +200,12 @@ def test_uncertainty_rows_and_chart_show_the_api_numbers(
         "Math.min(...[...document.querySelectorAll('table, .js-plotly-plot')]"
         ".map(e => e.getBoundingClientRect().left))"
     )
-    browser.evaluate(
-        "[...document.querySelectorAll('table')].find(t => t.innerText.includes("
-        "'Pareto-optimal')).scrollIntoView()"
-    )
+    scroll_panel_to_top(browser)
     time.sleep(1.0)
     x0 = max(int(left) - 16, 0)
-    shot = browser.screenshot(ARTIFACTS / "viewer_uncertainty.png", clip=(x0, 0, WIDTH - x0, 1000))
+    shot = browser.screenshot(
+        ARTIFACTS / "viewer_uncertainty.png", clip=(x0, 0, WIDTH - x0, HEIGHT)
+    )
     save_for_docs(shot, "viewer_uncertainty.png")
 
 
@@ -241,11 +262,18 @@ def test_an_operator_path_drawn_by_clicks_is_driven_and_listed(
         "the draw-path mode",
     )
     x, y, w, h = canvas_rect(browser)
-    for fx, fy in ((0.42, 0.66), (0.47, 0.52), (0.55, 0.42)):
+    for fx, fy in ((0.36, 0.64), (0.45, 0.53), (0.52, 0.45)):
         before = page_text(browser)
         browser.click_at(x + fx * w, y + fy * h)
         poll(lambda b=before: page_text(browser) != b, bool, 20, "the waypoint to appear")
-    browser.wait_for("document.body.innerText.includes('3 waypoint(s)')", 20, "three waypoints")
+    draft = browser.wait_for(
+        "(() => { const m = document.body.innerText.match(/3 waypoint\\(s\\), [^\\n]*/);"
+        " return m ? m[0] : null; })()",
+        20,
+        "three waypoints",
+    )
+    clicked = [(float(a), float(b)) for a, b in re.findall(r"\((-?[0-9.]+), (-?[0-9.]+)\)", draft)]
+    assert len(clicked) == 3, draft
     set_input(browser, "path name", "ridge")
     click_button(browser, "Evaluate path")
     path = poll(
@@ -254,7 +282,13 @@ def test_an_operator_path_drawn_by_clicks_is_driven_and_listed(
         PLAN_TIMEOUT_S,
         "the operator path to be driven",
     )[0]
-    assert path["id"] == "op-1" and path["name"] == "ridge" and path["waypoint_count"] == 3
+    assert path["id"] == "op-1" and path["name"] == "ridge"
+    # the API keeps the given points exactly and inserts points along long segments
+    given = np.asarray(path["waypoints_m"])
+    for point in clicked:
+        assert np.hypot(*(given - point).T).min() < 0.006, (point, given[[0, -1]])
+    assert np.hypot(*(given[0] - clicked[0])) < 0.006
+    assert np.hypot(*(given[-1] - clicked[-1])) < 0.006
     assert path["simulation"], path
     rows = poll(
         lambda: read_table(browser),
@@ -277,7 +311,7 @@ def test_an_operator_path_drawn_by_clicks_is_driven_and_listed(
     )
     traces = [t["name"] for p in plot_traces(browser) for t in p]
     assert "op-1" in traces
-    browser.evaluate("document.querySelector('.js-plotly-plot').scrollIntoView()")
+    scroll_panel_to_top(browser)
     time.sleep(2.0)
     dismiss_notifications(browser)
     shot = browser.screenshot(ARTIFACTS / "viewer_operator_path.png")
@@ -292,7 +326,7 @@ def test_exports_download_the_api_files(
     assert browser.evaluate(f"{_button('GeoJSON of all paths')}.disabled")
     assert "this terrain is not georeferenced" in page_text(browser)
     label = cmp.recommended_label(sampled_plan["result"]) or "A"
-    choose(browser, "export path", label)
+    pick(browser, "export path", label)
     for button, api_path in (
         ("Waypoints CSV", f"/plans/{plan_id}/candidates/{label}/waypoints.csv"),
         ("Trajectory CSV", f"/plans/{plan_id}/candidates/{label}/trajectory.csv"),
@@ -333,8 +367,8 @@ def test_a_painted_soil_region_recolours_the_terrain_and_goes_into_the_next_run(
     viewer: Viewer, browser: Browser, sampled_plan: dict[str, Any]
 ) -> None:
     terrain_id = sampled_plan["terrain_id"]
-    choose(browser, "rovers", sampled_plan["result"]["candidates"][0]["label"])
-    choose(browser, "colour by", "soil class")
+    pick(browser, "rovers", sampled_plan["result"]["candidates"][0]["label"])
+    pick(browser, "colour by", "soil class")
     browser.wait_for(
         "document.body.innerText.includes('no soil map')", 20, "the uniform soil legend"
     )
@@ -346,12 +380,12 @@ def test_a_painted_soil_region_recolours_the_terrain_and_goes_into_the_next_run(
         "the soil-painting mode",
     )
     x, y, w, h = canvas_rect(browser)
-    for fx, fy in ((0.35, 0.75), (0.62, 0.75), (0.62, 0.5), (0.35, 0.5)):
+    for fx, fy in ((0.30, 0.68), (0.52, 0.68), (0.52, 0.47), (0.30, 0.47)):
         before_text = page_text(browser)
         browser.click_at(x + fx * w, y + fy * h)
         poll(lambda b=before_text: page_text(browser) != b, bool, 20, "the vertex to appear")
     browser.wait_for("document.body.innerText.includes('painting: 4 vertex')", 20, "4 vertices")
-    choose(browser, "region soil", "lete-sand")
+    pick(browser, "region soil", "lete-sand")
     click_button(browser, "Add region")
     click_button(browser, "Save soil map")
     sid = browser.wait_for(

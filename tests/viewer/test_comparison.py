@@ -177,11 +177,11 @@ def test_risk_rows_give_reach_probability_interval_and_energy_percentiles() -> N
     rows = cmp.risk_rows(beyond_result())
     assert list(rows) == [
         "Pareto-optimal",
-        "P(reach goal) (95 %)",
+        "P(reach goal)",
         "energy p50 Wh",
         "energy p90 Wh",
     ]
-    assert rows["P(reach goal) (95 %)"] == {
+    assert rows["P(reach goal)"] == {
         "A": "0.00 (0.00–0.56) 0/3",
         "B": "0.67 (0.21–0.94) 2/3",
         "C": "1.00 (0.44–1.00) 3/3",
