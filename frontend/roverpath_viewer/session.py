@@ -462,17 +462,10 @@ class Session:
         self, loaded: tuple[dict[str, Any], TerrainGrid], *, reset: bool = True
     ) -> None:
         record, grid = loaded
+        same_terrain = self.terrain is not None and self.terrain["id"] == record["id"]
         self.terrain, self.grid = record, grid
         self.mesh = display_mesh(grid)
-        if (
-            reset
-            or self.soil_layer is None
-            or self.soil_layer.classes.shape
-            != (
-                grid.rows,
-                grid.cols,
-            )
-        ):
+        if reset or not same_terrain:  # soil maps belong to one terrain
             self._reset_soil()
         if reset:
             self._clear_plan()
@@ -638,9 +631,7 @@ class Session:
                         self.soil_maps[str(record["id"])] = record
                     self._refresh_soil_choices()
 
-            self.runner.submit(
-                lambda api: api.soil_maps(terrain_id), on_done=got, on_error=lambda _: None
-            )
+            self.call(lambda api: api.soil_maps(terrain_id), got, "listing the soil maps")
 
     def _soil_choice_of(self, record: dict[str, Any]) -> str:
         names = "+".join(sorted(set(record.get("legend", {}).values())))
@@ -1356,7 +1347,7 @@ class Session:
             for path in paths:
                 self._follow_path(plan_id, path)
 
-        self.runner.submit(lambda api: api.paths(plan_id), on_done=got, on_error=lambda _: None)
+        self.call(lambda api: api.paths(plan_id), got, "reading the plan's operator paths")
 
     def _show_runs(self, series: dict[str, dict[str, list[Any]]], labels: list[str]) -> None:
         for label, columns in series.items():

@@ -45,13 +45,13 @@ _HAZARD_RAMP = np.array(  # grey-green (benign) → ochre → dark brown (steep 
 )
 NODATA_RGB = (40, 40, 40)
 # soil classes: a colour per preset name (unknown names get grey)
-SOIL_RGB = {
-    "lunar-regolith-simulant": (168, 160, 150),
-    "apollo-lunar-soil": (140, 140, 148),
-    "dry-sand": (200, 176, 130),
-    "lete-sand": (222, 196, 92),
+SOIL_RGB = {  # mid-tones: the lit mesh washes light colours out
+    "lunar-regolith-simulant": (125, 118, 110),
+    "apollo-lunar-soil": (90, 92, 110),
+    "dry-sand": (180, 140, 85),
+    "lete-sand": (215, 165, 30),
 }
-UNKNOWN_SOIL_RGB = (160, 160, 160)
+UNKNOWN_SOIL_RGB = (150, 150, 150)
 
 
 @dataclass(frozen=True)

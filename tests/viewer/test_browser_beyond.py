@@ -28,7 +28,6 @@ from viewer_helpers import (
     Viewer,
     _button,
     canvas_rect,
-    choose,
     click_button,
     dismiss_notifications,
     page_text,
@@ -55,14 +54,34 @@ def set_input(browser: Browser, label: str, text: str) -> None:
 
 
 def pick(browser: Browser, label: str, option: str) -> None:
-    """:func:`choose`, after scrolling the dropdown into view (the left panel is long)."""
-    browser.evaluate(
-        f"(() => {{ const l = [...document.querySelectorAll('label')]"
-        f".find(l => l.textContent.trim() === {label!r});"
-        " document.getElementById(l.htmlFor).scrollIntoView({block: 'center'}); })()"
+    """Pick ``option`` in the dropdown labelled ``label``, after scrolling it into view (the
+    left panel is long); only a visible option is clicked (a dropdown closed a moment ago can
+    leave its options in the page while they fade)."""
+    field = (
+        f"document.getElementById([...document.querySelectorAll('label')]"
+        f".find(l => l.textContent.trim() === {label!r}).htmlFor)"
     )
+    browser.evaluate(f"{field}.scrollIntoView({{block: 'center'}})")
     time.sleep(0.5)
-    choose(browser, label, option)
+    rect = browser.evaluate(
+        f"(() => {{ const r = {field}.getBoundingClientRect();"
+        " return [r.x + r.width / 2, r.y + r.height / 2]; })()"
+    )
+    browser.click_at(*rect)
+    at = browser.wait_for(
+        f"""(() => {{
+            const o = [...document.querySelectorAll('[role=option]')].find(o =>
+                o.textContent.trim() === {option!r} && o.getBoundingClientRect().height > 0
+                && getComputedStyle(o.closest('[role=listbox]') || o).opacity === '1');
+            if (!o) return null;
+            const r = o.getBoundingClientRect();
+            return [r.x + r.width / 2, r.y + r.height / 2];
+        }})()""",
+        10,
+        f"option {option} of {label}",
+    )
+    browser.click_at(*at)
+    browser.wait_for(f"{field}.value === {option!r}", 10, f"{label} to read {option}")
 
 
 def risk_table(browser: Browser) -> dict[str, dict[str, str]]:
@@ -346,13 +365,13 @@ def test_exports_download_the_api_files(
 
 
 def _yellow_pixels(image: np.ndarray) -> int:
-    """Pixels of lete-sand's hue (about 48°), clearly saturated."""
+    """Pixels within 8° of lete-sand's hue (44°; the lit mesh renders it at 48–52°)."""
     rgb = image.reshape(-1, 3) / 255.0
     mx, mn = rgb.max(axis=1), rgb.min(axis=1)
-    keep = (mx > 0.3) & ((mx - mn) / np.maximum(mx, 1e-9) > 0.35)
+    keep = (mx > 0.3) & ((mx - mn) / np.maximum(mx, 1e-9) > 0.3)  # the light pales it
     hue = np.array([colorsys.rgb_to_hsv(*p)[0] * 360 for p in rgb[keep]])
     target = colorsys.rgb_to_hsv(*(c / 255 for c in SOIL_RGB["lete-sand"]))[0] * 360
-    return int((np.abs(hue - target) < 7).sum()) if hue.size else 0
+    return int((np.abs(hue - target) < 8).sum()) if hue.size else 0
 
 
 def _canvas(browser: Browser, name: str) -> np.ndarray:
@@ -367,7 +386,6 @@ def test_a_painted_soil_region_recolours_the_terrain_and_goes_into_the_next_run(
     viewer: Viewer, browser: Browser, sampled_plan: dict[str, Any]
 ) -> None:
     terrain_id = sampled_plan["terrain_id"]
-    pick(browser, "rovers", sampled_plan["result"]["candidates"][0]["label"])
     pick(browser, "colour by", "soil class")
     browser.wait_for(
         "document.body.innerText.includes('no soil map')", 20, "the uniform soil legend"
@@ -405,9 +423,17 @@ def test_a_painted_soil_region_recolours_the_terrain_and_goes_into_the_next_run(
         fractions[name] = fractions.get(name, 0.0) + share
     for name, share in fractions.items():
         assert f"{name} {100 * share:.0f} %" in text, (name, share, text[-800:])
+    browser.evaluate(
+        "document.getElementById([...document.querySelectorAll('label')]"
+        ".find(l => l.textContent.trim() === 'colour by').htmlFor)"
+        ".scrollIntoView({block: 'center'})"
+    )
     after = _canvas(browser, "viewer_soil_map.png")
-    assert _yellow_pixels(before) < 50, _yellow_pixels(before)
-    assert _yellow_pixels(after) > 2000, _yellow_pixels(after)
+    # a few path pixels (red and green blending at their edges) come near that hue anyway;
+    # the painted region is about a sixth of the map: tens of thousands of pixels (about
+    # 2 000 before, 44 000 after in the run that took the figure)
+    yellow_before, yellow_after = _yellow_pixels(before), _yellow_pixels(after)
+    assert yellow_after > yellow_before + 10_000, (yellow_before, yellow_after)
     save_for_docs(ARTIFACTS / "viewer_soil_map.png", "viewer_soil_map.png")
     # the next run names the soil map
     set_input(browser, "soil samples", "0")
