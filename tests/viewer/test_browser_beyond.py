@@ -11,6 +11,7 @@ import colorsys
 import math
 import re
 import time
+from pathlib import Path
 from typing import Any
 
 import httpx
@@ -281,18 +282,18 @@ def test_an_operator_path_drawn_by_clicks_is_driven_and_listed(
         "the draw-path mode",
     )
     x, y, w, h = canvas_rect(browser)
-    for fx, fy in ((0.36, 0.64), (0.45, 0.53), (0.52, 0.45)):
+    for fx, fy in ((0.31, 0.62), (0.47, 0.62), (0.555, 0.5), (0.535, 0.41)):
         before = page_text(browser)
         browser.click_at(x + fx * w, y + fy * h)
         poll(lambda b=before: page_text(browser) != b, bool, 20, "the waypoint to appear")
     draft = browser.wait_for(
-        "(() => { const m = document.body.innerText.match(/3 waypoint\\(s\\), [^\\n]*/);"
+        "(() => { const m = document.body.innerText.match(/4 waypoint\\(s\\), [^\\n]*/);"
         " return m ? m[0] : null; })()",
         20,
-        "three waypoints",
+        "four waypoints",
     )
     clicked = [(float(a), float(b)) for a, b in re.findall(r"\((-?[0-9.]+), (-?[0-9.]+)\)", draft)]
-    assert len(clicked) == 3, draft
+    assert len(clicked) == 4, draft
     set_input(browser, "path name", "ridge")
     click_button(browser, "Evaluate path")
     path = poll(
@@ -335,6 +336,45 @@ def test_an_operator_path_drawn_by_clicks_is_driven_and_listed(
     dismiss_notifications(browser)
     shot = browser.screenshot(ARTIFACTS / "viewer_operator_path.png")
     save_for_docs(shot, "viewer_operator_path.png")
+
+
+def file_input_of(browser: Browser, button: str) -> str:
+    """A selector of the hidden file input of the viser upload button ``button``."""
+    tag = "upload-" + "".join(ch for ch in button.lower() if ch.isalnum())
+    browser.evaluate(
+        f"{_button(button)}.parentElement.querySelector('input[type=file]')"
+        f".setAttribute('data-test', {tag!r})"
+    )
+    return f"input[data-test={tag}]"
+
+
+def test_an_operator_path_file_uploaded_through_the_page_is_driven_and_listed(
+    viewer: Viewer, browser: Browser, sampled_plan: dict[str, Any], tmp_path: Path
+) -> None:
+    plan_id = sampled_plan["id"]
+    route = tmp_path / "route.csv"
+    route.write_text("x_m,y_m\n1,1\n2.5,1.8\n4,2.4\n")
+    set_input(browser, "path name", "from file")
+    browser.set_files(file_input_of(browser, "Upload path file"), [route])
+    paths = poll(
+        lambda: api_get(viewer, f"/plans/{plan_id}/paths"),
+        lambda paths: len(paths) >= 2 and paths[-1]["status"] not in ("queued", "running"),
+        PLAN_TIMEOUT_S,
+        "the uploaded path to be driven",
+    )
+    path = paths[-1]
+    assert path["id"] == "op-2" and path["name"] == "from file"
+    assert path["waypoints_m"][0] == [1.0, 1.0] and path["waypoints_m"][-1] == [4.0, 2.4]
+    rows = poll(
+        lambda: read_table(browser),
+        lambda rows: any(r["path"] == "op-2" and r["outcome"] == path["status"] for r in rows),
+        60,
+        "op-2 in the table",
+    )
+    row = next(r for r in rows if r["path"] == "op-2")
+    assert _close(row["length m"], path["length_m"], 2)
+    for heading, key, decimals in cmp.SIM_COLUMNS:
+        assert _close(row[heading], float(path["simulation"][key]), decimals), (heading, row)
 
 
 def test_exports_download_the_api_files(
@@ -447,3 +487,34 @@ def test_a_painted_soil_region_recolours_the_terrain_and_goes_into_the_next_run(
     plan = api_get(viewer, f"/plans/{plan_id}")
     assert plan["request"]["soil_map_id"] == record["id"]
     httpx.delete(f"{viewer.api_url}/api/v1/plans/{plan_id}", timeout=30)
+
+
+def test_a_soil_class_file_uploaded_with_its_legend_becomes_the_soil_map(
+    viewer: Viewer, browser: Browser, sampled_plan: dict[str, Any], tmp_path: Path
+) -> None:
+    terrain = api_get(viewer, f"/terrains/{sampled_plan['terrain_id']}")
+    classes = np.zeros((terrain["rows"], terrain["cols"]), dtype=np.uint8)
+    classes[:, : terrain["cols"] // 5] = 1  # the western fifth
+    path = tmp_path / "classes.npy"
+    np.save(path, classes)
+    set_input(browser, "class legend", "0=lunar-regolith-simulant,1=lete-sand")
+    known = {m["id"] for m in api_get(viewer, f"/terrains/{terrain['id']}/soil-maps")}
+    browser.set_files(file_input_of(browser, "Upload soil classes"), [path])
+    new = poll(
+        lambda: [
+            m
+            for m in api_get(viewer, f"/terrains/{terrain['id']}/soil-maps")
+            if m["id"] not in known
+        ],
+        bool,
+        60,
+        "the uploaded soil map",
+    )[0]
+    assert new["legend"] == {"0": "lunar-regolith-simulant", "1": "lete-sand"}
+    assert new["class_counts"] == {"0": int((classes == 0).sum()), "1": int((classes == 1).sum())}
+    browser.wait_for(
+        f"document.body.innerText.includes('Soil map {new['id'][:8]} (lete-sand 20 %, "
+        "lunar-regolith-simulant 80 %)')",
+        60,
+        "the page to use the uploaded map",
+    )

@@ -63,7 +63,16 @@ def notifications(browser: Browser) -> str:
 
 
 def choose(browser: Browser, label: str, option: str) -> None:
-    """Pick ``option`` in the viser dropdown labelled ``label`` (a Mantine Select)."""
+    """Pick ``option`` in the viser dropdown labelled ``label`` (a Mantine Select), scrolled
+    into view first (the left panel is longer than the window)."""
+    browser.evaluate(
+        f"""(() => {{
+            const l = [...document.querySelectorAll('label')]
+                .find(l => l.textContent.trim() === {label!r});
+            document.getElementById(l.htmlFor).scrollIntoView({{block: 'center'}});
+        }})()"""
+    )
+    time.sleep(0.3)  # the scroll settles
     rect = browser.evaluate(
         f"""(() => {{
             const l = [...document.querySelectorAll('label')]
