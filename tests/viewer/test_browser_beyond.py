@@ -518,3 +518,49 @@ def test_a_soil_class_file_uploaded_with_its_legend_becomes_the_soil_map(
         60,
         "the page to use the uploaded map",
     )
+
+
+def test_geojson_of_a_georeferenced_plan_downloads_the_api_file(
+    viewer: Viewer, browser: Browser, tmp_path: Path
+) -> None:
+    """A plan on a GeoTIFF in UTM, made by a script and opened by id: GeoJSON is enabled and
+    hands the browser the API's file."""
+    from dataclasses import replace
+
+    from rasterio.crs import CRS
+    from service_helpers import SMALL_GOAL_M, SMALL_START_M, small_terrain
+
+    from roverpath.client import RoverpathClient
+    from roverpath.terrain import write_dem
+
+    terrain = replace(
+        small_terrain(), origin_m=(500_000.0, 4_000_000.0), crs_wkt=CRS.from_epsg(32633).to_wkt()
+    )
+    dem = tmp_path / "utm.tif"
+    write_dem(terrain, dem)
+    with RoverpathClient(viewer.api_url) as api:
+        record = api.upload_terrain(dem)
+        assert record["georeferenced"]
+        plan = api.wait(
+            api.submit_plan(record["id"], SMALL_START_M, SMALL_GOAL_M)["id"], timeout_s=600
+        )
+    assert plan["status"] == "succeeded", plan
+    set_input(browser, "or plan id", plan["id"])
+    click_button(browser, "Open plan")
+    browser.wait_for(
+        f"document.body.innerText.includes('plan {plan['id']} succeeded')", 60, "the plan"
+    )
+    browser.wait_for(f"!{_button('GeoJSON of all paths')}.disabled", 60, "GeoJSON enabled")
+    assert "in the DEM's map coordinates and CRS" in page_text(browser)
+    dismiss_notifications(browser)
+    click_button(browser, "GeoJSON of all paths")
+    got = browser.wait_for(
+        "(async () => { const a = [...document.querySelectorAll('a[download]')]"
+        ".find(a => a.download.endsWith('-paths.geojson'));"
+        " if (!a) return null; return await (await fetch(a.href)).text(); })()",
+        60,
+        "the GeoJSON download link",
+    )
+    expected = httpx.get(f"{viewer.api_url}/api/v1/plans/{plan['id']}/paths.geojson", timeout=30)
+    assert got == expected.text
+    assert '"crs"' in got
