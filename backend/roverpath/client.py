@@ -173,6 +173,51 @@ class RoverpathClient:
     def elevation(self, terrain_id: str) -> dict[str, Any]:
         return dict(self._json("GET", f"/api/v1/terrains/{terrain_id}/elevation"))
 
+    # --- soil maps ----------------------------------------------------------------------------
+    def upload_soil_map_bytes(
+        self, terrain_id: str, content: bytes, filename: str, legend: str
+    ) -> dict[str, Any]:
+        """A soil-class raster of the DEM's shape with its legend (``0=lete-sand,1=…``)."""
+        files = {"file": (filename, content, "application/octet-stream")}
+        return dict(
+            self._json(
+                "POST",
+                f"/api/v1/terrains/{terrain_id}/soil-maps",
+                files=files,
+                data={"legend": legend},
+            )
+        )
+
+    def paint_soil_map(
+        self,
+        terrain_id: str,
+        default_soil: str,
+        regions: list[dict[str, Any]],
+        *,
+        name: str | None = None,
+    ) -> dict[str, Any]:
+        """A soil map from polygons: ``regions`` = ``[{"polygon_m": [[x, y], …], "soil": …}]``."""
+        body: dict[str, Any] = {"default_soil": default_soil, "regions": regions}
+        if name:
+            body["name"] = name
+        return dict(
+            self._json("POST", f"/api/v1/terrains/{terrain_id}/soil-maps/regions", json=body)
+        )
+
+    def soil_map(
+        self, terrain_id: str, soil_map_id: str, *, classes: bool = False
+    ) -> dict[str, Any]:
+        return dict(
+            self._json(
+                "GET",
+                f"/api/v1/terrains/{terrain_id}/soil-maps/{soil_map_id}",
+                params={"classes": "true"} if classes else None,
+            )
+        )
+
+    def soil_maps(self, terrain_id: str) -> list[dict[str, Any]]:
+        return list(self._json("GET", f"/api/v1/terrains/{terrain_id}/soil-maps"))
+
     # --- plans --------------------------------------------------------------------------------
     def submit_plan(
         self,
@@ -219,29 +264,12 @@ class RoverpathClient:
     def upload_soil_map(
         self, terrain_id: str, path: str | Path, legend: dict[int, str] | str
     ) -> dict[str, Any]:
-        """Store a soil-class raster beside a terrain; ``legend`` maps class id → soil preset."""
+        """Store a soil-class raster file beside a terrain; ``legend`` maps class id → preset."""
         p = Path(path)
         text = (
             legend if isinstance(legend, str) else ",".join(f"{k}={v}" for k, v in legend.items())
         )
-        files = {"file": (p.name, p.read_bytes(), "application/octet-stream")}
-        return dict(
-            self._json(
-                "POST",
-                f"/api/v1/terrains/{terrain_id}/soil-maps",
-                files=files,
-                data={"legend": text},
-            )
-        )
-
-    def paint_soil_map(
-        self, terrain_id: str, default_soil: str, regions: list[dict[str, Any]]
-    ) -> dict[str, Any]:
-        """A soil map from polygons: ``[{"polygon_m": [[x, y], ...], "soil": name}, ...]``."""
-        body = {"default_soil": default_soil, "regions": regions}
-        return dict(
-            self._json("POST", f"/api/v1/terrains/{terrain_id}/soil-maps/regions", json=body)
-        )
+        return self.upload_soil_map_bytes(terrain_id, p.read_bytes(), p.name, text)
 
     def get_plan(self, plan_id: str) -> PlanRecord:
         return cast(PlanRecord, self._json("GET", f"/api/v1/plans/{plan_id}"))
@@ -325,6 +353,36 @@ class RoverpathClient:
         files = {"file": (p.name, p.read_bytes(), "application/octet-stream")}
         data = {"name": name} if name else {}
         return self._json("POST", f"/api/v1/plans/{plan_id}/paths/upload", files=files, data=data)
+
+    def upload_path_bytes(
+        self, plan_id: str, content: bytes, filename: str, *, name: str | None = None
+    ) -> dict[str, Any]:
+        """:meth:`upload_path` from bytes in memory (the viewer's upload button)."""
+        files = {"file": (filename, content, "application/octet-stream")}
+        data = {"name": name} if name else {}
+        return dict(
+            self._json("POST", f"/api/v1/plans/{plan_id}/paths/upload", files=files, data=data)
+        )
+
+    def operator_trajectory(self, plan_id: str, path_id: str) -> dict[str, list[Any]]:
+        """A driven operator path's time series as columns (the candidates' columns)."""
+        body = self._json("GET", f"/api/v1/plans/{plan_id}/paths/{path_id}/trajectory")
+        return dict(body["columns"])
+
+    def export_csv(self, plan_id: str, label: str, what: str) -> bytes:
+        """``what`` = ``trajectory`` or ``waypoints``: the CSV export of a candidate or (label
+        ``op-N``) an operator path, as the API's bytes."""
+        if what not in ("trajectory", "waypoints"):
+            raise ValueError(f"unknown export {what!r}: trajectory or waypoints")
+        kind = "paths" if label.startswith("op-") else "candidates"
+        suffix = "trajectory.csv" if what == "trajectory" else "waypoints.csv"
+        if kind == "paths" and what == "waypoints":
+            raise ValueError("the API serves an operator path's waypoints as JSON only")
+        return self._request("GET", f"/api/v1/plans/{plan_id}/{kind}/{label}/{suffix}").content
+
+    def paths_geojson_bytes(self, plan_id: str) -> bytes:
+        """``GET /plans/{id}/paths.geojson`` as the API's bytes (422: not georeferenced)."""
+        return self._request("GET", f"/api/v1/plans/{plan_id}/paths.geojson").content
 
     def get_path(self, plan_id: str, path_id: str) -> dict[str, Any]:
         return dict(self._json("GET", f"/api/v1/plans/{plan_id}/paths/{path_id}"))
