@@ -90,6 +90,19 @@ class SharedState:
                 },
             )
 
+    def remember_listed(self, items: list[dict[str, Any]]) -> None:
+        """Plans the API lists (GET /api/v1/plans) beside the ones this viewer has seen."""
+        with self.lock:
+            known = {p["id"]: p for p in self.plans}
+            for item in items:
+                known[item["id"]] = {
+                    "id": item["id"],
+                    "status": item.get("status", "?"),
+                    "created_at": item.get("created_at", 0.0),
+                    "terrain_id": item.get("terrain_id"),
+                }
+            self.plans = sorted(known.values(), key=lambda p: -float(p["created_at"]))
+
     def plan_choices(self) -> list[str]:
         with self.lock:
             return [
@@ -153,6 +166,7 @@ class Session:
         self._picking = False
         self.call(lambda api: api.presets(), self._show_presets, "reading the presets")
         self._read_upload_limit()
+        self._load_plan_list()
 
     # --- plumbing ---------------------------------------------------------------------------
     def notify(self, title: str, body: str, *, error: bool = False) -> None:
@@ -245,6 +259,8 @@ class Session:
             self.plan_id_text = gui.add_text("or plan id", "")
             open_button = gui.add_button("Open plan", icon=viser.Icon.FOLDER_OPEN)
             open_button.on_click(lambda _: self._open_chosen_plan())
+            list_button = gui.add_button("Refresh list", icon=viser.Icon.REFRESH)
+            list_button.on_click(lambda _: self._load_plan_list())
 
         with gui.add_folder("4 · Operator path"):
             gui.add_markdown(
@@ -1184,6 +1200,15 @@ class Session:
             + (f"  \n{per}" if per else "")
             + sampled
         )
+
+    def _load_plan_list(self) -> None:
+        """The plans the API holds for this viewer's key (newest 50), into the list."""
+
+        def got(items: list[dict[str, Any]]) -> None:
+            self.shared.remember_listed(items)
+            self._refresh_plan_list()
+
+        self.call(lambda api: api.list_plans(limit=50), got, "listing the earlier plans")
 
     def _refresh_plan_list(self) -> None:
         choices = self.shared.plan_choices()

@@ -1,0 +1,34 @@
+"""Earlier plans: the page lists the plans the API holds (GET /api/v1/plans) and opens one."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+from viewer_cdp import Browser
+from viewer_helpers import _button, choose, click_button
+
+pytestmark = pytest.mark.slow
+
+
+def test_a_plan_made_elsewhere_is_listed_after_refresh_and_opens(viewer, browser: Browser) -> None:  # type: ignore[no-untyped-def]
+    from roverpath.client import RoverpathClient
+
+    with RoverpathClient(viewer.api_url) as api:
+        terrain = api.fractal_terrain(size_m=6.4, nodes=40, hurst=0.8, sigma_m=0.12, seed=7)
+        plan = api.submit_plan(terrain["id"], (1.0, 1.0), (5.0, 5.0))
+        done = api.wait(plan["id"], timeout_s=600)
+        listed = api.list_plans()
+    assert done["status"] == "succeeded"
+    assert plan["id"] in [p["id"] for p in listed]
+    browser.navigate(viewer.url)  # a fresh page: its list comes from the API alone
+    browser.wait_for(f"!!({_button('Refresh list')})", 90, "the viser GUI")
+    click_button(browser, "Refresh list")
+    created = time.strftime("%H:%M:%S", time.localtime(done["created_at"]))
+    option = f"{plan['id'][:8]} · {created} · succeeded"
+    choose(browser, "plan", option)
+    click_button(browser, "Open plan")
+    browser.wait_for(
+        f"document.body.innerText.includes('plan {plan['id']} succeeded')", 60, "the plan"
+    )
+    assert "40×40 cells of 0.16 m" in browser.evaluate("document.body.innerText")
