@@ -18,16 +18,21 @@ import contextlib
 import logging
 import os
 import socket
-import threading
 from collections.abc import Callable, Iterator
 from typing import Any
 
 import redis
 
-from roverpath.jobs.names import EVALUATE_TASK, PLAN_TASK, SIMULATE_TASK
+from roverpath.jobs.names import EVALUATE_TASK, MONTE_CARLO_TASK, PLAN_TASK, SIMULATE_TASK
+from roverpath.jobs.periodic import PeriodicThread
 from roverpath.store import Store
 
 log = logging.getLogger(__name__)
+
+
+def monte_carlo_job(label: str, start: int) -> str:
+    """The lease name of the Monte Carlo job of ``label`` from sample ``start``."""
+    return f"mc-{label}-{start}"
 
 
 def job_of(task_name: str, args: Any) -> tuple[str, str] | None:
@@ -39,7 +44,9 @@ def job_of(task_name: str, args: Any) -> tuple[str, str] | None:
             return str(args[0]), f"simulate-{args[1]}"
         if task_name == EVALUATE_TASK:
             return str(args[0]), "evaluate"
-    except (IndexError, TypeError):
+        if task_name == MONTE_CARLO_TASK:
+            return str(args[0]), monte_carlo_job(str(args[1]), int(args[2]))
+    except (IndexError, TypeError, ValueError):
         return None
     return None
 
@@ -77,7 +84,7 @@ def holding_lease(store: Store, plan_id: str, job: str, period_s: float) -> Iter
             store.job_finished(plan_id, job)
 
 
-class LeaseKeeper:
+class LeaseKeeper(PeriodicThread):
     """In the worker's main process: every period, renew the leases of the jobs its pool runs."""
 
     def __init__(
@@ -86,23 +93,9 @@ class LeaseKeeper:
         active: Callable[[], list[tuple[str, Any, int | None]]],
         period_s: float,
     ) -> None:
+        super().__init__("roverpath-leases", period_s, self.renew_once)
         self._store = store
         self._active = active  # (task name, args, pool pid) of each running job
-        self._period_s = period_s
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
-
-    def start(self) -> None:
-        if self._thread is None:
-            self._stop.clear()
-            self._thread = threading.Thread(target=self._run, name="roverpath-leases", daemon=True)
-            self._thread.start()
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=5.0)
-            self._thread = None
 
     def renew_once(self) -> int:
         store = self._store()
@@ -115,12 +108,3 @@ class LeaseKeeper:
             info = {"job": job, "pid": pid, "host": socket.gethostname()}
             renewed += store.renew_job(plan_id, job, 3 * self._period_s, info)
         return renewed
-
-    def _run(self) -> None:
-        while not self._stop.wait(self._period_s):
-            try:
-                self.renew_once()
-            except redis.RedisError as exc:  # Redis away for a moment: next period
-                log.warning("job leases not renewed: %s", exc)
-            except Exception:
-                log.exception("job leases not renewed")

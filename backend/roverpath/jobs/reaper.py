@@ -25,16 +25,13 @@ as any of them lives.
 from __future__ import annotations
 
 import logging
-import threading
 import time
 import uuid
 from collections import Counter
 from collections.abc import Callable
-from typing import Any
-
-import redis
 
 from roverpath.jobs.dispatch import JobQueue
+from roverpath.jobs.periodic import PeriodicThread
 from roverpath.jobs.steps import monte_carlo_jobs, problem
 from roverpath.settings import Settings
 from roverpath.store import Store
@@ -144,36 +141,16 @@ class Reaper:
         return "resumed"
 
 
-class ReaperThread:
+class ReaperThread(PeriodicThread):
     """:class:`Reaper` every ``reaper_interval_s`` in a daemon thread of this process."""
 
     def __init__(self, make: Callable[[], Reaper], interval_s: float) -> None:
+        super().__init__("roverpath-reaper", interval_s, self.sweep_once)
         self._make = make
-        self._interval_s = interval_s
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._reaper: Reaper | None = None
 
-    def start(self) -> None:
-        if self._thread is None:
-            self._stop.clear()
-            self._thread = threading.Thread(target=self._run, name="roverpath-reaper", daemon=True)
-            self._thread.start()
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=5.0)
-            self._thread = None
-
-    def _run(self) -> None:
-        reaper: Any = None
-        while not self._stop.wait(self._interval_s):
-            try:
-                reaper = reaper or self._make()
-                done = reaper.sweep()
-                if done and (set(done) - {"running", "waiting", "finished"}):
-                    log.info("reaper: %s", dict(done))
-            except redis.RedisError as exc:  # Redis away: the next sweep tries again
-                log.warning("reaper: sweep skipped, Redis unavailable: %s", exc)
-            except Exception:
-                log.exception("reaper: sweep failed")
+    def sweep_once(self) -> None:
+        self._reaper = self._reaper or self._make()
+        done = self._reaper.sweep()
+        if done and (set(done) - {"running", "waiting", "finished"}):
+            log.info("reaper: %s", dict(done))

@@ -19,7 +19,7 @@ from celery.exceptions import SoftTimeLimitExceeded
 from roverpath.jobs import steps
 from roverpath.jobs.celery_app import app
 from roverpath.jobs.context import get_store
-from roverpath.jobs.lease import holding_lease
+from roverpath.jobs.lease import holding_lease, monte_carlo_job
 from roverpath.jobs.names import (
     CRASHED_TASK,
     EVALUATE_TASK,
@@ -122,7 +122,7 @@ def simulate(plan_id: str, label: str) -> str | None:
 def monte_carlo(plan_id: str, label: str, start: int, stop: int) -> int | None:
     """Drive one candidate on soil samples start..stop-1 (one chunk of its Monte Carlo)."""
     store = get_store()
-    with holding_lease(store, plan_id, f"mc-{label}-{start}", _settings.worker_heartbeat_s):
+    with holding_lease(store, plan_id, monte_carlo_job(label, start), _settings.worker_heartbeat_s):
         return steps.run_monte_carlo(store, plan_id, label, start, stop)
 
 
