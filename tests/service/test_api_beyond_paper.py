@@ -160,6 +160,8 @@ def test_an_uploaded_csv_path_is_driven(
     assert r.status_code == 202, r.text
     done = wait_for_path(http, pid, r.json()["id"])
     assert done["name"] == "dog-leg"
+    assert done["waypoints_m"] == [[1.0, 1.0], [3.0, 1.5], [5.0, 5.0]]  # as given
+    assert len(done["smoothed_xyz"]) == done["path_point_count"] > 3  # densified to drive
     assert done["simulation"]["status"] in ("reached", "stuck", "rollover", "deviated", "timeout")
     assert done["length_m"] == pytest.approx(
         np.hypot(2, 0.5) + np.hypot(2, 3.5), abs=1e-4

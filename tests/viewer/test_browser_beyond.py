@@ -303,8 +303,9 @@ def test_an_operator_path_drawn_by_clicks_is_driven_and_listed(
         "the operator path to be driven",
     )[0]
     assert path["id"] == "op-1" and path["name"] == "ridge"
-    # the API keeps the given points exactly and inserts points along long segments
+    # the API keeps the clicked points as given (it densifies them only for the drive)
     given = np.asarray(path["waypoints_m"])
+    assert len(given) == len(clicked) and path["path_point_count"] > len(clicked)
     for point in clicked:
         assert np.hypot(*(given - point).T).min() < 0.006, (point, given[[0, -1]])
     assert np.hypot(*(given[0] - clicked[0])) < 0.006

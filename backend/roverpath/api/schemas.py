@@ -408,8 +408,11 @@ class OperatorPath(BaseModel):
     name: str | None = None
     source: Literal["operator"] = "operator"
     status: str = Field(examples=["queued", "running", "reached", "stuck", "failed"])
-    waypoints_m: list[tuple[float, float]]
+    waypoints_m: list[tuple[float, float]] = Field(description="as the operator gave them")
     waypoint_count: int
+    path_point_count: int | None = Field(
+        default=None, description="points of the densified path that is driven"
+    )
     created_at: float
     smoothed_xyz: list[list[float]] | None = None
     length_m: float | None = None

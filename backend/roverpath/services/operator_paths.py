@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from roverpath.errors import InputError
 from roverpath.planning.operator_path import prepare_operator_path, read_waypoints
 from roverpath.services.errors import ConflictError, NotFoundError
@@ -40,6 +42,7 @@ class OperatorPathService:
                 "and submit a new plan."
             )
         path = prepare_operator_path(terrain, waypoints_m)  # InputError → 422
+        given = np.round(np.asarray(waypoints_m, dtype=np.float64)[:, :2], 6)  # µm, as paths
         stored = self.store.create_operator_path(
             plan_id,
             {
@@ -47,8 +50,11 @@ class OperatorPathService:
                 "name": name or None,
                 "source": "operator",
                 "status": CANDIDATE_QUEUED,
-                "waypoints_m": [[float(x), float(y)] for x, y in path[:, :2]],
-                "waypoint_count": len(path),
+                # as given; the job densifies them again the same way (the driven path comes
+                # back as smoothed_xyz with the run)
+                "waypoints_m": [[float(x), float(y)] for x, y in given],
+                "waypoint_count": len(given),
+                "path_point_count": len(path),
             },
             max_paths=MAX_OPERATOR_PATHS,
         )
