@@ -5,6 +5,7 @@ Bad input must exit 2 with one sentence on stderr and nothing on stdout (README.
 
 from __future__ import annotations
 
+import csv
 import json
 from pathlib import Path
 from typing import Any
@@ -343,5 +344,11 @@ def test_exports_of_a_georeferenced_plan_are_in_its_map_frame(
     first = dict(zip(lines[0].split(","), lines[1].split(","), strict=True))
     assert float(first["x_map"]) == pytest.approx(ox + float(first["x_m"]), abs=1e-4)
     assert float(first["y_map"]) == pytest.approx(oy + float(first["y_m"]), abs=1e-4)
+    rows = list(csv.DictReader((out / "trajectory-A.csv").read_text().splitlines()))
+    header = list(rows[0])
+    assert header[header.index("y_m") + 1 : header.index("y_m") + 3] == ["x_map", "y_map"]
+    for row in (rows[0], rows[-1]):
+        assert float(row["x_map"]) == pytest.approx(ox + float(row["x_m"]), abs=1e-4)
+        assert float(row["y_map"]) == pytest.approx(oy + float(row["y_m"]), abs=1e-4)
     doc = json.loads((out / "paths.geojson").read_text())
     assert doc["features"][0]["geometry"]["coordinates"][0][0] == pytest.approx(ox + 1, abs=0.2)

@@ -8,7 +8,13 @@ import io
 import pytest
 
 from roverpath.errors import InputError
-from roverpath.exports import paths_geojson, trajectory_csv, waypoints, waypoints_csv
+from roverpath.exports import (
+    paths_geojson,
+    trajectory_csv,
+    waypoints,
+    waypoints_csv,
+    with_map_columns,
+)
 
 
 def test_waypoint_headings_are_clockwise_from_grid_north() -> None:
@@ -73,3 +79,17 @@ def test_waypoints_carry_map_coordinates_when_given_the_conversion() -> None:
     assert header == "index,x_m,y_m,z_m,heading_deg,speed_m_s,distance_m,x_map,y_map"
     plain = waypoints([[0, 0, 0], [0, 1, 0]], 0.06, spacing_m=0.5)
     assert "x_map" not in plain[0] and "x_map" not in waypoints_csv(plain)
+
+
+def test_map_columns_follow_y_m_and_shift_by_the_conversion() -> None:
+    columns = {
+        "t_s": [0.0, 0.1, 0.2],
+        "x_m": [1.0, 1.5, None],
+        "y_m": [2.0, 2.5, None],
+        "z_m": [0, 0, 0],
+    }
+    out = with_map_columns(columns, lambda x, y: (x + 500000.0, y + 4000000.0))
+    assert list(out) == ["t_s", "x_m", "y_m", "x_map", "y_map", "z_m"]
+    assert out["x_map"] == [500001.0, 500001.5, None]  # a missing sample stays missing
+    assert out["y_map"] == [4000002.0, 4000002.5, None]
+    assert with_map_columns(columns, None) == columns  # no map frame: unchanged

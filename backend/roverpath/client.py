@@ -222,9 +222,13 @@ class RoverpathClient:
     def submit_plan(
         self,
         terrain_id: str,
-        start_m: tuple[float, float],
-        goal_m: tuple[float, float],
+        start_m: tuple[float, float] | None = None,
+        goal_m: tuple[float, float] | None = None,
         *,
+        start_map: tuple[float, float] | None = None,
+        goal_map: tuple[float, float] | None = None,
+        start_lonlat: tuple[float, float] | None = None,
+        goal_lonlat: tuple[float, float] | None = None,
         rover: str | None = None,
         soil: str | None = None,
         planner: dict[str, Any] | None = None,
@@ -233,14 +237,24 @@ class RoverpathClient:
         soil_map_id: str | None = None,
         idempotency_key: str | None = None,
     ) -> PlanRecord:
-        """Queue a plan; ``uncertainty={"samples": N, "seed": S}`` adds the soil Monte Carlo,
-        ``soil_map_id`` plans on a stored soil map, and ``idempotency_key`` makes a retry of
-        this call safe (a repeat gets the first plan, not a second one)."""
-        body: dict[str, Any] = {
-            "terrain_id": terrain_id,
-            "start_m": [float(start_m[0]), float(start_m[1])],
-            "goal_m": [float(goal_m[0]), float(goal_m[1])],
-        }
+        """Queue a plan from start to goal given in one frame: ``start_m``/``goal_m`` (DEM
+        frame, metres from the lower-left cell centre), ``start_map``/``goal_map`` (x, y in
+        the DEM's CRS) or ``start_lonlat``/``goal_lonlat`` (degrees on the DEM's body); the
+        API refuses a mix (422 naming the fields). ``uncertainty={"samples": N, "seed": S}``
+        adds the soil Monte Carlo, ``soil_map_id`` plans on a stored soil map, and
+        ``idempotency_key`` makes a retry of this call safe (a repeat gets the first plan,
+        not a second one)."""
+        body: dict[str, Any] = {"terrain_id": terrain_id}
+        for name, point in (
+            ("start_m", start_m),
+            ("goal_m", goal_m),
+            ("start_map", start_map),
+            ("goal_map", goal_map),
+            ("start_lonlat", start_lonlat),
+            ("goal_lonlat", goal_lonlat),
+        ):
+            if point is not None:
+                body[name] = [float(point[0]), float(point[1])]
         for name, value in (
             ("rover", rover),
             ("soil", soil),

@@ -1,7 +1,8 @@
 """Exports of a finished plan for other tools: trajectory CSV, GeoJSON paths, waypoint lists.
 
 * :func:`trajectory_csv` — one run's time series, a column per quantity (the names of
-  :data:`roverpath.dynamics.kernel.SERIES_COLUMNS`, SI units, angles in degrees).
+  :data:`roverpath.dynamics.kernel.SERIES_COLUMNS`, SI units, angles in degrees); on a
+  georeferenced DEM :func:`with_map_columns` adds ``x_map``/``y_map`` after ``y_m``.
 * :func:`paths_geojson` — every candidate (and operator path) as a GeoJSON LineString Feature
   with its figures as properties. Coordinates are the DEM's *map* coordinates (the DEM frame
   shifted by the terrain's origin; the caller passes the conversion), in the DEM's own
@@ -49,6 +50,32 @@ def trajectory_csv(columns: Mapping[str, Sequence[float | None]]) -> str:
             ["" if i >= len(columns[n]) or (v := columns[n][i]) is None else v for n in names]
         )
     return out.getvalue()
+
+
+def with_map_columns(
+    columns: Mapping[str, Sequence[float | None]], to_map: ToMap | None
+) -> dict[str, list[float | None]]:
+    """The time series with ``x_map``/``y_map`` (the rover's position in the DEM's CRS) right
+    after ``y_m``, when there is a map frame (``to_map``); unchanged columns otherwise."""
+    out = {name: list(values) for name, values in columns.items()}
+    if to_map is None or "x_m" not in out or "y_m" not in out:
+        return out
+    x_map: list[float | None] = []
+    y_map: list[float | None] = []
+    for x, y in zip(out["x_m"], out["y_m"], strict=True):
+        if x is None or y is None:
+            x_map.append(None)
+            y_map.append(None)
+            continue
+        mx, my = to_map(float(x), float(y))
+        x_map.append(round(mx, 4))
+        y_map.append(round(my, 4))
+    ordered: dict[str, list[float | None]] = {}
+    for name, values in out.items():
+        ordered[name] = values
+        if name == "y_m":
+            ordered["x_map"], ordered["y_map"] = x_map, y_map
+    return ordered
 
 
 def waypoints(

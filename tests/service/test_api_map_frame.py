@@ -14,6 +14,8 @@ from pyproj import Transformer
 from service_helpers import assert_problem, dem_file, small_terrain, upload, wait_for_plan
 
 from frame_helpers import UTM_ORIGIN_M, utm_dem
+from roverpath.cli import main
+from roverpath.client import ApiError, RoverpathClient
 from roverpath.pipeline import run_pipeline
 from roverpath.terrain import read_dem
 
@@ -81,6 +83,15 @@ def test_start_map_plans_the_same_as_start_m_with_path_map(
     csv_text = http.get(f"/api/v1/plans/{done['id']}/candidates/A/waypoints.csv").text
     assert csv_text.splitlines()[0].endswith(",x_map,y_map")
 
+    # so do the trajectories: x_map/y_map right after y_m, the DEM frame shifted by the origin
+    columns = http.get(f"/api/v1/plans/{done['id']}/candidates/A/trajectory").json()["columns"]
+    names = list(columns)
+    assert names[names.index("y_m") + 1 : names.index("y_m") + 3] == ["x_map", "y_map"]
+    assert np.allclose(np.asarray(columns["x_map"]), np.asarray(columns["x_m"]) + OX, atol=1e-4)
+    assert np.allclose(np.asarray(columns["y_map"]), np.asarray(columns["y_m"]) + OY, atol=1e-4)
+    header = http.get(f"/api/v1/plans/{done['id']}/candidates/A/trajectory.csv").text
+    assert ",y_m,x_map,y_map," in header.splitlines()[0]
+
 
 def test_start_lonlat_is_converted_on_the_dems_body(
     http: httpx.Client, utm: dict[str, Any]
@@ -147,3 +158,32 @@ def test_a_latitude_past_the_pole_is_refused_by_the_schema(
 ) -> None:
     body = {"terrain_id": utm["record"]["id"], "start_lonlat": [15, 95], "goal_lonlat": [15, 36]}
     assert_problem(http.post("/api/v1/plans", json=body), 422)
+
+
+def test_client_and_submit_cli_take_map_and_lonlat_frames(
+    stack: Any, utm: dict[str, Any], capsys: pytest.CaptureFixture[str]
+) -> None:
+    terrain_id = utm["record"]["id"]
+    with RoverpathClient(stack.base_url) as api:
+        plan = api.submit_plan(
+            terrain_id, start_map=(OX + START_M[0], OY + START_M[1]), goal_map=(OX + 4, OY + 4)
+        )
+        assert plan["request"]["start_m"] == list(START_M)
+        assert plan["request"]["goal_m"] == [4.0, 4.0]
+        api.cancel_plan(plan["id"])
+        with pytest.raises(ApiError) as info:  # a mix of frames is the API's 422
+            api.submit_plan(terrain_id, START_M, goal_map=(OX + 4, OY + 4))
+        assert info.value.status == 422 and "one frame" in str(info.value)
+
+    base = ["submit", "--api", stack.base_url, "--terrain-id", terrain_id, "--no-wait"]
+    assert main([*base, f"--start-map={OX + 1},{OY + 1}", f"--goal-map={OX + 4},{OY + 4}"]) == 0
+    plan_id = capsys.readouterr().out.strip()
+    with RoverpathClient(stack.base_url) as api:
+        assert api.get_plan(plan_id)["request"]["endpoints_given"] == {
+            "start_map": [OX + 1, OY + 1],
+            "goal_map": [OX + 4, OY + 4],
+        }
+        api.cancel_plan(plan_id)
+    # a mix is refused with the API's sentence, exit 2
+    assert main([*base, "--start=1,1", f"--goal-map={OX + 4},{OY + 4}"]) == 2
+    assert "one frame" in capsys.readouterr().err

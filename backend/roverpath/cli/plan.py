@@ -23,7 +23,13 @@ from roverpath.evaluation.uncertainty import (
     DEFAULT_MIN_SUCCESS_PROBABILITY,
     UncertaintySpec,
 )
-from roverpath.exports import paths_geojson, trajectory_csv, waypoints, waypoints_csv
+from roverpath.exports import (
+    paths_geojson,
+    trajectory_csv,
+    waypoints,
+    waypoints_csv,
+    with_map_columns,
+)
 from roverpath.pipeline import PipelineResult, evaluate_operator_path, run_pipeline
 from roverpath.pipeline.inputs import PLANNER_OPTIONS, dem_frame_request, endpoint_fields
 from roverpath.pipeline.result import planning_document
@@ -331,7 +337,7 @@ def export_result(
         label = path["label"]
         if label in trajectories:
             f = out_dir / f"trajectory-{label}.csv"
-            f.write_text(trajectory_csv(trajectories[label]))
+            f.write_text(trajectory_csv(with_map_columns(trajectories[label], to_map)))
             written.append(f)
         f = out_dir / f"waypoints-{label}.csv"
         f.write_text(waypoints_csv(waypoints(path["smoothed_xyz"], speed, to_map=to_map)))

@@ -14,7 +14,7 @@ from typing import Any
 
 import httpx
 
-from roverpath.cli.common import point_m, table, write_json
+from roverpath.cli.common import point_lonlat, point_m, point_map, table, write_json
 from roverpath.client import ApiError, PlanRecord, PlanTimeoutError, RoverpathClient
 from roverpath.errors import InputError
 from roverpath.terrain.fractal import DEFAULT_DEMO_GOAL_M, DEFAULT_DEMO_START_M
@@ -46,6 +46,18 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("--z-scale-m", type=float, help="metres per grey level (PNG height maps)")
     p.add_argument("--start", type=point_m, help="start X,Y in metres (DEM frame)")
     p.add_argument("--goal", type=point_m, help="goal X,Y in metres (DEM frame)")
+    p.add_argument(
+        "--start-map", type=point_map, help="start X,Y in the DEM's coordinate reference system"
+    )
+    p.add_argument(
+        "--goal-map", type=point_map, help="goal X,Y in the DEM's coordinate reference system"
+    )
+    p.add_argument(
+        "--start-lonlat", type=point_lonlat, help="start LON,LAT in degrees on the DEM's body"
+    )
+    p.add_argument(
+        "--goal-lonlat", type=point_lonlat, help="goal LON,LAT in degrees on the DEM's body"
+    )
     p.add_argument("--rover", help="rover preset")
     p.add_argument("--soil", help="soil preset")
     p.add_argument("--max-candidates", type=int, help="candidate cap (6)")
@@ -81,28 +93,56 @@ def run_submit(args: argparse.Namespace) -> int:
         return 1
 
 
+#: The start/goal options, by the request field each gives.
+_ENDPOINT_OPTIONS = {
+    "start_m": "start",
+    "goal_m": "goal",
+    "start_map": "start_map",
+    "goal_map": "goal_map",
+    "start_lonlat": "start_lonlat",
+    "goal_lonlat": "goal_lonlat",
+}
+
+_NEED_ENDPOINTS = (
+    "give --start X,Y and --goal X,Y in metres (DEM frame), --start-map and --goal-map in "
+    "the DEM's coordinate reference system, or --start-lonlat and --goal-lonlat"
+)
+
+
+def _endpoints(args: argparse.Namespace) -> dict[str, tuple[float, float]]:
+    """The start/goal options given, as request fields (the API checks that they are one
+    pair of one frame, and refuses map/lonlat on a terrain without a CRS)."""
+    return {
+        field: value
+        for field, option in _ENDPOINT_OPTIONS.items()
+        if (value := getattr(args, option)) is not None
+    }
+
+
 def _submit(api: RoverpathClient, args: argparse.Namespace) -> int:
+    endpoints = _endpoints(args)
     if args.dem:
         if not Path(args.dem).is_file():
             raise InputError(f"there is no DEM file at {args.dem!r}.")
         terrain = api.upload_terrain(
             args.dem, resolution_m=args.resolution_m, z_scale_m=args.z_scale_m
         )
-        if args.start is None or args.goal is None:
+        if not endpoints:
             raise InputError(
-                f"uploaded terrain {terrain['id']}; now give --start X,Y and --goal X,Y "
+                f"uploaded terrain {terrain['id']}; now {_NEED_ENDPOINTS} "
                 f"(with --terrain-id {terrain['id']} to reuse it)."
             )
-        start, goal = args.start, args.goal
     elif args.terrain_id:
         terrain = api.get_terrain(args.terrain_id)
-        if args.start is None or args.goal is None:
-            raise InputError("with --terrain-id, give --start X,Y and --goal X,Y in metres.")
-        start, goal = args.start, args.goal
+        if not endpoints:
+            raise InputError(f"with --terrain-id, {_NEED_ENDPOINTS}.")
     else:
         terrain = api.fractal_terrain(demo=True)
-        start = args.start or DEFAULT_DEMO_START_M
-        goal = args.goal or DEFAULT_DEMO_GOAL_M
+        if not endpoints or set(endpoints) <= {"start_m", "goal_m"}:
+            endpoints = {
+                "start_m": args.start or DEFAULT_DEMO_START_M,
+                "goal_m": args.goal or DEFAULT_DEMO_GOAL_M,
+            }
     print(
         f"terrain {terrain['id']}: {terrain['rows']}×{terrain['cols']} cells of "
         f"{terrain['resolution_m']:g} m",
@@ -114,7 +154,16 @@ def _submit(api: RoverpathClient, args: argparse.Namespace) -> int:
         if v is not None
     }
     plan = api.submit_plan(
-        terrain["id"], start, goal, rover=args.rover, soil=args.soil, planner=planner or None
+        terrain["id"],
+        endpoints.get("start_m"),
+        endpoints.get("goal_m"),
+        start_map=endpoints.get("start_map"),
+        goal_map=endpoints.get("goal_map"),
+        start_lonlat=endpoints.get("start_lonlat"),
+        goal_lonlat=endpoints.get("goal_lonlat"),
+        rover=args.rover,
+        soil=args.soil,
+        planner=planner or None,
     )
     print(
         f"plan {plan['id']} queued: {args.api.rstrip('/')}/api/v1/plans/{plan['id']}",

@@ -106,7 +106,7 @@ class OperatorPathService:
             else:
                 why = f"no trajectory: operator path {path_id} ended as {status!r} without one."
             raise NotFoundError(why)
-        return as_columns(data)
+        return self.plans.in_map_frame(self.plans.get(plan_id).terrain_id, as_columns(data))
 
     @staticmethod
     def view(path: dict[str, Any]) -> dict[str, Any]:

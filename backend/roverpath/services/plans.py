@@ -16,10 +16,12 @@ import json
 import math
 from collections.abc import AsyncIterator
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 from roverpath.dynamics import DynamicsParams
 from roverpath.errors import InputError, PlacementError
+from roverpath.exports import with_map_columns
 from roverpath.jobs.dispatch import JobQueue
 from roverpath.jobs.fairness import owner_backlog, rank_priority
 from roverpath.pipeline import work
@@ -41,6 +43,7 @@ from roverpath.store.keys import ID_PATTERN, LABEL_PATTERN
 from roverpath.store.records import CANCELLED, SUCCEEDED
 from roverpath.store.work import ActivePlans
 from roverpath.terrain import Terrain
+from roverpath.terrain.frames import map_xy_of_dem_origin
 
 API_PREFIX = "/api/v1"
 
@@ -297,7 +300,16 @@ class PlanService:
             else:
                 why = f"no trajectory: candidate {label} ended as {status!r} without one."
             raise NotFoundError(why)
-        return as_columns(data)
+        return self.in_map_frame(record.terrain_id, as_columns(data))
+
+    def in_map_frame(self, terrain_id: str, columns: dict[str, list[Any]]) -> dict[str, list[Any]]:
+        """A time series with ``x_map``/``y_map`` added when the plan's terrain is
+        georeferenced (from its stored record alone: no elevation grid is read)."""
+        terrain = self.store.terrains.get_record(terrain_id)
+        if terrain is None or not terrain.record.get("georeferenced"):
+            return columns
+        origin_m = tuple(terrain.record["origin_m"])
+        return with_map_columns(columns, partial(map_xy_of_dem_origin, origin_m))
 
     async def events(
         self, plan_id: str, records: AsyncIterator[PlanRecord | None] | None = None

@@ -40,8 +40,16 @@ def require_crs(terrain: Terrain, field: str | None = None) -> str:
 
 def map_xy_of_dem(terrain: Terrain, x_m: float, y_m: float) -> tuple[float, float]:
     """Map-frame (x, y) of a DEM-frame point."""
-    ox, oy = terrain.origin_m
-    return (ox + float(x_m), oy + float(y_m))
+    return map_xy_of_dem_origin(terrain.origin_m, x_m, y_m)
+
+
+def map_xy_of_dem_origin(
+    origin_m: tuple[float, float], x_m: float, y_m: float
+) -> tuple[float, float]:
+    """Map-frame (x, y) of a DEM-frame point, given only the grid's ``origin_m`` (the map-frame
+    centre of its lower-left cell, as a stored terrain record holds it): what a caller uses
+    that has the record and not the elevation grid."""
+    return (float(origin_m[0]) + float(x_m), float(origin_m[1]) + float(y_m))
 
 
 def dem_xy_of_map(terrain: Terrain, x_map: float, y_map: float) -> tuple[float, float]:
