@@ -51,6 +51,30 @@ def _pair(text: str, expected: str) -> tuple[float, float]:
     return (a, b)
 
 
+def add_endpoint_options(p: argparse.ArgumentParser) -> None:
+    """Start and goal in each frame: ``--start/--goal`` (DEM frame, metres),
+    ``--start-map/--goal-map`` (the DEM's CRS), ``--start-lonlat/--goal-lonlat`` (degrees on the
+    DEM's body); a command takes exactly one pair."""
+    for end in ("start", "goal"):
+        p.add_argument(
+            f"--{end}",
+            type=point_m,
+            help=f"{end} X,Y in metres, DEM frame (negative: --{end}=-3,1)",
+        )
+    for end in ("start", "goal"):
+        p.add_argument(
+            f"--{end}-map",
+            type=point_map,
+            help=f"{end} X,Y in the DEM's coordinate reference system",
+        )
+    for end in ("start", "goal"):
+        p.add_argument(
+            f"--{end}-lonlat",
+            type=point_lonlat,
+            help=f"{end} LON,LAT in degrees on the DEM's body (its CRS's geographic CRS)",
+        )
+
+
 def write_json(payload: Any, out: str | None, *, to_stdout: bool) -> None:
     text = json.dumps(payload, indent=2, allow_nan=False)
     if out:

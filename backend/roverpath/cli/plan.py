@@ -15,7 +15,7 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
-from roverpath.cli.common import point_lonlat, point_m, point_map, table, write_json
+from roverpath.cli.common import add_endpoint_options, table, write_json
 from roverpath.dynamics import DynamicsParams
 from roverpath.errors import InputError
 from roverpath.evaluation.uncertainty import (
@@ -72,28 +72,7 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("--dem", help="DEM file (GeoTIFF, .npy, .asc, .csv, .png, PDS3/PDS4/ISIS3)")
     p.add_argument("--resolution-m", type=float, help="cell size, for files without one")
     p.add_argument("--z-scale-m", type=float, help="metres per grey level (PNG height maps)")
-    p.add_argument(
-        "--start", type=point_m, help="start X,Y in metres, DEM frame (negative: --start=-3,1)"
-    )
-    p.add_argument(
-        "--goal", type=point_m, help="goal X,Y in metres, DEM frame (negative: --goal=-3,1)"
-    )
-    p.add_argument(
-        "--start-map", type=point_map, help="start X,Y in the DEM's coordinate reference system"
-    )
-    p.add_argument(
-        "--goal-map", type=point_map, help="goal X,Y in the DEM's coordinate reference system"
-    )
-    p.add_argument(
-        "--start-lonlat",
-        type=point_lonlat,
-        help="start LON,LAT in degrees on the DEM's body (its CRS's geographic CRS)",
-    )
-    p.add_argument(
-        "--goal-lonlat",
-        type=point_lonlat,
-        help="goal LON,LAT in degrees on the DEM's body (its CRS's geographic CRS)",
-    )
+    add_endpoint_options(p)
     p.add_argument("--rover", default="default", help="rover preset (default: default)")
     p.add_argument("--soil", help="soil preset (used by the simulation)")
     p.add_argument(

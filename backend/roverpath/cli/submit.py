@@ -14,7 +14,7 @@ from typing import Any
 
 import httpx
 
-from roverpath.cli.common import point_lonlat, point_m, point_map, table, write_json
+from roverpath.cli.common import add_endpoint_options, table, write_json
 from roverpath.client import ApiError, PlanRecord, PlanTimeoutError, RoverpathClient
 from roverpath.errors import InputError
 from roverpath.terrain.fractal import DEFAULT_DEMO_GOAL_M, DEFAULT_DEMO_START_M
@@ -44,20 +44,7 @@ def add_parser(subparsers: Any) -> None:
     source.add_argument("--terrain-id", help="a terrain already on the server")
     p.add_argument("--resolution-m", type=float, help="cell size, for files without one")
     p.add_argument("--z-scale-m", type=float, help="metres per grey level (PNG height maps)")
-    p.add_argument("--start", type=point_m, help="start X,Y in metres (DEM frame)")
-    p.add_argument("--goal", type=point_m, help="goal X,Y in metres (DEM frame)")
-    p.add_argument(
-        "--start-map", type=point_map, help="start X,Y in the DEM's coordinate reference system"
-    )
-    p.add_argument(
-        "--goal-map", type=point_map, help="goal X,Y in the DEM's coordinate reference system"
-    )
-    p.add_argument(
-        "--start-lonlat", type=point_lonlat, help="start LON,LAT in degrees on the DEM's body"
-    )
-    p.add_argument(
-        "--goal-lonlat", type=point_lonlat, help="goal LON,LAT in degrees on the DEM's body"
-    )
+    add_endpoint_options(p)
     p.add_argument("--rover", help="rover preset")
     p.add_argument("--soil", help="soil preset")
     p.add_argument("--max-candidates", type=int, help="candidate cap (6)")
