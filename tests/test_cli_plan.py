@@ -132,7 +132,7 @@ def test_terrain_fractal_refuses_an_unknown_extension(
     assert not (tmp_path / "x.png").exists()
 
 
-def test_unreachable_goal_prints_the_reason_on_stderr_and_exits_0(
+def test_unreachable_goal_prints_the_reason_on_stderr_and_exits_3(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     z = np.zeros((30, 30))
@@ -141,11 +141,14 @@ def test_unreachable_goal_prints_the_reason_on_stderr_and_exits_0(
     np.save(dem, z)
     plan = ["plan", "--plan-only", "--dem", str(dem), "--resolution-m", "0.2"]
     code = run([*plan, "--start", "1,3", "--goal", "5,3", "--json"])
-    assert code == 0
+    assert code == 3
     captured = capsys.readouterr()
     payload = json.loads(captured.out)
     assert payload["candidates"] == [] and payload["no_path"]["reason"]
     assert "no path" in captured.err
+    # the whole chain too: nothing to simulate, the same exit status
+    assert run([*plan[:1], *plan[2:], "--start", "1,3", "--goal", "5,3", "--json"]) == 3
+    assert "no path" in capsys.readouterr().err
 
 
 def test_a_vanishing_sweep_step_is_bad_input(capsys: pytest.CaptureFixture[str]) -> None:

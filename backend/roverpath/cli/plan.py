@@ -2,6 +2,9 @@
 
 Without ``--plan-only`` it runs :func:`roverpath.pipeline.run.run_pipeline` and prints Table 1 (the
 candidates) and Table 2 (their dynamic mobility index) of the paper and the recommendation.
+
+Exit codes: 0 with candidates, 2 for a bad input (the sentence on stderr), 3 when the map has no
+path from start to goal (the result is still written; its ``no_path.reason`` on stderr).
 """
 
 from __future__ import annotations
@@ -164,8 +167,12 @@ def run_plan(args: argparse.Namespace) -> int:
         print(format_plan(result))
     if result.no_path is not None:
         print(f"roverpath: {result.no_path['reason']}", file=sys.stderr)
+        return EXIT_NO_PATH
     return 0
 
+
+#: Exit status of a run that found no path from start to goal (its result is still written).
+EXIT_NO_PATH = 3
 
 #: The start/goal options of each frame, by the request field each gives.
 _ENDPOINT_OPTIONS = {
@@ -286,6 +293,7 @@ def _run_full(
             )
     if result.planning.no_path is not None:
         print(f"roverpath: {result.planning.no_path['reason']}", file=sys.stderr)
+        return EXIT_NO_PATH
     return 0
 
 
