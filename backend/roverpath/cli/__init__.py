@@ -14,10 +14,10 @@ import traceback
 from collections.abc import Sequence
 
 from roverpath import __version__
-from roverpath.cli import plan, serve, submit, terrain, viewer, wheel, worker
+from roverpath.cli import plan, plans, serve, submit, terrain, viewer, wheel, worker
 from roverpath.errors import InputError
 
-SUBCOMMANDS = [terrain, plan, wheel, serve, worker, submit, viewer]
+SUBCOMMANDS = [terrain, plan, wheel, serve, worker, submit, plans, viewer]
 
 
 class _Parser(argparse.ArgumentParser):

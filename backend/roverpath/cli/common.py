@@ -5,11 +5,16 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from pathlib import Path
 from typing import Any
 
 from roverpath.errors import InputError
+
+#: Exit status of a plan that found no path from start to goal (its result is still written;
+#: 2 is bad input, 1 a failure).
+EXIT_NO_PATH = 3
 
 
 def point_m(text: str) -> tuple[float, float]:
@@ -49,6 +54,20 @@ def _pair(text: str, expected: str) -> tuple[float, float]:
     if not (math.isfinite(a) and math.isfinite(b)):
         raise argparse.ArgumentTypeError(f"expected finite coordinates, got {text!r}")
     return (a, b)
+
+
+def add_api_options(p: argparse.ArgumentParser) -> None:
+    """``--api`` and ``--api-key`` of the commands that talk to the HTTP API."""
+    p.add_argument(
+        "--api",
+        default=os.environ.get("ROVERPATH_API_URL", "http://127.0.0.1:8000"),
+        help="API base URL (ROVERPATH_API_URL, default http://127.0.0.1:8000)",
+    )
+    p.add_argument(
+        "--api-key",
+        default=os.environ.get("ROVERPATH_API_KEY"),
+        help="API key (ROVERPATH_API_KEY)",
+    )
 
 
 def add_endpoint_options(p: argparse.ArgumentParser) -> None:

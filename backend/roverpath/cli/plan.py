@@ -18,7 +18,7 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
-from roverpath.cli.common import add_endpoint_options, table, write_json
+from roverpath.cli.common import EXIT_NO_PATH, add_endpoint_options, table, write_json
 from roverpath.dynamics import DynamicsParams
 from roverpath.errors import InputError
 from roverpath.evaluation.uncertainty import (
@@ -170,9 +170,6 @@ def run_plan(args: argparse.Namespace) -> int:
         return EXIT_NO_PATH
     return 0
 
-
-#: Exit status of a run that found no path from start to goal (its result is still written).
-EXIT_NO_PATH = 3
 
 #: The start/goal options of each frame, by the request field each gives.
 _ENDPOINT_OPTIONS = {

@@ -7,14 +7,20 @@ with a progress bar on stderr and the result as a table or JSON on stdout.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import httpx
 
-from roverpath.cli.common import add_endpoint_options, table, write_json
+from roverpath.cli.common import (
+    EXIT_NO_PATH,
+    add_api_options,
+    add_endpoint_options,
+    table,
+    write_json,
+)
 from roverpath.client import ApiError, PlanRecord, PlanTimeoutError, RoverpathClient
 from roverpath.errors import InputError
 from roverpath.terrain.fractal import DEFAULT_DEMO_GOAL_M, DEFAULT_DEMO_START_M
@@ -29,16 +35,7 @@ def add_parser(subparsers: Any) -> None:
         description="Upload a DEM (or use a stored terrain, or the default demo terrain), "
         "submit a plan, follow it with a progress bar and print or save the result.",
     )
-    p.add_argument(
-        "--api",
-        default=os.environ.get("ROVERPATH_API_URL", "http://127.0.0.1:8000"),
-        help="API base URL (ROVERPATH_API_URL, default http://127.0.0.1:8000)",
-    )
-    p.add_argument(
-        "--api-key",
-        default=os.environ.get("ROVERPATH_API_KEY"),
-        help="API key (ROVERPATH_API_KEY)",
-    )
+    add_api_options(p)
     source = p.add_mutually_exclusive_group()
     source.add_argument("--dem", help="DEM file to upload")
     source.add_argument("--terrain-id", help="a terrain already on the server")
@@ -60,9 +57,15 @@ def add_parser(subparsers: Any) -> None:
 
 
 def run_submit(args: argparse.Namespace) -> int:
+    return with_api(args, _submit)
+
+
+def with_api(args: argparse.Namespace, command: Callable[[RoverpathClient, Any], int]) -> int:
+    """Run ``command(api, args)`` against ``--api``: an API refusal (4xx) is bad input (its
+    sentence, exit 2); the API failing, unreachable, or a wait that timed out exit 1."""
     try:
         with RoverpathClient(args.api, api_key=args.api_key) as api:
-            return _submit(api, args)
+            return command(api, args)
     except ApiError as exc:
         if exc.is_client_error:
             raise InputError(str(exc)) from None
@@ -78,6 +81,22 @@ def run_submit(args: argparse.Namespace) -> int:
     except PlanTimeoutError as exc:
         print(f"roverpath: {exc}", file=sys.stderr)
         return 1
+
+
+def exit_status(done: PlanRecord) -> int:
+    """A finished plan as an exit status, with the reason on stderr when it is not 0: 0
+    succeeded with candidates, 3 succeeded but no path exists, 2 refused for its input (a
+    4xx problem), 1 failed otherwise or cancelled."""
+    if done["status"] == "succeeded":
+        no_path = (done.get("result") or {}).get("no_path")
+        if no_path:
+            print(f"roverpath: {no_path['reason']}", file=sys.stderr)
+            return EXIT_NO_PATH
+        return 0
+    error = done.get("error") or {}
+    reason = error.get("detail") or done["progress"]["message"]
+    print(f"roverpath: plan {done['status']}: {reason}", file=sys.stderr)
+    return 2 if 400 <= int(error.get("status") or 500) < 500 else 1
 
 
 #: The start/goal options, by the request field each gives.
@@ -167,12 +186,7 @@ def _submit(api: RoverpathClient, args: argparse.Namespace) -> int:
     write_json(done, args.out, to_stdout=args.json)
     if not args.json:
         print(format_result(done))
-    if done["status"] == "succeeded":
-        return 0
-    error = done.get("error") or {}
-    reason = error.get("detail") or done["progress"]["message"]
-    print(f"roverpath: plan {done['status']}: {reason}", file=sys.stderr)
-    return 2 if 400 <= int(error.get("status") or 500) < 500 else 1
+    return exit_status(done)
 
 
 def _save_trajectories(api: RoverpathClient, plan: PlanRecord, directory: Path) -> None:
