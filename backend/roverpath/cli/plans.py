@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Callable
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -32,43 +33,44 @@ def add_parser(subparsers: Any) -> None:
     )
     verbs = p.add_subparsers(dest="verb", required=True, metavar="VERB")
 
-    ls = verbs.add_parser("list", help="the caller's plans, newest first")
-    add_api_options(ls)
+    ls = _verb(verbs, "list", "the caller's plans, newest first", _list, plan_id=False)
     ls.add_argument("--limit", type=int, default=20, help="at most this many (20)")
     ls.add_argument("--json", action="store_true", help="print the list as JSON")
-    ls.set_defaults(func=lambda args: with_api(args, _list))
 
-    show = verbs.add_parser("show", help="one plan: its status, candidates and recommendation")
-    add_api_options(show)
-    show.add_argument("plan_id", help="the plan's id")
-    show.add_argument("--json", action="store_true", help="print the plan as JSON")
-    show.add_argument("--out", help="write the plan as JSON to this file")
-    show.set_defaults(func=lambda args: with_api(args, _show))
-
-    wait = verbs.add_parser("wait", help="follow a plan with a progress bar until it finishes")
-    add_api_options(wait)
-    wait.add_argument("plan_id", help="the plan's id")
+    _verb(verbs, "show", "one plan: its status, candidates and recommendation", _show, out=True)
+    wait = _verb(verbs, "wait", "follow a plan until it finishes", _wait, out=True)
     wait.add_argument("--timeout-s", type=float, default=600.0, help="give up after (600)")
-    wait.add_argument("--json", action="store_true", help="print the finished plan as JSON")
-    wait.add_argument("--out", help="write the finished plan as JSON to this file")
-    wait.set_defaults(func=lambda args: with_api(args, _wait))
-
-    cancel = verbs.add_parser("cancel", help="cancel a queued or running plan")
-    add_api_options(cancel)
-    cancel.add_argument("plan_id", help="the plan's id")
-    cancel.set_defaults(func=lambda args: with_api(args, _cancel))
-
-    export = verbs.add_parser(
+    _verb(verbs, "cancel", "cancel a queued or running plan", _cancel)
+    export = _verb(
+        verbs,
         "export",
-        help="write a finished plan's files to a directory",
-        description="plan.json, and per candidate and operator path trajectory-L.csv and "
-        "waypoints-L.csv (as `roverpath plan --export` names them), and paths.geojson for a "
-        "georeferenced terrain.",
+        "write a finished plan's files to a directory: plan.json, and per candidate and "
+        "operator path trajectory-L.csv and waypoints-L.csv (as `roverpath plan --export` "
+        "names them), and paths.geojson for a georeferenced terrain",
+        _export,
     )
-    add_api_options(export)
-    export.add_argument("plan_id", help="the plan's id")
     export.add_argument("--out", required=True, help="directory to write into (made if absent)")
-    export.set_defaults(func=lambda args: with_api(args, _export))
+
+
+def _verb(
+    verbs: Any,
+    name: str,
+    what: str,
+    command: Callable[[RoverpathClient, argparse.Namespace], int],
+    *,
+    plan_id: bool = True,
+    out: bool = False,
+) -> argparse.ArgumentParser:
+    """One ``plans`` verb with the API options, the plan id and (``out``) ``--json/--out``."""
+    p: argparse.ArgumentParser = verbs.add_parser(name, help=what, description=what + ".")
+    add_api_options(p)
+    if plan_id:
+        p.add_argument("plan_id", help="the plan's id")
+    if out:
+        p.add_argument("--json", action="store_true", help="print the plan as JSON")
+        p.add_argument("--out", help="write the plan as JSON to this file")
+    p.set_defaults(func=lambda args: with_api(args, command))
+    return p
 
 
 def _when(epoch_s: float) -> str:
