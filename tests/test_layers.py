@@ -21,13 +21,17 @@ ALLOWED: dict[str, set[str]] = {
     "pipeline": CORE,
     "store": CORE,
     "settings": CORE,
-    "jobs": CORE | {"pipeline", "store", "settings"},
-    "services": CORE | {"pipeline", "store", "isolation", "exports", "jobs"},
-    "api": CORE | {"pipeline", "store", "services", "jobs", "settings", "exports", "isolation"},
+    # request ids, log set-up, metrics: beside the service layers, below api/jobs/services
+    "observability": set(),
+    "jobs": CORE | {"pipeline", "store", "settings", "observability"},
+    "services": CORE | {"pipeline", "store", "isolation", "exports", "jobs", "observability"},
+    "api": CORE
+    | {"pipeline", "store", "services", "jobs", "settings", "exports", "isolation"}
+    | {"observability"},
     "client": {"errors"},
     "cli": CORE
     | {"pipeline", "exports", "client", "api", "jobs", "settings", "isolation", "services"}
-    | {"viewer"},  # `roverpath viewer` starts the page
+    | {"viewer", "observability"},  # `roverpath viewer` starts the page
     "devstack": {"cli", "client", "settings", "terrain"},
     "viewer": {"client"},
 }
@@ -77,5 +81,6 @@ def test_every_import_goes_down_the_layers() -> None:
 
 def test_the_science_core_imports_nothing_of_the_service() -> None:
     service = {"api", "jobs", "store", "services", "settings", "pipeline", "client", "cli"}
+    service |= {"observability"}
     edges = _imports()
     assert not [(s, t) for (s, t) in edges if s in CORE and t in service]

@@ -3,9 +3,10 @@
 Run it with ``roverpath serve`` or ``uvicorn roverpath.api.app:create_app --factory``.
 Everything under ``/api/v1`` needs an API key when ``ROVERPATH_API_KEYS`` is set (and each key
 sees only what it made) and counts against the caller's rate limits; ``/healthz``, ``/readyz``,
-``/docs`` and ``/openapi.json`` never do.
+``/metrics``, ``/docs`` and ``/openapi.json`` never do.
 
-The middleware, outermost first: security headers (api/guards.py), CORS when configured,
+The middleware, outermost first: the request id, metrics and access log (api/observe.py),
+security headers (api/guards.py), CORS when configured,
 trusted proxies (api/proxies.py), the header-count limit, the API-key gate (before the body is
 read), the body-read timeout, the body-size limit (api/limits.py). Connection-level limits
 (head size and time, keep-alive, concurrency) are uvicorn's, set by api/server.py.
@@ -25,12 +26,15 @@ from roverpath.api.deps import rate_limited
 from roverpath.api.docs import install_docs
 from roverpath.api.guards import AuthGate, BodyReadTimeout, HeaderCountLimit, SecurityHeaders
 from roverpath.api.limits import BodySizeLimit
+from roverpath.api.observe import RequestContext
 from roverpath.api.problems import install_problem_handlers
 from roverpath.api.proxies import TrustedProxies
 from roverpath.api.routers import health, plans, presets, terrains, usage
 from roverpath.jobs.celery_app import create_celery_app
 from roverpath.jobs.dispatch import CeleryJobQueue
 from roverpath.jobs.reaper import Reaper, ReaperThread
+from roverpath.observability.logs import configure_logging
+from roverpath.observability.metrics import ApiMetrics
 from roverpath.services.health import warn_if_redis_evicts
 from roverpath.services.terrains import UploadParser
 from roverpath.settings import Settings, get_settings
@@ -66,6 +70,7 @@ TAGS = [
 
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or get_settings()
+    configure_logging("api")
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
@@ -122,6 +127,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         redoc_url=None,
     )
     app.state.settings = settings
+    app.state.metrics = ApiMetrics(lambda: app.state.store, settings.queue)
     # one set of parse slots per API process, shared by every upload and fractal request
     app.state.parser = UploadParser.from_settings(settings)
     install_problem_handlers(app)
@@ -168,6 +174,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             ],
         )
     app.add_middleware(SecurityHeaders)
+    # outermost: every answer, whichever layer gives it, has a request id and is counted
+    app.add_middleware(RequestContext, metrics=app.state.metrics)
     return app
 
 

@@ -20,6 +20,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from roverpath.api.schemas import FIELD_RANGES
 from roverpath.errors import InputError, PlacementError, TerrainFormatError, TerrainTooLargeError
+from roverpath.observability.context import current_request_id
 from roverpath.pipeline.work import WorkBudgetError
 from roverpath.services.errors import ServiceError
 from roverpath.store import RateDecision
@@ -63,6 +64,8 @@ def problem_response(
     if request is not None:
         body["instance"] = request.url.path
     body.update({k: v for k, v in extra.items() if v is not None})
+    if (request_id := current_request_id()) is not None:
+        body["request_id"] = request_id
     return JSONResponse(body, status_code=status, media_type=PROBLEM_JSON, headers=headers)
 
 

@@ -41,6 +41,9 @@ class Problem(BaseModel):
     errors: list[dict[str, Any]] | None = Field(
         default=None, description="each schema violation (422 from validation only)"
     )
+    request_id: str | None = Field(
+        default=None, description="the request's X-Request-ID (also in the answer's headers)"
+    )
 
 
 class Terrain(BaseModel):

@@ -44,6 +44,8 @@ def uvicorn_options(settings: Settings) -> dict[str, Any]:
         "limit_concurrency": settings.max_connections or None,
         "proxy_headers": False,
         "server_header": False,
+        # the API writes its own access line, with the request id (api/observe.py)
+        "access_log": False,
     }
 
 

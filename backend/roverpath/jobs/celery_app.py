@@ -69,7 +69,10 @@ def create_celery_app(settings: Settings) -> Celery:
             "retry_policy": {"timeout": max(5.0, settings.redis_outage_tolerance_s)}
         },
         worker_hijack_root_logger=False,
-        worker_send_task_events=False,
+        # task events (received, started, succeeded, failed), so Flower and `celery events`
+        # can follow the workers; sent-events for the time a job waited in the queue
+        worker_send_task_events=True,
+        task_send_sent_event=True,
         # the store, not Celery's result backend, keeps results: don't keep return values long
         task_ignore_result=False,
     )
@@ -79,6 +82,8 @@ def create_celery_app(settings: Settings) -> Celery:
 app = create_celery_app(get_settings())
 celery_app = app
 
+# the workers' log set-up and each job's ids and duration (Celery signals)
+import roverpath.jobs.observe  # noqa: E402,F401
 
 _reaper: Any = None
 _leases: Any = None

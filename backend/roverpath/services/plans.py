@@ -24,6 +24,7 @@ from roverpath.errors import InputError, PlacementError
 from roverpath.exports import with_map_columns
 from roverpath.jobs.dispatch import JobQueue
 from roverpath.jobs.fairness import owner_backlog, rank_priority
+from roverpath.observability.context import current_request_id
 from roverpath.pipeline import work
 from roverpath.pipeline.inputs import (
     PlanningInputs,
@@ -173,6 +174,7 @@ class PlanService:
                 request,
                 owner=owner,
                 expected_bytes=estimate_result_bytes(inputs, terrain),  # 413/429 past the quota
+                request_id=current_request_id() or "",
             )
             self.active.bind(slot, record.id)
         except Exception:

@@ -140,6 +140,19 @@ class KeyLayout:
         return f"{self.prefix}:plans:active"
 
     @property
+    def plan_counts(self) -> str:
+        """Plans by status they reached (hash: status → count), for /metrics."""
+        return f"{self.prefix}:metrics:plans"
+
+    def stage_durations(self, stage: str) -> str:
+        """A job stage's duration histogram (hash: bucket bounds, sum, count), for /metrics."""
+        return f"{self.prefix}:metrics:stage:{stage}"
+
+    @property
+    def metrics_pattern(self) -> str:
+        return f"{self.prefix}:metrics:*"
+
+    @property
     def reaper_lock(self) -> str:
         return f"{self.prefix}:reaper:lock"
 

@@ -77,6 +77,7 @@ class PlanRepository:
         *,
         owner: str = PUBLIC_OWNER,
         expected_bytes: int = 0,
+        request_id: str = "",
     ) -> PlanRecord:
         """Store a queued plan; QuotaExceededError when its record plus ``expected_bytes``
         (an estimate of the results to come, checked but not charged) would not fit."""
@@ -95,6 +96,8 @@ class PlanRepository:
             "updated_at": repr(now),
             "version": "1",
             "owner": owner,
+            # the HTTP request that made it: carried into its jobs' log lines
+            "request_id": request_id,
         }
         charge = self.ctx.charged(
             owner,
@@ -110,6 +113,7 @@ class PlanRepository:
             # the plan uses the terrain: it and every soil map of it live a full TTL from now
             self.terrains.renew(pipe, terrain_id, soil_map_ids)
             pipe.zadd(self.ctx.keys.active_plans, {plan_id: now})
+            pipe.hincrby(self.ctx.keys.plan_counts, "submitted", 1)
             self.ctx.index(
                 pipe, self.ctx.keys.owner_plans(owner), plan_id, now, self.ctx.plan_ttl_s
             )
@@ -126,6 +130,11 @@ class PlanRepository:
         if not plan:
             return None
         return PlanRecord.from_hashes(plan_id, plan, candidates)
+
+    def request_id(self, plan_id: str) -> str:
+        """The X-Request-ID of the request that created the plan ("" when none was stored)."""
+        raw = self.ctx.redis.hget(self.ctx.keys.plan(plan_id), "request_id")
+        return as_str(raw) if raw else ""
 
     def owned(self, owner: str, limit: int) -> list[PlanRecord]:
         """The owner's plans that still exist, newest first, at most ``limit`` (records
@@ -225,6 +234,7 @@ class PlanRepository:
                         pipe.expire(k, self.ctx.plan_ttl_s)
                     if fields.get("status") in TERMINAL_STATUSES:
                         pipe.zrem(self.ctx.keys.active_plans, plan_id)
+                        pipe.hincrby(self.ctx.keys.plan_counts, fields["status"], 1)
                     pipe.publish(self.ctx.keys.events(plan_id), "changed")
                     pipe.execute()
                     return True

@@ -67,6 +67,8 @@ class PlanRecord:
     samples_total: int = 0
     owner: str = ""
     recommended: str | None = None
+    #: the X-Request-ID of the request that created the plan ("" for plans stored before)
+    request_id: str = ""
     extra: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -107,6 +109,7 @@ class PlanRecord:
             samples_done=min(samples_done, samples_total),
             samples_total=samples_total,
             owner=text("owner"),
+            request_id=text("request_id"),
             recommended=text("recommended") or None,
         )
 

@@ -4,9 +4,9 @@
 layout, TTLs, retry policy, storage ledger and decode cache every repository shares) and the
 repositories: ``terrains`` (:mod:`.terrains`, with their soil maps), ``plans`` (:mod:`.plans`),
 ``operator_paths`` (:mod:`.operator_paths`), ``jobs`` and ``workers`` (:mod:`.jobs`),
-``idempotency`` (:mod:`.idempotency`) and ``quota`` (the storage ledger, :mod:`.quota`). Rate
-limits have their own async client (:mod:`.ratelimit`). The key layout is in :mod:`.keys`;
-docs/operations.md repeats it with the expiry policy.
+``idempotency`` (:mod:`.idempotency`), ``metrics`` (:mod:`.metrics`) and ``quota`` (the storage
+ledger, :mod:`.quota`). Rate limits have their own async client (:mod:`.ratelimit`). The key
+layout is in :mod:`.keys`; docs/operations.md repeats it with the expiry policy.
 
 Beside the repositories the store itself answers only what concerns all of Redis: ``ping``,
 ``memory_status``, ``purge``, ``fingerprint`` and ``close``.
@@ -34,6 +34,7 @@ from roverpath.store.idempotency import IdempotencyRepository
 from roverpath.store.jobs import JobRepository, WorkerRepository
 from roverpath.store.keys import KeyLayout
 from roverpath.store.memory import memory_status
+from roverpath.store.metrics import MetricsRepository
 from roverpath.store.operator_paths import OperatorPathRepository
 from roverpath.store.plans import PlanRepository
 from roverpath.store.quota import StorageLedger
@@ -73,6 +74,7 @@ class Store:
         self.jobs = JobRepository(self.context, self.plans)
         self.workers = WorkerRepository(self.context)
         self.idempotency = IdempotencyRepository(self.context)
+        self.metrics = MetricsRepository(self.context)
         #: each owner's storage ledger (the context's): ``usage``, ``quota_bytes`` ...
         self.quota: StorageLedger = self.context.quota
 
@@ -154,7 +156,11 @@ class Store:
         order. Not DUMP: Redis compresses what it dumps, which cost most of the time. A key
         that expires between the reads no longer counts, as it would not a moment later."""
         out: dict[str, str] = {}
-        housekeeping = (self.keys.worker_pattern[:-1], self.keys.rate_pattern[:-1])
+        housekeeping = (
+            self.keys.worker_pattern[:-1],
+            self.keys.rate_pattern[:-1],
+            self.keys.metrics_pattern[:-1],
+        )
         cursor: int = 0
         while True:
             cursor, page = self.redis.scan(cursor, match=self.keys.all_pattern, count=500)
