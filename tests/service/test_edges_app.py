@@ -75,6 +75,7 @@ def test_the_gate_answers_the_dependencys_401_and_closes_the_connection(
             "status": 401,
             "detail": body["detail"],
             "instance": "/api/v1/presets",
+            "request_id": r.headers["x-request-id"],
         }
         assert r.headers["www-authenticate"] == 'Bearer realm="roverpath"'
         assert r.headers["connection"] == "close"

@@ -29,6 +29,19 @@ _PROBES = ("/healthz", "/readyz", "/metrics")
 _HEADER = REQUEST_ID_HEADER.lower().encode("latin-1")
 
 
+def route_template(scope: Scope) -> str:
+    """The matched route's path template with its router prefix (``/api/v1/plans/{plan_id}``),
+    or :data:`UNMATCHED`. FastAPI keeps the prefixed route of an included router in
+    ``scope["fastapi"]["effective_route_context"]``; ``scope["route"]`` holds the route as its
+    router declared it (no prefix), which is what a route added to the app itself has."""
+    effective = (scope.get("fastapi") or {}).get("effective_route_context")
+    for route in (effective, scope.get("route")):
+        template = getattr(route, "path_format", None) or getattr(route, "path", None)
+        if isinstance(template, str) and template:
+            return template
+    return UNMATCHED
+
+
 class RequestContext:
     def __init__(self, app: ASGIApp, metrics: ApiMetrics) -> None:
         self.app = app
@@ -55,8 +68,7 @@ class RequestContext:
             await self.app(scope, receive, send_with_id)
         finally:
             elapsed_s = time.perf_counter() - started
-            route = scope.get("route")
-            template = getattr(route, "path", None) or UNMATCHED
+            template = route_template(scope)
             method = str(scope.get("method", ""))
             self.metrics.observe(template, method, status, elapsed_s)
             path = str(scope.get("path", ""))

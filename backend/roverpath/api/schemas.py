@@ -413,6 +413,11 @@ class Plan(BaseModel):
     version: int = Field(description="bumped on every change; the events stream's id")
     progress: Progress
     request: dict[str, Any]
+    request_id: str | None = Field(
+        default=None,
+        description="the X-Request-ID of the request that created the plan; its jobs' log "
+        "lines carry it",
+    )
     error: Problem | None = None
     result: dict[str, Any] | None = Field(
         default=None,

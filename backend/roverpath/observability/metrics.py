@@ -78,7 +78,8 @@ class ApiMetrics:
     """One API process's registry: request counters and latencies, plus the store's figures."""
 
     def __init__(self, store: Callable[[], Any], queue: str) -> None:
-        self.registry = CollectorRegistry(auto_describe=True)
+        # no collect() at registration: the store is not open yet when the app is built
+        self.registry = CollectorRegistry(auto_describe=False)
         self.requests = Counter(
             "roverpath_http_requests",
             "HTTP requests answered, by route template, method and status",

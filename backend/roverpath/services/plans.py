@@ -259,6 +259,7 @@ class PlanService:
                 ),
             },
             "request": record.request,
+            "request_id": record.request_id or None,
             "error": record.error,
             "result": None,
             "links": {
