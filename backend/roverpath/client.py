@@ -9,6 +9,13 @@
 
 Every error answer (RFC 9457 problem document) raises :class:`ApiError`, whose message is the
 server's ``detail`` sentence.
+
+429 and 503 answers are retried, honouring ``Retry-After`` (seconds or an HTTP date), at most
+``max_retries`` times and never waiting more than ``max_retry_wait_s`` in all: the API answers
+those two statuses only for refusals that changed nothing (a rate limit, the parsers busy, the
+store unavailable or full, too many streams), so a retry cannot do anything twice. Past the
+bound the last answer raises :class:`ApiError` as any other. :meth:`RoverpathClient.wait`
+follows the plan's event stream and falls back to polling when the server refuses a stream.
 """
 
 from __future__ import annotations
@@ -16,6 +23,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable, Iterator
+from email.utils import parsedate_to_datetime
 from pathlib import Path
 from types import TracebackType
 from typing import Any, Literal, TypedDict, cast
@@ -23,6 +31,10 @@ from typing import Any, Literal, TypedDict, cast
 import httpx
 
 TERMINAL = ("succeeded", "failed", "cancelled")
+#: statuses retried after Retry-After: refusals that changed nothing on the server
+RETRIED_STATUSES = (429, 503)
+#: the wait before a retry of an answer without Retry-After: 0.5 s, 1 s, 2 s, …
+BACKOFF_S = 0.5
 
 
 class TerrainRecord(TypedDict):
@@ -75,6 +87,22 @@ class ApiError(Exception):
         return 400 <= self.status < 500
 
 
+def retry_delay_s(retry_after: str | None, attempt: int, *, now: float | None = None) -> float:
+    """Seconds to wait before retry number ``attempt`` (0 = the first): the ``Retry-After``
+    header's seconds or date when it has one that parses, else a doubling back-off."""
+    if retry_after:
+        value = retry_after.strip()
+        if value.isdigit():
+            return float(value)
+        try:
+            when = parsedate_to_datetime(value).timestamp()
+        except (TypeError, ValueError):
+            pass
+        else:
+            return max(0.0, when - (time.time() if now is None else now))
+    return BACKOFF_S * 2**attempt
+
+
 class PlanTimeoutError(TimeoutError):
     """:meth:`RoverpathClient.wait` gave up before the plan finished."""
 
@@ -87,7 +115,13 @@ class RoverpathClient:
         api_key: str | None = None,
         timeout_s: float = 60.0,
         transport: httpx.BaseTransport | None = None,
+        max_retries: int = 3,
+        max_retry_wait_s: float = 60.0,
+        sleep: Callable[[float], None] = time.sleep,
     ) -> None:
+        self.max_retries = max_retries
+        self.max_retry_wait_s = max_retry_wait_s
+        self._sleep = sleep
         headers = {"Accept": "application/json"}
         if api_key:
             headers["X-API-Key"] = api_key
@@ -111,7 +145,16 @@ class RoverpathClient:
 
     # --- plumbing -----------------------------------------------------------------------------
     def _request(self, method: str, path: str, **kwargs: Any) -> httpx.Response:
-        response = self._http.request(method, path, **kwargs)
+        waited_s = 0.0
+        for attempt in range(self.max_retries + 1):
+            response = self._http.request(method, path, **kwargs)
+            if response.status_code not in RETRIED_STATUSES or attempt == self.max_retries:
+                break
+            delay_s = retry_delay_s(response.headers.get("Retry-After"), attempt)
+            if waited_s + delay_s > self.max_retry_wait_s:
+                break
+            waited_s += delay_s
+            self._sleep(delay_s)
         if response.status_code >= 400:
             try:
                 problem = response.json()
@@ -298,31 +341,72 @@ class RoverpathClient:
         timeout_s: float = 600.0,
         poll_s: float = 0.25,
         on_progress: Callable[[PlanRecord], None] | None = None,
+        stream: bool = True,
     ) -> PlanRecord:
-        """Poll until the plan has finished (succeeded, failed or cancelled) and return it."""
+        """Until the plan has finished (succeeded, failed or cancelled); returns it with its
+        result. Follows the plan's event stream (``on_progress`` gets each change, without the
+        result), re-opening it if the connection drops; polls every ``poll_s`` instead when
+        ``stream`` is False or the server refuses a stream (429/503 past the retries)."""
         deadline = time.monotonic() + timeout_s
         last_version = -1
-        while True:
-            plan = self.get_plan(plan_id)
+
+        def seen(plan: PlanRecord) -> None:
+            nonlocal last_version
             if on_progress is not None and plan["version"] != last_version:
                 on_progress(plan)
             last_version = plan["version"]
+
+        while stream:
+            try:
+                for event, data in self._events(plan_id, deadline):
+                    if event == "progress":
+                        seen(cast(PlanRecord, data))
+                    elif event == "end":
+                        plan = self.get_plan(plan_id)
+                        seen(plan)
+                        return plan
+            except ApiError as exc:
+                if exc.status not in RETRIED_STATUSES:
+                    raise
+                stream = False  # the server holds as many streams as it may: poll
+            except httpx.TransportError:
+                pass  # the connection dropped: open the stream again (or time out)
+            if time.monotonic() > deadline:
+                raise self._still_running(plan_id, timeout_s)
+        while True:
+            plan = self.get_plan(plan_id)
+            seen(plan)
             if plan["status"] in TERMINAL:
                 return plan
             if time.monotonic() > deadline:
-                raise PlanTimeoutError(
-                    f"plan {plan_id} is still {plan['status']} after {timeout_s:g} s; it goes on "
-                    "on the server: wait again, or cancel it."
-                )
+                raise self._still_running(plan_id, timeout_s)
             time.sleep(poll_s)
 
-    def events(self, plan_id: str) -> Iterator[tuple[str, dict[str, Any]]]:
-        """The plan's server-sent events as (event, data) pairs until it has finished."""
+    def _still_running(self, plan_id: str, timeout_s: float) -> PlanTimeoutError:
+        return PlanTimeoutError(
+            f"plan {plan_id} has not finished after {timeout_s:g} s; it goes on on the server: "
+            "wait again, or cancel it."
+        )
+
+    def _events(self, plan_id: str, deadline: float) -> Iterator[tuple[str, dict[str, Any]]]:
+        """:meth:`events`, ending (TransportError) at ``deadline``: the stream's keep-alive
+        comments arrive every few seconds, so a read timeout bounds the wait."""
+        read_s = max(1.0, min(30.0, deadline - time.monotonic()))
+        for item in self.events(plan_id, read_timeout_s=read_s):
+            yield item
+            if time.monotonic() > deadline:
+                return
+
+    def events(
+        self, plan_id: str, *, read_timeout_s: float | None = None
+    ) -> Iterator[tuple[str, dict[str, Any]]]:
+        """The plan's server-sent events as (event, data) pairs until it has finished
+        (``read_timeout_s``: the longest silence before httpx.ReadTimeout; None: no limit)."""
         with self._http.stream(
             "GET",
             f"/api/v1/plans/{plan_id}/events",
             headers={"Accept": "text/event-stream"},
-            timeout=httpx.Timeout(self._http.timeout.connect, read=None),
+            timeout=httpx.Timeout(self._http.timeout.connect, read=read_timeout_s),
         ) as response:
             if response.status_code >= 400:
                 response.read()
