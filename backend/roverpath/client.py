@@ -132,14 +132,14 @@ class RoverpathClient:
         *,
         resolution_m: float | None = None,
         z_scale_m: float | None = None,
+        bbox: tuple[float, float, float, float] | None = None,
+        resample_m: float | None = None,
     ) -> TerrainRecord:
-        """Upload a DEM file (GeoTIFF, .npy, .asc, .csv, PNG, PDS3, ISIS3)."""
+        """Upload a DEM file (GeoTIFF, .npy, .asc, .csv, PNG, PDS3, ISIS3); ``bbox``
+        (xmin, ymin, xmax, ymax: map coordinates of the DEM's CRS, DEM frame without one) and
+        ``resample_m`` have the server read only that window, at that coarser cell size."""
         file = Path(path)
-        data: dict[str, str] = {}
-        if resolution_m is not None:
-            data["resolution_m"] = repr(float(resolution_m))
-        if z_scale_m is not None:
-            data["z_scale_m"] = repr(float(z_scale_m))
+        data = _upload_fields(resolution_m, z_scale_m, bbox, resample_m)
         with file.open("rb") as handle:
             files = {"file": (file.name, handle, "application/octet-stream")}
             return cast(
@@ -153,12 +153,10 @@ class RoverpathClient:
         *,
         resolution_m: float | None = None,
         z_scale_m: float | None = None,
+        bbox: tuple[float, float, float, float] | None = None,
+        resample_m: float | None = None,
     ) -> TerrainRecord:
-        data: dict[str, str] = {}
-        if resolution_m is not None:
-            data["resolution_m"] = repr(float(resolution_m))
-        if z_scale_m is not None:
-            data["z_scale_m"] = repr(float(z_scale_m))
+        data = _upload_fields(resolution_m, z_scale_m, bbox, resample_m)
         files = {"file": (filename, content, "application/octet-stream")}
         return cast(TerrainRecord, self._json("POST", "/api/v1/terrains", files=files, data=data))
 
@@ -426,3 +424,22 @@ class RoverpathClient:
     def ready(self) -> dict[str, Any]:
         response = self._http.get("/readyz")
         return dict(response.json())
+
+
+def _upload_fields(
+    resolution_m: float | None,
+    z_scale_m: float | None,
+    bbox: tuple[float, float, float, float] | None,
+    resample_m: float | None,
+) -> dict[str, str]:
+    """The form fields of a terrain upload (numbers as Python writes them back exactly)."""
+    data: dict[str, str] = {}
+    if resolution_m is not None:
+        data["resolution_m"] = repr(float(resolution_m))
+    if z_scale_m is not None:
+        data["z_scale_m"] = repr(float(z_scale_m))
+    if bbox is not None:
+        data["bbox"] = ",".join(repr(float(v)) for v in bbox)
+    if resample_m is not None:
+        data["resample_m"] = repr(float(resample_m))
+    return data

@@ -43,6 +43,27 @@ class Problem(BaseModel):
     )
 
 
+class TerrainSource(BaseModel):
+    """The part of the file a terrain was read from (upload fields ``bbox``, ``resample_m``)."""
+
+    bbox: tuple[float, float, float, float] | None = Field(
+        description="the bbox asked for (xmin, ymin, xmax, ymax), null without one"
+    )
+    bbox_frame: Literal["map", "dem"] = Field(
+        description="map: the DEM's CRS; dem: the DEM frame of the whole file (no CRS)"
+    )
+    window_rc: tuple[int, int, int, int] = Field(
+        description="first row, first column, rows, columns of the cells read, in the file's "
+        "north-up grid (row 0 its northern edge)"
+    )
+    resample_m: float | None = Field(description="the cell size asked for, null without one")
+    resampling: Literal["average"] | None = Field(
+        description="average: area-weighted mean of the valid fine cells; null: not resampled"
+    )
+    source_shape: tuple[int, int] = Field(description="rows, columns of the whole file")
+    source_resolution_m: float = Field(description="the file's own cell size")
+
+
 class Terrain(BaseModel):
     """A stored terrain (its record, as GET /api/v1/terrains/{id} shows it)."""
 
@@ -80,6 +101,11 @@ class Terrain(BaseModel):
     source_format: str
     origin_m: tuple[float, float]
     georeferenced: bool
+    source: TerrainSource | None = Field(
+        default=None,
+        description="which window and cell size of the file this terrain is; null when the "
+        "whole file was read at its own resolution",
+    )
     created_at: float
 
 

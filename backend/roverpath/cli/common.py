@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from roverpath.errors import InputError
+from roverpath.terrain.window import parse_bbox
 
 
 def point_m(text: str) -> tuple[float, float]:
@@ -49,6 +50,46 @@ def _pair(text: str, expected: str) -> tuple[float, float]:
     if not (math.isfinite(a) and math.isfinite(b)):
         raise argparse.ArgumentTypeError(f"expected finite coordinates, got {text!r}")
     return (a, b)
+
+
+def bbox_arg(text: str) -> tuple[float, float, float, float]:
+    """``XMIN,YMIN,XMAX,YMAX`` (for negative numbers write ``--bbox=-10,-10,10,10``)."""
+    try:
+        return parse_bbox(text, "--bbox")
+    except InputError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
+
+
+def add_window_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--bbox`` and ``--resample-m``, on every command that reads or uploads a ``--dem``."""
+    parser.add_argument(
+        "--bbox",
+        type=bbox_arg,
+        metavar="XMIN,YMIN,XMAX,YMAX",
+        help="read only the cells whose centres lie in this box: map coordinates of the DEM's "
+        "CRS, or DEM-frame metres for a DEM without one (negative: --bbox=-10,-10,10,10)",
+    )
+    parser.add_argument(
+        "--resample-m",
+        type=float,
+        metavar="D",
+        help="average to this coarser cell size on read (nodata cells left out of each mean)",
+    )
+
+
+def refuse_window_without_dem(args: argparse.Namespace) -> None:
+    """``--bbox`` / ``--resample-m`` choose what is read of a ``--dem``; without one, refuse."""
+    given = [
+        option
+        for option, value in (("--bbox", args.bbox), ("--resample-m", args.resample_m))
+        if value is not None
+    ]
+    if given:
+        raise InputError(
+            f"{' and '.join(given)} choose{'s' if len(given) == 1 else ''} what is read of a "
+            "DEM file, so give the file with --dem.",
+            field="bbox" if args.bbox is not None else "resample_m",
+        )
 
 
 def write_json(payload: Any, out: str | None, *, to_stdout: bool) -> None:

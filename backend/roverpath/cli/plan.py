@@ -15,7 +15,15 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
-from roverpath.cli.common import point_lonlat, point_m, point_map, table, write_json
+from roverpath.cli.common import (
+    add_window_arguments,
+    point_lonlat,
+    point_m,
+    point_map,
+    refuse_window_without_dem,
+    table,
+    write_json,
+)
 from roverpath.dynamics import DynamicsParams
 from roverpath.errors import InputError
 from roverpath.evaluation.uncertainty import (
@@ -66,6 +74,7 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("--dem", help="DEM file (GeoTIFF, .npy, .asc, .csv, .png, PDS3/PDS4/ISIS3)")
     p.add_argument("--resolution-m", type=float, help="cell size, for files without one")
     p.add_argument("--z-scale-m", type=float, help="metres per grey level (PNG height maps)")
+    add_window_arguments(p)
     p.add_argument(
         "--start", type=point_m, help="start X,Y in metres, DEM frame (negative: --start=-3,1)"
     )
@@ -145,13 +154,24 @@ def add_parser(subparsers: Any) -> None:
     p.set_defaults(func=run_plan)
 
 
+def _demo_terrain(args: argparse.Namespace) -> Terrain:
+    refuse_window_without_dem(args)
+    return default_demo_terrain()
+
+
 def run_plan(args: argparse.Namespace) -> int:
     if args.soil is not None:
         soil_preset(args.soil)  # refuse an unknown soil before planning
     terrain = (
-        read_dem(args.dem, resolution_m=args.resolution_m, z_scale_m=args.z_scale_m)
+        read_dem(
+            args.dem,
+            resolution_m=args.resolution_m,
+            z_scale_m=args.z_scale_m,
+            bbox=args.bbox,
+            resample_m=args.resample_m,
+        )
         if args.dem
-        else default_demo_terrain()
+        else _demo_terrain(args)
     )
     start, goal = _endpoints_m(args, terrain)
     soil_map = _soil_map(args, terrain)

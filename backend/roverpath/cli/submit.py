@@ -14,7 +14,13 @@ from typing import Any
 
 import httpx
 
-from roverpath.cli.common import point_m, table, write_json
+from roverpath.cli.common import (
+    add_window_arguments,
+    point_m,
+    refuse_window_without_dem,
+    table,
+    write_json,
+)
 from roverpath.client import ApiError, PlanRecord, PlanTimeoutError, RoverpathClient
 from roverpath.errors import InputError
 from roverpath.terrain.fractal import DEFAULT_DEMO_GOAL_M, DEFAULT_DEMO_START_M
@@ -44,6 +50,7 @@ def add_parser(subparsers: Any) -> None:
     source.add_argument("--terrain-id", help="a terrain already on the server")
     p.add_argument("--resolution-m", type=float, help="cell size, for files without one")
     p.add_argument("--z-scale-m", type=float, help="metres per grey level (PNG height maps)")
+    add_window_arguments(p)
     p.add_argument("--start", type=point_m, help="start X,Y in metres (DEM frame)")
     p.add_argument("--goal", type=point_m, help="goal X,Y in metres (DEM frame)")
     p.add_argument("--rover", help="rover preset")
@@ -86,7 +93,11 @@ def _submit(api: RoverpathClient, args: argparse.Namespace) -> int:
         if not Path(args.dem).is_file():
             raise InputError(f"there is no DEM file at {args.dem!r}.")
         terrain = api.upload_terrain(
-            args.dem, resolution_m=args.resolution_m, z_scale_m=args.z_scale_m
+            args.dem,
+            resolution_m=args.resolution_m,
+            z_scale_m=args.z_scale_m,
+            bbox=args.bbox,
+            resample_m=args.resample_m,
         )
         if args.start is None or args.goal is None:
             raise InputError(
@@ -95,11 +106,13 @@ def _submit(api: RoverpathClient, args: argparse.Namespace) -> int:
             )
         start, goal = args.start, args.goal
     elif args.terrain_id:
+        refuse_window_without_dem(args)
         terrain = api.get_terrain(args.terrain_id)
         if args.start is None or args.goal is None:
             raise InputError("with --terrain-id, give --start X,Y and --goal X,Y in metres.")
         start, goal = args.start, args.goal
     else:
+        refuse_window_without_dem(args)
         terrain = api.fractal_terrain(demo=True)
         start = args.start or DEFAULT_DEMO_START_M
         goal = args.goal or DEFAULT_DEMO_GOAL_M

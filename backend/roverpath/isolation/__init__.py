@@ -12,7 +12,9 @@ a fresh ``python -m roverpath.isolation.child`` process (:mod:`roverpath.isolati
   queues here instead of taking every core of the API host; the API's event loop never parses.
 - **Untrusted answer.** The child's answer is one frame of JSON plus raw float64
   (:mod:`roverpath.isolation.protocol`), read with bounds and rebuilt by
-  :func:`~roverpath.terrain.model.make_terrain`, which validates it again.
+  :func:`~roverpath.terrain.model.make_terrain`, which validates it again. The elevations
+  are read from the pipe into one buffer that becomes the terrain's array: a big grid is held
+  once in this process, not twice.
 
 The readers themselves also refuse labels that name other files and datasets whose file list
 is more than the upload (:mod:`roverpath.terrain.labels`, :mod:`roverpath.terrain.io`); the
@@ -41,7 +43,7 @@ from typing import IO, Any
 import numpy as np
 
 from roverpath.errors import InputError, PlacementError, TerrainFormatError, TerrainTooLargeError
-from roverpath.isolation.protocol import ProtocolError, read_frame
+from roverpath.isolation.protocol import ProtocolError, read_frame_from
 from roverpath.terrain.fractal import FractalSpec
 from roverpath.terrain.model import Terrain, make_terrain
 
@@ -135,12 +137,15 @@ def read_upload_isolated(
     z_offset_m: float = 0.0,
     max_cells: int,
     limits: IsolationLimits | None = None,
+    bbox: tuple[float, float, float, float] | None = None,
+    resample_m: float | None = None,
 ) -> Terrain:
     """Read an uploaded DEM (or soil-class raster) in a confined child.
 
     ``upload`` is the file's bytes or a binary stream (copied in chunks, never held whole).
     Same rules and errors as :func:`roverpath.terrain.io.read_dem_bytes`, plus
-    :class:`ReadLimitError` when the child runs past ``limits``.
+    :class:`ReadLimitError` when the child runs past ``limits``. ``bbox`` and ``resample_m``
+    go to the child, which reads only that window (:mod:`roverpath.terrain.window`).
     """
     from roverpath.terrain.io import upload_file_name
 
@@ -162,6 +167,8 @@ def read_upload_isolated(
                 "z_scale_m": z_scale_m,
                 "z_offset_m": z_offset_m,
                 "max_cells": max_cells,
+                "bbox": None if bbox is None else [float(v) for v in bbox],
+                "resample_m": None if resample_m is None else float(resample_m),
             },
         }
         return _run_child(request, work_dir, limits or IsolationLimits(), max_cells, filename)
@@ -203,6 +210,25 @@ def _drain(stream: IO[bytes], keep: bytearray, limit: int) -> None:
             keep += chunk[:room]
 
 
+@dataclass
+class _Answer:
+    """What the child's stdout held: a frame, nothing, or a frame that broke the protocol."""
+
+    frame: tuple[dict[str, Any], bytearray] | None = None
+    error: ProtocolError | None = None
+
+
+def _receive(stream: IO[bytes], answer: _Answer, max_cells: int) -> None:
+    """Read the child's one frame (bounded), then drain whatever else it writes."""
+    try:
+        answer.frame = read_frame_from(
+            stream, max_header_bytes=_MAX_HEADER_BYTES, max_payload_bytes=8 * max_cells
+        )
+    except ProtocolError as error:
+        answer.error = error
+    _drain(stream, bytearray(), 0)
+
+
 def _run_child(
     request: dict[str, Any],
     work_dir: Path,
@@ -219,7 +245,6 @@ def _run_child(
             "require_landlock": limits.require_landlock,
         },
     }
-    max_answer = _MAX_HEADER_BYTES + 8 * max_cells + 64
     try:
         process = subprocess.Popen(
             [sys.executable, "-s", "-m", "roverpath.isolation.child"],
@@ -234,10 +259,10 @@ def _run_child(
     except OSError as error:
         raise IsolationError(f"cannot start the isolated reader: {error}") from error
     assert process.stdin is not None and process.stdout is not None and process.stderr is not None
-    answer = bytearray()
+    answer = _Answer()
     errors = bytearray()
     readers = [
-        threading.Thread(target=_drain, args=(process.stdout, answer, max_answer), daemon=True),
+        threading.Thread(target=_receive, args=(process.stdout, answer, max_cells), daemon=True),
         threading.Thread(
             target=_drain, args=(process.stderr, errors, _STDERR_KEEP_BYTES), daemon=True
         ),
@@ -264,13 +289,13 @@ def _run_child(
             reader.join(timeout=5)
     if errors:
         log.debug("isolated reader stderr for %s: %s", name, bytes(errors[-2000:]))
-    return _terrain_from_answer(bytes(answer), process.returncode, limits, max_cells, name)
+    return _terrain_from_answer(answer, process.returncode, limits, max_cells, name)
 
 
 def _terrain_from_answer(
-    answer: bytes, returncode: int, limits: IsolationLimits, max_cells: int, name: str
+    answer: _Answer, returncode: int, limits: IsolationLimits, max_cells: int, name: str
 ) -> Terrain:
-    if returncode != 0 or not answer:
+    if returncode != 0 or (answer.frame is None and answer.error is None):
         if returncode in (-9, -24):  # SIGKILL or SIGXCPU: the CPU limit
             raise ReadLimitError(
                 f"reading {name!r} used more than {limits.cpu_s} s of CPU "
@@ -282,12 +307,9 @@ def _terrain_from_answer(
             f"(exit status {returncode}), so it is corrupt or not what its name says.",
             field="file",
         )
-    try:
-        header, payload = read_frame(
-            answer, max_header_bytes=_MAX_HEADER_BYTES, max_payload_bytes=8 * max_cells
-        )
-    except ProtocolError as error:
-        raise IsolationError(f"the isolated reader's answer is malformed: {error}") from None
+    if answer.error is not None or answer.frame is None:
+        raise IsolationError(f"the isolated reader's answer is malformed: {answer.error}")
+    header, payload = answer.frame
     if not header.get("ok"):
         kind = str(header.get("error"))
         message = str(header.get("message", ""))
@@ -304,6 +326,7 @@ def _terrain_from_answer(
         rows, cols = int(header["rows"]), int(header["cols"])
         if rows < 0 or cols < 0 or rows * cols > max_cells or 8 * rows * cols != len(payload):
             raise ValueError(f"{rows}×{cols} does not match {len(payload)} bytes")
+        # the pipe's buffer becomes the terrain's array (writable: frombuffer of a bytearray)
         elevation_m = np.frombuffer(payload, dtype="<f8").reshape(rows, cols)
         origin = header.get("origin_m") or [0.0, 0.0]
         metadata = header.get("metadata") or {}
@@ -317,6 +340,7 @@ def _terrain_from_answer(
             crs_wkt=header.get("crs_wkt"),
             metadata=metadata,
             max_cells=max_cells,
+            copy=False,
         )
     except (KeyError, TypeError, ValueError, IndexError) as error:
         raise IsolationError(f"the isolated reader's answer is inconsistent: {error}") from None

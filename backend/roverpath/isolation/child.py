@@ -91,7 +91,7 @@ def _answer_terrain(out: BinaryIO, terrain: Any, confined: bool) -> None:
         "metadata": terrain.metadata,
         "confined": confined,
     }
-    write_frame(out, header, z.tobytes())
+    write_frame(out, header, memoryview(z.data).cast("B"))  # the array itself, not a copy
 
 
 def _run(request: dict[str, Any], confined: bool) -> Any:

@@ -39,33 +39,60 @@ def _plain(value: Any) -> Any:
     return str(value)
 
 
-def write_frame(out: IO[bytes], header: dict[str, Any], payload: bytes = b"") -> None:
+def write_frame(out: IO[bytes], header: dict[str, Any], payload: bytes | memoryview = b"") -> None:
+    """Write one frame; ``payload`` may be any bytes-like object (a memoryview of an array
+    is written as it is, without a copy)."""
     encoded = json.dumps(_plain(header), allow_nan=False).encode()
-    out.write(MAGIC + _LENGTH.pack(len(encoded)) + encoded + _LENGTH.pack(len(payload)))
+    size = memoryview(payload).nbytes
+    out.write(MAGIC + _LENGTH.pack(len(encoded)) + encoded + _LENGTH.pack(size))
     out.write(payload)
     out.flush()
 
 
-def read_frame(
-    data: bytes, *, max_header_bytes: int, max_payload_bytes: int
-) -> tuple[dict[str, Any], bytes]:
-    """Split a complete answer into (header, payload); ProtocolError when malformed."""
-    if len(data) < len(MAGIC) + _LENGTH.size or not data.startswith(MAGIC):
+def read_frame_from(
+    stream: IO[bytes], *, max_header_bytes: int, max_payload_bytes: int
+) -> tuple[dict[str, Any], bytearray] | None:
+    """Read one frame from a stream: ``(header, payload)``, or None when the stream ends
+    before its first byte; ProtocolError when malformed, over a bound, cut short or followed
+    by more. The payload is read into one buffer of the announced size (checked against the
+    bound before it is allocated), so a big terrain is held once, never as pieces and a join.
+    """
+    start = stream.read(len(MAGIC) + _LENGTH.size)
+    if not start:
+        return None
+    start += _read_exact(stream, len(MAGIC) + _LENGTH.size - len(start))
+    if not start.startswith(MAGIC):
         raise ProtocolError("no answer frame")
-    position = len(MAGIC)
-    (header_length,) = _LENGTH.unpack_from(data, position)
-    position += _LENGTH.size
-    if header_length > max_header_bytes or position + header_length + _LENGTH.size > len(data):
-        raise ProtocolError("header too long or cut short")
+    (header_length,) = _LENGTH.unpack_from(start, len(MAGIC))
+    if header_length > max_header_bytes:
+        raise ProtocolError("header too long")
     try:
-        header = json.loads(data[position : position + header_length])
+        header = json.loads(_read_exact(stream, header_length))
     except (UnicodeDecodeError, json.JSONDecodeError) as error:
         raise ProtocolError(f"header is not JSON ({error})") from None
     if not isinstance(header, dict):
         raise ProtocolError("header is not an object")
-    position += header_length
-    (payload_length,) = _LENGTH.unpack_from(data, position)
-    position += _LENGTH.size
-    if payload_length > max_payload_bytes or position + payload_length != len(data):
-        raise ProtocolError("payload too long, cut short or followed by more")
-    return header, data[position:]
+    (payload_length,) = _LENGTH.unpack(_read_exact(stream, _LENGTH.size))
+    if payload_length > max_payload_bytes:
+        raise ProtocolError("payload too long")
+    payload = bytearray(payload_length)
+    view = memoryview(payload)
+    filled = 0
+    while filled < payload_length:
+        count = stream.readinto(view[filled:])  # type: ignore[attr-defined]
+        if not count:
+            raise ProtocolError("payload cut short")
+        filled += count
+    if stream.read(1):
+        raise ProtocolError("payload followed by more")
+    return header, payload
+
+
+def _read_exact(stream: IO[bytes], size: int) -> bytes:
+    data = b""
+    while len(data) < size:
+        chunk = stream.read(size - len(data))
+        if not chunk:
+            raise ProtocolError("answer cut short")
+        data += chunk
+    return data

@@ -32,6 +32,7 @@ from roverpath.store.keys import ID_PATTERN
 from roverpath.terrain import Terrain
 from roverpath.terrain.fractal import DEFAULT_DEMO_SPEC, FractalSpec, Hill
 from roverpath.terrain.io import refuse_label_references
+from roverpath.terrain.window import ReadWindow
 
 
 class ParsersBusyError(UnavailableError):
@@ -126,13 +127,18 @@ class TerrainService:
         resolution_m: float | None = None,
         z_scale_m: float | None = None,
         z_offset_m: float = 0.0,
+        bbox: tuple[float, float, float, float] | None = None,
+        resample_m: float | None = None,
         idempotency_key: str | None = None,
     ) -> tuple[TerrainRecord, bool]:
         """Read and validate the file, then store it; nothing is stored when it is refused.
 
         ``data`` is the file's bytes or a seekable binary stream (a spooled upload: it is
-        hashed and copied in chunks, never held whole). Returns the record and whether it is a
-        repeat of an earlier request with the same ``idempotency_key``."""
+        hashed and copied in chunks, never held whole). ``bbox`` and ``resample_m`` choose a
+        window and a coarser cell size, read in the confined child
+        (:mod:`roverpath.terrain.window`). Returns the record and whether it is a repeat of an
+        earlier request with the same ``idempotency_key``."""
+        window = ReadWindow.of(bbox, resample_m)  # refuse bad numbers before any work
         if isinstance(data, bytes | bytearray | memoryview):
             digest, size = hashlib.sha256(data).digest(), len(data)
         else:
@@ -151,17 +157,22 @@ class TerrainService:
                 z_scale_m=z_scale_m,
                 z_offset_m=z_offset_m,
                 max_cells=self.max_grid_cells,
+                bbox=None if window is None else window.bbox,
+                resample_m=None if window is None else window.resample_m,
             )
             return self.store.terrains.save(
                 terrain, name=filename or None, owner=self.access.owner
             ).id
 
-        fields = {
+        fields: dict[str, object] = {
             "filename": filename,
             "resolution_m": resolution_m,
             "z_scale_m": z_scale_m,
             "z_offset_m": z_offset_m,
         }
+        if window is not None:  # only when given, so earlier keys still match their requests
+            fields["bbox"] = None if window.bbox is None else list(window.bbox)
+            fields["resample_m"] = window.resample_m
         request = fingerprint("terrains", fields, blob_sha256=digest)
         return self._once(idempotency_key, request, create)
 

@@ -42,13 +42,15 @@ import rasterio
 from numpy.typing import NDArray
 from rasterio._err import CPLE_BaseError  # GDAL errors rasterio raises; not re-exported
 from rasterio.crs import CRS
-from rasterio.enums import ColorInterp
+from rasterio.enums import ColorInterp, Resampling
 from rasterio.errors import CRSError, NotGeoreferencedWarning, RasterioError
 from rasterio.transform import Affine
+from rasterio.windows import Window
 
 from roverpath.errors import InputError, TerrainFormatError, TerrainTooLargeError
 from roverpath.terrain.labels import MAX_LABEL_BYTES, file_references
 from roverpath.terrain.model import DEFAULT_MAX_CELLS, Terrain, check_grid_size, make_terrain
+from roverpath.terrain.window import ReadWindow, WindowPlan, area_average, plan_window
 
 __all__ = [
     "SOURCE_FORMATS",
@@ -140,6 +142,7 @@ class _Options:
     max_cells: int
     upload: bool
     display_name: str
+    window: ReadWindow | None = None
 
 
 @dataclass
@@ -151,6 +154,7 @@ class _Grid:
     origin_m: tuple[float, float] = (0.0, 0.0)
     crs_wkt: str | None = None
     metadata: dict[str, object] = field(default_factory=dict)
+    windowed: bool = False  # the reader applied options.window itself
 
 
 # --- public API -------------------------------------------------------------------------------
@@ -161,6 +165,8 @@ def read_dem(
     z_scale_m: float | None = None,
     z_offset_m: float = 0.0,
     max_cells: int = DEFAULT_MAX_CELLS,
+    bbox: tuple[float, float, float, float] | None = None,
+    resample_m: float | None = None,
 ) -> Terrain:
     """Read a DEM file into a :class:`Terrain`.
 
@@ -172,7 +178,13 @@ def read_dem(
         z_scale_m: metres per stored unit; required for PNG (z = value·z_scale_m + z_offset_m),
             optional elsewhere (default 1, applied after any scale/offset the file declares).
         z_offset_m: metres added after scaling.
-        max_cells: the largest rows·cols accepted; checked before the pixel data is read.
+        max_cells: the largest rows·cols accepted; checked before the pixel data is read
+            (of the terrain made: with ``bbox`` or ``resample_m`` the file may be larger).
+        bbox: ``(xmin, ymin, xmax, ymax)`` in the map coordinates of the DEM's CRS (the DEM
+            frame of the whole file for a DEM without one): read only the cells whose centres
+            lie in it (:mod:`roverpath.terrain.window`).
+        resample_m: a cell size coarser than the file's: each cell the area-weighted mean of
+            the valid fine cells it covers, NaN where none is valid.
 
     Raises:
         TerrainFormatError: unknown, corrupt or truncated file.
@@ -182,7 +194,13 @@ def read_dem(
     """
     given = Path(path)
     options = _make_options(
-        resolution_m, z_scale_m, z_offset_m, max_cells, upload=False, display_name=given.name
+        resolution_m,
+        z_scale_m,
+        z_offset_m,
+        max_cells,
+        upload=False,
+        display_name=given.name,
+        window=ReadWindow.of(bbox, resample_m),
     )
     absolute = Path(os.path.abspath(given))
     if not absolute.is_file():
@@ -198,6 +216,8 @@ def read_dem_bytes(
     z_scale_m: float | None = None,
     z_offset_m: float = 0.0,
     max_cells: int = DEFAULT_MAX_CELLS,
+    bbox: tuple[float, float, float, float] | None = None,
+    resample_m: float | None = None,
 ) -> Terrain:
     """Read an uploaded DEM held in memory; options as :func:`read_dem`.
 
@@ -217,6 +237,8 @@ def read_dem_bytes(
             z_scale_m=z_scale_m,
             z_offset_m=z_offset_m,
             max_cells=max_cells,
+            bbox=bbox,
+            resample_m=resample_m,
         )
 
 
@@ -235,12 +257,20 @@ def read_dem_bytes_at(
     z_scale_m: float | None = None,
     z_offset_m: float = 0.0,
     max_cells: int = DEFAULT_MAX_CELLS,
+    bbox: tuple[float, float, float, float] | None = None,
+    resample_m: float | None = None,
 ) -> Terrain:
     """Read an upload the server has written to ``stored`` (a private directory, the name from
     :func:`upload_file_name`), by the rules of :func:`read_dem_bytes`."""
     display = _safe_display_name(filename)
     options = _make_options(
-        resolution_m, z_scale_m, z_offset_m, max_cells, upload=True, display_name=display
+        resolution_m,
+        z_scale_m,
+        z_offset_m,
+        max_cells,
+        upload=True,
+        display_name=display,
+        window=ReadWindow.of(bbox, resample_m),
     )
     return _read(stored, display, options)
 
@@ -292,6 +322,7 @@ def _make_options(
     *,
     upload: bool,
     display_name: str,
+    window: ReadWindow | None = None,
 ) -> _Options:
     for name, value in (("z_scale_m", z_scale_m), ("z_offset_m", z_offset_m)):
         if value is None:
@@ -316,6 +347,7 @@ def _make_options(
         max_cells=int(max_cells),
         upload=upload,
         display_name=display_name,
+        window=window,
     )
 
 
@@ -341,6 +373,8 @@ def _read(path: Path, hint_name: str, options: _Options) -> Terrain:
             head = stream.read(_HEAD_BYTES)
     reader = _READERS[source_format]
     grid = reader(path, head, source_format, options)
+    if options.window is not None and not grid.windowed:
+        _window_after_read(grid, options, source_format)
     z = grid.elevation_m
     scale = options.z_scale_m if options.z_scale_m is not None else 1.0
     if scale != 1.0 or options.z_offset_m != 0.0:
@@ -516,7 +550,8 @@ def _read_gdal(path: Path, head: bytes, source_format: str, options: _Options) -
         with dataset:
             if options.upload:
                 _refuse_other_files(dataset, path, options.display_name)
-            check_grid_size(dataset.height, dataset.width, max_cells=options.max_cells)
+            if options.window is None:
+                check_grid_size(dataset.height, dataset.width, max_cells=options.max_cells)
             if dataset.count < 1:
                 raise _unreadable(f"{options.display_name!r} holds no raster band")
             if source_format == "png":
@@ -539,8 +574,9 @@ def _read_gdal(path: Path, head: bytes, source_format: str, options: _Options) -
                     f"the file has {dataset.count} bands; band 1 was read as the elevation"
                 )
             grid = _georeference(dataset, options, notes)
+            read_window = _gdal_window(dataset, grid, options, source_format)
             try:
-                band = dataset.read(1, masked=True)
+                band = dataset.read(1, masked=True, **read_window)
             except (RasterioError, CPLE_BaseError, OSError, ValueError) as error:
                 raise _unreadable(
                     f"the pixel data of {options.display_name!r} cannot be read, so the "
@@ -551,9 +587,11 @@ def _read_gdal(path: Path, head: bytes, source_format: str, options: _Options) -
             offset = float(dataset.offsets[0] or 0.0)
             nodata = dataset.nodata
     raw = np.ma.getdata(band)
-    z = np.asarray(band.astype(np.float64).filled(np.nan))
+    z = raw.astype(np.float64)  # one float64 copy; nodata set in place
+    z[np.ma.getmaskarray(band)] = np.nan
     if source_format == "isis3":
         z[_isis_special_pixels(raw)] = np.nan
+    del band, raw
     if scale != 1.0 or offset != 0.0:
         # The file's own scaling (GeoTIFF scale/offset, PDS3 SCALING_FACTOR/OFFSET, ISIS3
         # Multiplier/Base): stored values are not metres until it is applied.
@@ -572,6 +610,103 @@ def _read_gdal(path: Path, head: bytes, source_format: str, options: _Options) -
     grid.elevation_m = z
     grid.metadata = metadata
     return grid
+
+
+def _frame_text(georeferenced: bool) -> str:
+    if georeferenced:
+        return "map coordinates of the DEM's CRS"
+    return "DEM frame: metres from the centre of the file's lower-left cell"
+
+
+def _window_resolution(grid: _Grid, source_format: str) -> float:
+    """The file's cell size, needed before a window can be planned."""
+    if grid.resolution_m is None:
+        raise InputError(
+            f"a {source_format} DEM carries no cell size; give resolution_m (metres per cell).",
+            field="resolution_m",
+        )
+    try:
+        d = float(grid.resolution_m)
+    except (TypeError, ValueError):
+        d = math.nan
+    if not (math.isfinite(d) and d > 0):
+        raise InputError(
+            f"resolution_m must be a positive, finite number of metres, got {grid.resolution_m!r}.",
+            field="resolution_m",
+        )
+    return d
+
+
+def _plan(grid: _Grid, rows: int, cols: int, options: _Options, d: float) -> WindowPlan:
+    """Plan ``options.window`` on a whole-file grid and move ``grid`` to the window: its
+    resolution, origin (lower-left cell centre) and ``metadata["source"]``."""
+    assert options.window is not None
+    georeferenced = grid.crs_wkt is not None
+    plan = plan_window(
+        rows,
+        cols,
+        d,
+        options.window,
+        bbox_origin_m=grid.origin_m if georeferenced else (0.0, 0.0),
+        frame_text=_frame_text(georeferenced),
+    )
+    check_grid_size(plan.out_rows, plan.out_cols, max_cells=options.max_cells)
+    dx, dy = plan.origin_offset_m
+    grid.origin_m = (grid.origin_m[0] + dx, grid.origin_m[1] + dy)
+    grid.resolution_m = plan.resolution_m
+    grid.metadata["source"] = plan.source_record(
+        options.window, (rows, cols), d, georeferenced=georeferenced
+    )
+    grid.windowed = True
+    return plan
+
+
+def _gdal_window(
+    dataset: Any, grid: _Grid, options: _Options, source_format: str
+) -> dict[str, Any]:
+    """The keyword arguments of ``dataset.read`` for ``options.window`` ({} without one): a
+    GDAL window in the file's own pixel order and, to resample, ``out_shape`` with average
+    resampling, so only the window is read and only the coarse grid is held."""
+    if options.window is None:
+        return {}
+    if source_format == "isis3" and options.window.resample_m is not None:
+        raise InputError(
+            "resample_m cannot be used on an ISIS3 cube: GDAL would average its saturation "
+            "special pixels (LRS, LIS, HIS, HRS) in as elevations; read it at full resolution "
+            "(a bbox alone works) or convert it to GeoTIFF with those pixels as nodata.",
+            field="resample_m",
+        )
+    d = _window_resolution(grid, source_format)
+    plan = _plan(grid, dataset.height, dataset.width, options, d)
+    # The plan is north-up; a south-up or east-to-west file is flipped after the read.
+    row: float = plan.row_off
+    col: float = plan.col_off
+    if grid.metadata.get("flip_rows"):
+        row = dataset.height - plan.row_off - plan.read_rows
+    if grid.metadata.get("flip_cols"):
+        col = dataset.width - plan.col_off - plan.read_cols
+    arguments: dict[str, Any] = {"window": Window(col, row, plan.read_cols, plan.read_rows)}
+    if plan.resampled:
+        arguments["out_shape"] = (plan.out_rows, plan.out_cols)
+        arguments["resampling"] = Resampling.average
+    return arguments
+
+
+def _window_after_read(grid: _Grid, options: _Options, source_format: str) -> None:
+    """``options.window`` for a format parsed here (.npy, ESRI ASCII, CSV): cut from the
+    parsed grid (a memory-mapped ``.npy``: only the window's rows are read), averaged by the
+    reference :func:`~roverpath.terrain.window.area_average`."""
+    z = grid.elevation_m
+    if z.ndim != 2:
+        return  # make_terrain refuses it with its own sentence
+    d = _window_resolution(grid, source_format)
+    rows, cols = int(z.shape[0]), int(z.shape[1])
+    plan = _plan(grid, rows, cols, options, d)
+    window = z[plan.row_off : plan.row_off + plan.rows, plan.col_off : plan.col_off + plan.cols]
+    if plan.resampled:
+        grid.elevation_m = area_average(window, plan)
+    else:
+        grid.elevation_m = np.array(window, dtype=np.float64)
 
 
 def _check_png_is_grey(dataset: Any) -> None:
@@ -819,7 +954,8 @@ def _read_npy(path: Path, head: bytes, source_format: str, options: _Options) ->
         )
     cells = math.prod(shape)
     if len(shape) == 2:
-        check_grid_size(int(shape[0]), int(shape[1]), max_cells=options.max_cells)
+        if options.window is None:  # else the window's size is checked
+            check_grid_size(int(shape[0]), int(shape[1]), max_cells=options.max_cells)
     elif cells > options.max_cells:
         raise TerrainTooLargeError(
             f"the array in {name!r} has shape {tuple(shape)} = {cells:,} values, over the "
@@ -835,9 +971,14 @@ def _read_npy(path: Path, head: bytes, source_format: str, options: _Options) ->
             "bytes of data follow"
         )
     try:
-        array = np.load(path, allow_pickle=False)
+        # A window is cut from a memory map, so only its rows are read.
+        array = np.load(
+            path, allow_pickle=False, mmap_mode="r" if options.window is not None else None
+        )
     except (ValueError, EOFError, OSError) as error:
         raise _unreadable(f"the data of {name!r} cannot be read ({error})") from None
+    if options.window is not None:
+        return _Grid(array, options.resolution_m, metadata={"data_type": str(dtype)})
     z = np.asarray(array, dtype=np.float64) if array.ndim == 2 else array
     return _Grid(z, options.resolution_m, metadata={"data_type": str(dtype)})
 

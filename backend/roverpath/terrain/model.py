@@ -113,6 +113,8 @@ class Terrain:
             "source_format": self.source_format,
             "origin_m": list(self.origin_m),
             "georeferenced": self.crs_wkt is not None,
+            # which window and cell size of the file this is (terrain.window), None when whole
+            "source": self.metadata.get("source"),
         }
 
 
@@ -141,12 +143,15 @@ def make_terrain(
     crs_wkt: str | None = None,
     metadata: dict[str, object] | None = None,
     max_cells: int = DEFAULT_MAX_CELLS,
+    copy: bool = True,
 ) -> Terrain:
     """Validate an elevation array and wrap it in a read-only :class:`Terrain`.
 
     Refuses, with a sentence saying what is wrong: a non-2-D array, fewer than 3×3 cells, more
     than ``max_cells`` cells, no valid cell at all, a missing or non-finite or non-positive
-    resolution. Infinite elevations count as nodata.
+    resolution. Infinite elevations count as nodata. ``copy=False``: the caller hands over a
+    writable float64 array it will not use again, which becomes the terrain's (no second copy
+    of a big grid); otherwise the array is copied.
     """
     array = np.asarray(elevation_m)
     if array.ndim != 2:
@@ -176,7 +181,8 @@ def make_terrain(
             f"resolution_m must be a positive, finite number of metres, got {resolution_m!r}.",
             field="resolution_m",
         )
-    z = np.array(array, dtype=np.float64, copy=True)
+    handed_over = not copy and array.dtype == np.float64 and array.flags.writeable
+    z = array if handed_over else np.array(array, dtype=np.float64, copy=True)
     z[~np.isfinite(z)] = np.nan
     if not np.isfinite(z).any():
         raise InputError(

@@ -23,6 +23,7 @@ from roverpath.api.schemas import (
     TerrainList,
 )
 from roverpath.terrain.io import SUPPORTED_FORMATS_TEXT
+from roverpath.terrain.window import parse_bbox
 
 router = APIRouter(prefix="/terrains", tags=["terrains"])
 
@@ -63,7 +64,14 @@ def list_terrains(service: TerrainServiceDep, limit: ListLimit = 50) -> dict[str
     summary="Upload a DEM",
     description=f"Multipart upload (field `file`). Formats: {SUPPORTED_FORMATS_TEXT}. The "
     "format is recognised by content, then extension. Cell size comes from georeferencing "
-    "where present; give `resolution_m` otherwise (and `z_scale_m` for PNG height maps)."
+    "where present; give `resolution_m` otherwise (and `z_scale_m` for PNG height maps). "
+    "To read part of a big raster give `bbox` = `xmin,ymin,xmax,ymax` (four numbers, comma "
+    "separated, in the map coordinates of the DEM's CRS, or in its DEM frame, metres from the "
+    "centre of the lower-left cell, for a DEM without one): the cells whose centres lie in it. "
+    "`resample_m` averages to a coarser cell size on read (nodata cells left out of each "
+    "mean). Only that window is read; the record's `source` says which window and cell size "
+    "the terrain came from. A bbox outside the raster, an empty or inverted one, fewer than "
+    "3×3 cells, or `resample_m` finer than the file's cells: 422, nothing stored."
     + IDEMPOTENCY_TEXT,
     responses={
         413: {**_PROBLEM, "description": "body over the upload limit, or grid over max cells"},
@@ -90,6 +98,23 @@ def upload_terrain(
     z_offset_m: Annotated[
         float, Form(allow_inf_nan=False, description="metres added after scaling")
     ] = 0.0,
+    bbox: Annotated[
+        str | None,
+        Form(
+            max_length=400,
+            description="`xmin,ymin,xmax,ymax`: read only the cells whose centres lie in it "
+            "(map coordinates of the DEM's CRS; DEM frame without one), e.g. "
+            "`500010,4000020,500040,4000060`",
+        ),
+    ] = None,
+    resample_m: Annotated[
+        float | None,
+        Form(
+            gt=0,
+            allow_inf_nan=False,
+            description="a coarser cell size in metres, averaged on read (nodata respected)",
+        ),
+    ] = None,
     idempotency_key: IdempotencyKey = None,
 ) -> dict[str, Any]:
     record, replayed = service.upload(
@@ -98,6 +123,8 @@ def upload_terrain(
         resolution_m=resolution_m,
         z_scale_m=z_scale_m,
         z_offset_m=z_offset_m,
+        bbox=None if bbox is None else parse_bbox(bbox),
+        resample_m=resample_m,
         idempotency_key=idempotency_key,
     )
     _created(response, record.id, replayed)
