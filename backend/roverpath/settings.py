@@ -46,13 +46,13 @@ class Settings(BaseSettings):
         pattern=r"^[A-Za-z0-9_.-]{1,64}$",
     )
     max_upload_bytes: int = Field(
-        default=256 * MiB, description="Largest request body of a DEM upload.", gt=0
+        default=1024 * MiB, description="Largest request body of a DEM upload.", gt=0
     )
     max_json_bytes: int = Field(
         default=1 * MiB, description="Largest body of any other request.", gt=0
     )
     max_grid_cells: int = Field(
-        default=2048 * 2048, description="Largest DEM (rows × cols) accepted.", gt=0
+        default=8192 * 8192, description="Largest DEM (rows × cols) accepted.", gt=0
     )
     max_sweep_points: int = Field(
         default=1001,

@@ -10,7 +10,6 @@ from pathlib import Path
 from typing import Any
 
 from roverpath.errors import InputError
-from roverpath.terrain.window import parse_bbox
 
 
 def point_m(text: str) -> tuple[float, float]:
@@ -53,11 +52,19 @@ def _pair(text: str, expected: str) -> tuple[float, float]:
 
 
 def bbox_arg(text: str) -> tuple[float, float, float, float]:
-    """``XMIN,YMIN,XMAX,YMAX`` (for negative numbers write ``--bbox=-10,-10,10,10``)."""
+    """``XMIN,YMIN,XMAX,YMAX`` (for negative numbers write ``--bbox=-10,-10,10,10``). Only the
+    syntax is checked here; the reader refuses a non-finite, inverted or outside bbox with one
+    sentence of its own."""
+    parts = text.split(",")
     try:
-        return parse_bbox(text, "--bbox")
-    except InputError as error:
-        raise argparse.ArgumentTypeError(str(error)) from None
+        if len(parts) != 4:
+            raise ValueError
+        xmin, ymin, xmax, ymax = (float(part) for part in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected XMIN,YMIN,XMAX,YMAX (four numbers: xmin,ymin,xmax,ymax), got {text!r}"
+        ) from None
+    return (xmin, ymin, xmax, ymax)
 
 
 def add_window_arguments(parser: argparse.ArgumentParser) -> None:
