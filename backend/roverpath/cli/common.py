@@ -94,6 +94,54 @@ def add_endpoint_options(p: argparse.ArgumentParser) -> None:
         )
 
 
+def bbox_arg(text: str) -> tuple[float, float, float, float]:
+    """``XMIN,YMIN,XMAX,YMAX`` (for negative numbers write ``--bbox=-10,-10,10,10``). Only the
+    syntax is checked here; the reader refuses a non-finite, inverted or outside bbox with one
+    sentence of its own."""
+    parts = text.split(",")
+    try:
+        if len(parts) != 4:
+            raise ValueError
+        xmin, ymin, xmax, ymax = (float(part) for part in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected XMIN,YMIN,XMAX,YMAX (four numbers: xmin,ymin,xmax,ymax), got {text!r}"
+        ) from None
+    return (xmin, ymin, xmax, ymax)
+
+
+def add_window_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--bbox`` and ``--resample-m``, on every command that reads or uploads a ``--dem``."""
+    parser.add_argument(
+        "--bbox",
+        type=bbox_arg,
+        metavar="XMIN,YMIN,XMAX,YMAX",
+        help="read only the cells whose centres lie in this box: map coordinates of the DEM's "
+        "CRS, or DEM-frame metres for a DEM without one (negative: --bbox=-10,-10,10,10)",
+    )
+    parser.add_argument(
+        "--resample-m",
+        type=float,
+        metavar="D",
+        help="average to this coarser cell size on read (nodata cells left out of each mean)",
+    )
+
+
+def refuse_window_without_dem(args: argparse.Namespace) -> None:
+    """``--bbox`` / ``--resample-m`` choose what is read of a ``--dem``; without one, refuse."""
+    given = [
+        option
+        for option, value in (("--bbox", args.bbox), ("--resample-m", args.resample_m))
+        if value is not None
+    ]
+    if given:
+        raise InputError(
+            f"{' and '.join(given)} choose{'s' if len(given) == 1 else ''} what is read of a "
+            "DEM file, so give the file with --dem.",
+            field="bbox" if args.bbox is not None else "resample_m",
+        )
+
+
 def write_json(payload: Any, out: str | None, *, to_stdout: bool) -> None:
     text = json.dumps(payload, indent=2, allow_nan=False)
     if out:

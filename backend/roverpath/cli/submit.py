@@ -18,6 +18,8 @@ from roverpath.cli.common import (
     EXIT_NO_PATH,
     add_api_options,
     add_endpoint_options,
+    add_window_arguments,
+    refuse_window_without_dem,
     table,
     write_json,
 )
@@ -41,6 +43,7 @@ def add_parser(subparsers: Any) -> None:
     source.add_argument("--terrain-id", help="a terrain already on the server")
     p.add_argument("--resolution-m", type=float, help="cell size, for files without one")
     p.add_argument("--z-scale-m", type=float, help="metres per grey level (PNG height maps)")
+    add_window_arguments(p)
     add_endpoint_options(p)
     p.add_argument("--rover", help="rover preset")
     p.add_argument("--soil", help="soil preset")
@@ -131,7 +134,11 @@ def _submit(api: RoverpathClient, args: argparse.Namespace) -> int:
         if not Path(args.dem).is_file():
             raise InputError(f"there is no DEM file at {args.dem!r}.")
         terrain = api.upload_terrain(
-            args.dem, resolution_m=args.resolution_m, z_scale_m=args.z_scale_m
+            args.dem,
+            resolution_m=args.resolution_m,
+            z_scale_m=args.z_scale_m,
+            bbox=args.bbox,
+            resample_m=args.resample_m,
         )
         if not endpoints:
             raise InputError(
@@ -139,10 +146,12 @@ def _submit(api: RoverpathClient, args: argparse.Namespace) -> int:
                 f"(with --terrain-id {terrain['id']} to reuse it)."
             )
     elif args.terrain_id:
+        refuse_window_without_dem(args)
         terrain = api.get_terrain(args.terrain_id)
         if not endpoints:
             raise InputError(f"with --terrain-id, {_NEED_ENDPOINTS}.")
     else:
+        refuse_window_without_dem(args)
         terrain = api.fractal_terrain(demo=True)
         if not endpoints or set(endpoints) <= {"start_m", "goal_m"}:
             endpoints = {
