@@ -103,6 +103,13 @@ def retry_delay_s(retry_after: str | None, attempt: int, *, now: float | None = 
     return BACKOFF_S * 2**attempt
 
 
+def _rewind(files: Any) -> None:
+    for item in (files or {}).values():
+        handle = item[1] if isinstance(item, tuple) else item
+        if hasattr(handle, "seek"):
+            handle.seek(0)
+
+
 class PlanTimeoutError(TimeoutError):
     """:meth:`RoverpathClient.wait` gave up before the plan finished."""
 
@@ -155,6 +162,7 @@ class RoverpathClient:
                 break
             waited_s += delay_s
             self._sleep(delay_s)
+            _rewind(kwargs.get("files"))  # an uploaded file handle is sent again from its start
         if response.status_code >= 400:
             try:
                 problem = response.json()
@@ -212,7 +220,23 @@ class RoverpathClient:
         return cast(TerrainRecord, self._json("GET", f"/api/v1/terrains/{terrain_id}"))
 
     def elevation(self, terrain_id: str) -> dict[str, Any]:
+        """The elevation grid as JSON rows (null = nodata); :meth:`elevation_array` is the
+        compact form."""
         return dict(self._json("GET", f"/api/v1/terrains/{terrain_id}/elevation"))
+
+    def elevation_array(self, terrain_id: str, **query: Any) -> Any:
+        """The elevation grid as a numpy array (row 0 the northern edge, NaN = nodata), read
+        from the API's binary ``.npy`` answer; ``query`` adds the endpoint's other parameters."""
+        import io
+
+        import numpy as np
+
+        response = self._request(
+            "GET",
+            f"/api/v1/terrains/{terrain_id}/elevation",
+            params={**query, "format": "npy"},
+        )
+        return np.load(io.BytesIO(response.content), allow_pickle=False)
 
     # --- soil maps ----------------------------------------------------------------------------
     def upload_soil_map_bytes(
