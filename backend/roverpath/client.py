@@ -395,11 +395,23 @@ class RoverpathClient:
                 pass  # the connection dropped: open the stream again (or time out)
             if time.monotonic() > deadline:
                 raise self._still_running(plan_id, timeout_s)
+        etag = None
         while True:
-            plan = self.get_plan(plan_id)
-            seen(plan)
-            if plan["status"] in TERMINAL:
-                return plan
+            # a conditional status read without the result: 304 while nothing changed
+            response = self._request(
+                "GET",
+                f"/api/v1/plans/{plan_id}",
+                params={"result": "false"},
+                headers={"If-None-Match": etag} if etag else {},
+            )
+            if response.status_code != 304:
+                etag = response.headers.get("ETag")
+                plan = cast(PlanRecord, response.json())
+                if plan["status"] in TERMINAL:
+                    plan = self.get_plan(plan_id)
+                    seen(plan)
+                    return plan
+                seen(plan)
             if time.monotonic() > deadline:
                 raise self._still_running(plan_id, timeout_s)
             time.sleep(poll_s)

@@ -139,3 +139,37 @@ def test_accepted_request_ids() -> None:
     assert accepted_request_id("a-b_c.d:e@f") == "a-b_c.d:e@f"
     assert HEX_ID.fullmatch(accepted_request_id(None))
     assert HEX_ID.fullmatch(accepted_request_id("x\r\ninjected: 1"))
+
+
+def test_plan_reads_are_conditional_and_can_leave_the_result_out(
+    http: httpx.Client, tmp_path: Any
+) -> None:
+    name, content, _ = dem_file("npy", small_terrain(), tmp_path)
+    r = http.post(
+        "/api/v1/terrains",
+        files={"file": (name, content)},
+        data={"resolution_m": str(small_terrain().resolution_m)},
+    )
+    body = {
+        "terrain_id": r.json()["id"],
+        "start_m": list(SMALL_START_M),
+        "goal_m": list(SMALL_GOAL_M),
+        "planner": {"max_candidates": 1},
+    }
+    plan_id = http.post("/api/v1/plans", json=body).json()["id"]
+    done = wait_for_plan(http, plan_id, timeout_s=240)
+    full = http.get(f"/api/v1/plans/{plan_id}")
+    etag = full.headers["ETag"]
+    assert etag == f'"{plan_id}.{done["version"]}"' and full.json()["result"] is not None
+    again = http.get(f"/api/v1/plans/{plan_id}", headers={"If-None-Match": etag})
+    assert again.status_code == 304 and again.content == b"" and again.headers["ETag"] == etag
+    weak = http.get(f"/api/v1/plans/{plan_id}", headers={"If-None-Match": f'"x", W/{etag}'})
+    assert weak.status_code == 304
+    stale = http.get(f"/api/v1/plans/{plan_id}", headers={"If-None-Match": f'"{plan_id}.1"'})
+    assert stale.status_code == 200 and stale.json() == full.json()
+    # the summary read: the same plan without its result, under its own tag
+    summary = http.get(f"/api/v1/plans/{plan_id}", params={"result": "false"})
+    assert summary.json()["result"] is None and summary.headers["ETag"] != etag
+    assert {k: v for k, v in summary.json().items() if k != "result"} == {
+        k: v for k, v in full.json().items() if k != "result"
+    }

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import json
-from typing import Any
+from typing import Annotated, Any
 
-from fastapi import APIRouter, File, Form, Query, Response, UploadFile
+from fastapi import APIRouter, File, Form, Header, Query, Response, UploadFile
 from starlette.concurrency import run_in_threadpool
 
 from roverpath.api.deps import (
@@ -77,10 +77,41 @@ def list_plans(service: PlanServiceDep, limit: ListLimit = 50) -> dict[str, Any]
 
 
 @router.get(
-    "/{plan_id}", response_model=Plan, summary="A plan and its progress", responses={404: _PROBLEM}
+    "/{plan_id}",
+    response_model=Plan,
+    summary="A plan and its progress",
+    description="Answers carry an `ETag` (the plan's id and version; every change bumps the "
+    "version): send it back as `If-None-Match` and an unchanged plan answers `304 Not "
+    "Modified` without a body. `result=false` leaves the result out (`null`) for a cheap "
+    "status read.",
+    responses={
+        404: _PROBLEM,
+        304: {"description": "unchanged since the ETag given in If-None-Match"},
+    },
 )
-def get_plan(service: PlanServiceDep, plan_id: str) -> Response:
-    return Response(service.view_json(service.get(plan_id)), media_type="application/json")
+def get_plan(
+    service: PlanServiceDep,
+    plan_id: str,
+    if_none_match: Annotated[str | None, Header()] = None,
+    result: Annotated[bool, Query(description="include the result (default true)")] = True,
+) -> Response:
+    record = service.get(plan_id)
+    etag = f'"{record.id}.{record.version}{"" if result else ".s"}"'
+    headers = {"ETag": etag, "Cache-Control": "no-cache"}
+    if if_none_match is not None and _matches(if_none_match, etag):
+        return Response(status_code=304, headers=headers)
+    body = (
+        service.view_json(record)
+        if result
+        else json.dumps(service.view(record, with_result=False), separators=(",", ":")).encode()
+    )
+    return Response(body, media_type="application/json", headers=headers)
+
+
+def _matches(if_none_match: str, etag: str) -> bool:
+    """RFC 9110 §13.1.2: ``*`` or any listed tag equal to ours (weak comparison: ``W/`` off)."""
+    tags = {t.strip().removeprefix("W/") for t in if_none_match.split(",")}
+    return "*" in tags or etag in tags
 
 
 @router.delete(
