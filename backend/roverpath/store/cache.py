@@ -1,7 +1,8 @@
 """A per-process cache of decoded immutable values: terrains and planning documents.
 
 A terrain's elevations never change once stored, nor does a plan's planning document once saved,
-so a worker that decoded one can use the decode again: for each candidate's simulation and each
+so a worker that decoded one can use the decode again (a whole terrain, or one tile of it under
+``{terrain key}#tile:{ti}:{tj}`` when a job read only a window): for each candidate's simulation and each
 Monte Carlo chunk instead of unpacking the whole terrain (and planning document) again. Nothing
 invalidates an entry, because the values never change; but a value can expire or be deleted, so
 the repositories look (one cheap command: the terrain's ``owner`` field, the planning key's
@@ -86,6 +87,12 @@ class DecodedCache:
         """Forget ``key`` (its value expired or was deleted in Redis)."""
         with self._lock:
             self._drop(key)
+
+    def discard_prefix(self, prefix: str) -> None:
+        """Forget every key that starts with ``prefix`` (a deleted terrain's tiles)."""
+        with self._lock:
+            for key in [k for k in self._entries if k.startswith(prefix)]:
+                self._drop(key)
 
     def _drop(self, key: str) -> None:
         entry = self._entries.pop(key, None)

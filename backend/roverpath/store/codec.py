@@ -1,8 +1,10 @@
 """How values are laid out in Redis: compressed JSON documents and compressed terrains.
 
-Elevations are stored as the bytes of a ``.npy`` file of float64 (exact: a plan read back from the
-store sees the same numbers as one run in-process), compressed with zlib. JSON documents are
-compressed the same way; non-finite floats become ``null`` (JSON has no NaN).
+Elevations are stored as tiles (:mod:`roverpath.store.tiles`: exact, a plan read back from the
+store sees the same numbers as one run in-process) beside one JSON ``grid``, the terrain's
+metadata (:func:`tiled_grid`). Terrains stored before tiles hold the bytes of one ``.npy`` file
+of float64, compressed with zlib (:func:`unpack_elevation` still reads them). JSON documents
+are compressed with zlib; non-finite floats become ``null`` (JSON has no NaN).
 """
 
 from __future__ import annotations
@@ -11,12 +13,16 @@ import io
 import json
 import math
 import zlib
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from roverpath.terrain.frames import geo_transform
 from roverpath.terrain.model import Terrain, make_terrain
+
+if TYPE_CHECKING:
+    from roverpath.store.tiles import TileGrid
 
 ZLIB_LEVEL = 6
 
@@ -96,3 +102,43 @@ def rebuild_terrain(grid: dict[str, Any], elevation_m: NDArray[np.float64]) -> T
         metadata=dict(grid.get("metadata") or {}),
         max_cells=elevation_m.size,
     )
+
+
+def tiled_grid(terrain: Terrain, tiles: TileGrid, dtype: str) -> dict[str, Any]:
+    """The metadata of a tiled terrain (its hash's ``grid``): what rebuilds it besides the
+    tiles, and what a reader of a window needs without reading any tile."""
+    from roverpath.store.tiles import TILE_CODEC
+
+    return {
+        **terrain_grid(terrain),
+        "rows": terrain.rows,
+        "cols": terrain.cols,
+        "transform": list(geo_transform(terrain)),
+        "z_min_m": terrain.z_min_m,
+        "z_max_m": terrain.z_max_m,
+        "tile_cells": tiles.tile_cells,
+        "dtype": dtype,
+        "tile_codec": TILE_CODEC,
+    }
+
+
+def stored_terrain(grid: dict[str, Any], elevation_m: NDArray[np.float64]) -> Terrain:
+    """A terrain read back from its tiles, without another copy of ``elevation_m`` (it was
+    validated when it was saved; make_terrain would copy the grid once more)."""
+    origin = grid.get("origin_m") or [0.0, 0.0]
+    return Terrain(
+        elevation_m=elevation_m,
+        resolution_m=float(grid["resolution_m"]),
+        source_format=str(grid["source_format"]),
+        origin_m=(float(origin[0]), float(origin[1])),
+        crs_wkt=grid.get("crs_wkt"),
+        metadata=dict(grid.get("metadata") or {}),
+    )
+
+
+def npy_header(shape: tuple[int, int]) -> bytes:
+    """The bytes of a ``.npy`` file's header for a C-order little-endian float64 array."""
+    buffer = io.BytesIO()
+    header = {"descr": "<f8", "fortran_order": False, "shape": shape}
+    np.lib.format.write_array_header_1_0(buffer, header)
+    return buffer.getvalue()

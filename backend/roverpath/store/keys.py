@@ -7,10 +7,17 @@
 key                                        type    holds
 =========================================  ======  ===============================================
 ``P:terrain:{tid}``                        hash    ``record`` (JSON terrain record),
-                                                   ``grid`` (JSON: resolution, origin, CRS ...),
-                                                   ``elevation`` (zlib-compressed ``.npy`` bytes
-                                                   of the float64 elevations, NaN = nodata),
-                                                   ``owner`` (owner id)
+                                                   ``grid`` (JSON: rows, cols, resolution,
+                                                   origin, CRS, transform, z range, tile size,
+                                                   storage dtype ...), ``tile:{ti}:{tj}`` (one
+                                                   compressed tile of elevations each, NaN =
+                                                   nodata; :mod:`roverpath.store.tiles`),
+                                                   ``owner`` (owner id); a terrain stored before
+                                                   tiles has ``elevation`` (zlib ``.npy`` of
+                                                   the float64 grid) instead of tiles
+``P:terrain:{tid}:staging``                hash    the tiles of a terrain being saved, renamed
+                                                   to ``P:terrain:{tid}`` once all are written
+                                                   (expires after an hour if the save died)
 ``P:terrain:{tid}:soilmap:{sid}``          hash    ``record`` (JSON: legend, class counts ...),
                                                    ``classes`` (zlib ``.npy`` uint8 class grid)
 ``P:terrain:{tid}:soilmaps``               set     the ids of the terrain's soil maps
@@ -95,6 +102,9 @@ class KeyLayout:
 
     def terrain(self, terrain_id: str) -> str:
         return f"{self.prefix}:terrain:{terrain_id}"
+
+    def terrain_staging(self, terrain_id: str) -> str:
+        return f"{self.prefix}:terrain:{terrain_id}:staging"
 
     def soil_map(self, terrain_id: str, soil_map_id: str) -> str:
         return f"{self.prefix}:terrain:{terrain_id}:soilmap:{soil_map_id}"

@@ -13,11 +13,17 @@ still the same owner's (:mod:`roverpath.store.cache`).
 
 from __future__ import annotations
 
+import contextlib
 import json
+import mmap
 import time
+from collections.abc import Iterator
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
+import redis
+from numpy.typing import NDArray
 from redis.client import Pipeline
 
 from roverpath.store import codec
@@ -30,20 +36,66 @@ from roverpath.store.context import (
     stored_bytes,
 )
 from roverpath.store.records import TerrainRecord
+from roverpath.store.tiles import (
+    TILE_CELLS,
+    TILE_CODEC,
+    TileGrid,
+    decode_tile,
+    encode_tile,
+    storage_dtype,
+    tile_field,
+)
+from roverpath.terrain.frames import window_origin_m
 from roverpath.terrain.model import Terrain
 from roverpath.terrain.soil_map import SoilMap
+
+#: a save sends its tiles to the staging hash in commands of about this many bytes
+STAGING_BATCH_BYTES = 16 << 20
+#: a staging hash left by a save that died goes after this long
+STAGING_TTL_S = 3600
+#: a read asks for about this many bytes of decoded tiles per command
+READ_BATCH_BYTES = 32 << 20
+
+
+def _cells(
+    elevation_m: NDArray[np.float64], grid: TileGrid, ti: int, tj: int
+) -> NDArray[np.float64]:
+    r0, r1, c0, c1 = grid.bounds(ti, tj)
+    return elevation_m[r0:r1, c0:c1]
+
+
+def lazy_zeros(shape: tuple[int, int]) -> NDArray[np.float64]:
+    """A writable float64 array of zeros in an anonymous memory map: pages are resident only
+    once written (no transparent huge pages), so a grid mostly left untouched costs little."""
+    nbytes = max(1, shape[0] * shape[1] * 8)
+    area = mmap.mmap(-1, nbytes, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
+    if hasattr(mmap, "MADV_NOHUGEPAGE"):
+        area.madvise(mmap.MADV_NOHUGEPAGE)
+    return np.frombuffer(area, dtype=np.float64, count=shape[0] * shape[1]).reshape(shape)
 
 
 class TerrainRepository:
     """Terrains (compressed elevations and their record) and their soil maps."""
 
-    def __init__(self, ctx: StoreContext) -> None:
+    def __init__(self, ctx: StoreContext, *, tile_cells: int = TILE_CELLS) -> None:
         self.ctx = ctx
+        #: cells along a side of the tiles this repository writes (reads use the stored size)
+        self.tile_cells = tile_cells
+        #: tiles read from Redis by this repository (a whole terrain stored before tiles
+        #: counts as one): what tests count to show a reader fetched only what it needs
+        self.tiles_fetched = 0
 
     # --- terrains -------------------------------------------------------------------------
     def save(
         self, terrain: Terrain, *, name: str | None = None, owner: str = PUBLIC_OWNER
     ) -> TerrainRecord:
+        """Store the terrain as tiles (:mod:`roverpath.store.tiles`), all of them or none.
+
+        The tiles go to a staging hash first (in batches, so no one command carries the whole
+        grid), then one transaction renames it into place with the record, grid and owner: a
+        reader sees the terrain whole or not at all. A save that fails deletes its staging
+        hash (and a process that dies leaves one that expires within the hour); its charge to
+        the owner's ledger is undone as before."""
         ctx = self.ctx
         terrain_id = new_id()
         now = time.time()
@@ -53,27 +105,60 @@ class TerrainRepository:
             "created_at": now,
         }
         key = ctx.keys.terrain(terrain_id)
+        staging = ctx.keys.terrain_staging(terrain_id)
+        grid = TileGrid(terrain.rows, terrain.cols, self.tile_cells)
+        meta = codec.tiled_grid(terrain, grid, storage_dtype(terrain.elevation_m, grid))
         fields: dict[str, str | bytes] = {
             "record": codec.dumps_json(record),
-            "grid": codec.dumps_json(codec.terrain_grid(terrain)),
-            "elevation": codec.pack_elevation(terrain.elevation_m),
+            "grid": codec.dumps_json(meta),
             "owner": owner,
         }
-        with (
-            ctx.charged(
-                owner, f"terrain:{terrain_id}", stored_bytes(*fields.values()), what="terrain"
-            ),
-            ctx.redis.pipeline(transaction=True) as pipe,
-        ):
-            pipe.hset(key, mapping=fields)  # type: ignore[arg-type]
-            pipe.expire(key, ctx.terrain_ttl_s)
-            ctx.index(pipe, ctx.keys.owner_terrains(owner), terrain_id, now, ctx.terrain_ttl_s)
-            pipe.execute()
+        tiles = {
+            tile_field(ti, tj): encode_tile(_cells(terrain.elevation_m, grid, ti, tj), meta["dtype"])
+            for ti, tj in grid.all_tiles()
+        }
+        nbytes = stored_bytes(*fields.values(), *tiles.values())
+        with ctx.charged(owner, f"terrain:{terrain_id}", nbytes, what="terrain"):
+            try:
+                self._write_staging(staging, tiles)
+                with ctx.redis.pipeline(transaction=True) as pipe:
+                    pipe.rename(staging, key)
+                    pipe.hset(key, mapping=fields)  # type: ignore[arg-type]
+                    pipe.expire(key, ctx.terrain_ttl_s)
+                    ctx.index(
+                        pipe, ctx.keys.owner_terrains(owner), terrain_id, now, ctx.terrain_ttl_s
+                    )
+                    pipe.execute()
+            except BaseException:
+                with contextlib.suppress(redis.RedisError):
+                    ctx.redis.delete(staging, key)
+                raise
         return TerrainRecord(id=terrain_id, record=record, owner=owner)
 
+    def _write_staging(self, staging: str, tiles: dict[str, bytes]) -> None:
+        batch: dict[str, bytes] = {}
+        size = 0
+        first = True
+        for name, data in tiles.items():
+            batch[name] = data
+            size += len(data)
+            if size >= STAGING_BATCH_BYTES:
+                self._write_batch(staging, batch, first)
+                batch, size, first = {}, 0, False
+        if batch:
+            self._write_batch(staging, batch, first)
+
+    def _write_batch(self, staging: str, batch: dict[str, bytes], first: bool) -> None:
+        with self.ctx.redis.pipeline(transaction=False) as pipe:
+            pipe.hset(staging, mapping=batch)  # type: ignore[arg-type]
+            if first:
+                pipe.expire(staging, STAGING_TTL_S)
+            pipe.execute()
+
     def delete(self, terrain_id: str) -> bool:
-        """Delete a terrain and its soil maps and release their storage; False when it is gone
-        already. Plans on it keep their results; a plan still to run fails as terrain-gone."""
+        """Delete a terrain (all its tiles) and its soil maps and release their storage; False
+        when it is gone already. Plans on it keep their results; a plan still to run fails as
+        terrain-gone."""
         ctx = self.ctx
         key = ctx.keys.terrain(terrain_id)
         owner_raw = ctx.redis.hget(key, "owner")
@@ -95,6 +180,7 @@ class TerrainRepository:
         )
         if ctx.cache is not None:
             ctx.cache.discard(key)
+            ctx.cache.discard_prefix(key + "#")
         return bool(deleted)
 
     def get_record(self, terrain_id: str) -> TerrainRecord | None:
@@ -119,6 +205,13 @@ class TerrainRepository:
                 out.append(TerrainRecord(id=tid, record=json.loads(raw), owner=owner))
         return out
 
+    def grid(self, terrain_id: str) -> dict[str, Any] | None:
+        """The terrain's metadata (``grid``: rows, cols, resolution, origin, CRS, transform, z
+        range, tile size, storage dtype), without its elevations; None when it is gone. A
+        terrain stored before tiles answers its rows and cols but no ``tile_cells``."""
+        meta = self._meta(self.ctx.keys.terrain(terrain_id))
+        return None if meta is None else meta[0]
+
     def load(self, terrain_id: str) -> Terrain | None:
         """The terrain, decoded; None when it expired or was deleted. With a decode cache, a
         terrain decoded before is answered from it once its ``owner`` field shows it is still
@@ -126,30 +219,265 @@ class TerrainRepository:
         ctx = self.ctx
         key = ctx.keys.terrain(terrain_id)
         cache = ctx.cache
-        if cache is None:
-            grid, elevation = ctx.redis.hmget(key, ["grid", "elevation"])
-            if grid is None or elevation is None:
-                return None
-            return codec.rebuild_terrain(
-                json.loads(grid), codec.unpack_elevation(as_bytes(elevation))
-            )
-        hit = cache.peek(key)
-        if hit is not None:
-            stored_owner = ctx.redis.hget(key, "owner")
-            if stored_owner is not None and as_str(stored_owner) == hit[1]:
-                terrain: Terrain = hit[0]
-                return terrain
-            cache.discard(key)
-            if stored_owner is None:
-                return None
-        grid, elevation, owner = ctx.redis.hmget(key, ["grid", "elevation", "owner"])
-        if grid is None or elevation is None:
+        if cache is not None:
+            hit = cache.peek(key)
+            if hit is not None:
+                stored_owner = ctx.redis.hget(key, "owner")
+                if stored_owner is not None and as_str(stored_owner) == hit[1]:
+                    terrain: Terrain = hit[0]
+                    return terrain
+                cache.discard(key)
+                if stored_owner is None:
+                    return None
+        meta = self._meta(key)
+        if meta is None:
             return None
-        terrain = codec.rebuild_terrain(
-            json.loads(grid), codec.unpack_elevation(as_bytes(elevation))
+        grid, owner = meta
+        if "tile_cells" not in grid:
+            loaded = self._load_blob(key, grid)
+        else:
+            tiles = TileGrid(int(grid["rows"]), int(grid["cols"]), int(grid["tile_cells"]))
+            elevation = np.empty((tiles.rows, tiles.cols), dtype=np.float64)
+            if not self._fill(key, grid, owner, elevation, (0, tiles.rows, 0, tiles.cols), False):
+                return None
+            elevation.setflags(write=False)
+            loaded = codec.stored_terrain(grid, elevation)
+        if loaded is not None and cache is not None:
+            cache.put(key, loaded, owner, int(loaded.elevation_m.nbytes))
+        return loaded
+
+    def load_window(
+        self, terrain_id: str, row0: int, row1: int, col0: int, col1: int, *, step: int = 1
+    ) -> Terrain | None:
+        """Rows ``row0 … row1 − 1`` × cols ``col0 … col1 − 1`` of the terrain (every
+        ``step``-th of each) as a terrain of its own: resolution ``step·d``, its ``origin_m``
+        the map point of its own lower-left cell (:func:`roverpath.terrain.frames.
+        window_origin_m`), its DEM frame that cell's centre; ``metadata["window_rc"]`` says
+        where it lies in the terrain. Reads only the tiles the window touches (a terrain stored
+        before tiles is decoded whole). None when the terrain is gone; ValueError for a window
+        not inside the grid."""
+        key = self.ctx.keys.terrain(terrain_id)
+        meta = self._meta(key)
+        if meta is None:
+            return None
+        grid, owner = meta
+        rows, cols = int(grid["rows"]), int(grid["cols"])
+        if not (0 <= row0 < row1 <= rows and 0 <= col0 < col1 <= cols and step >= 1):
+            raise ValueError(
+                f"the window rows {row0}–{row1}, cols {col0}–{col1} (step {step}) is not "
+                f"inside the {rows}×{cols} grid"
+            )
+        whole = self._cached_whole(key, owner)
+        if whole is None and "tile_cells" not in grid:
+            whole = self._load_blob(key, grid)
+            if whole is None:
+                return None
+        if whole is not None:
+            block = np.array(whole.elevation_m[row0:row1, col0:col1], dtype=np.float64)
+        else:
+            block = np.empty((row1 - row0, col1 - col0), dtype=np.float64)
+            if not self._fill(key, grid, owner, block, (row0, row1, col0, col1), True):
+                return None
+        cells = np.ascontiguousarray(block[::step, ::step])
+        cells.setflags(write=False)
+        last_row = row0 + (cells.shape[0] - 1) * step
+        origin = window_origin_m(
+            (float(grid["origin_m"][0]), float(grid["origin_m"][1])),
+            float(grid["resolution_m"]),
+            rows,
+            last_row,
+            col0,
         )
-        cache.put(key, terrain, as_str(owner or ""), int(terrain.elevation_m.nbytes))
+        return replace(
+            codec.stored_terrain(grid, cells),
+            resolution_m=float(grid["resolution_m"]) * step,
+            origin_m=origin,
+            metadata={
+                **dict(grid.get("metadata") or {}),
+                "window_rc": [row0, row1, col0, col1],
+                "window_step": step,
+            },
+        )
+
+    def load_in_frame(
+        self, terrain_id: str, windows: list[tuple[int, int, int, int]]
+    ) -> tuple[Terrain, list[tuple[int, int, int, int]]] | None:
+        """The terrain in its own DEM frame and shape with only the tiles that hold any cell of
+        ``windows`` ((row0, row1, col0, col1) each, ends exclusive, clipped to the grid) read
+        from the store: every other cell is 0.0, not the terrain's elevation. For a reader that
+        stays inside the windows and must see the very same numbers at the very same
+        coordinates as on the whole terrain (the start/goal check, a candidate's simulation).
+
+        The grid lives in an anonymous memory map the kernel fills with zero pages on demand,
+        so its resident size is the tiles read, not the grid (transparent huge pages are
+        turned off for it, which would otherwise commit 2 MiB per touch). Answers the terrain
+        and the tile windows actually filled (whole tiles, a superset of ``windows``); None
+        when the terrain is gone. A terrain stored before tiles is decoded whole."""
+        key = self.ctx.keys.terrain(terrain_id)
+        meta = self._meta(key)
+        if meta is None:
+            return None
+        grid, owner = meta
+        rows, cols = int(grid["rows"]), int(grid["cols"])
+        if "tile_cells" not in grid:
+            whole = self._load_blob(key, grid)
+            return None if whole is None else (whole, [(0, rows, 0, cols)])
+        tiles = TileGrid(rows, cols, int(grid["tile_cells"]))
+        wanted: list[tuple[int, int]] = []
+        for r0, r1, c0, c1 in windows:
+            r0, r1 = max(0, r0), min(rows, r1)
+            c0, c1 = max(0, c0), min(cols, c1)
+            if r0 < r1 and c0 < c1:
+                wanted.extend(t for t in tiles.tiles_for(r0, r1, c0, c1) if t not in wanted)
+        elevation = lazy_zeros((rows, cols))
+        whole = self._cached_whole(key, owner)
+        filled = [tiles.bounds(ti, tj) for ti, tj in wanted]
+        if whole is not None:
+            for r0, r1, c0, c1 in filled:
+                elevation[r0:r1, c0:c1] = whole.elevation_m[r0:r1, c0:c1]
+        elif not self._fill_tiles(key, grid, owner, elevation, wanted, (0, 0), True):
+            return None
+        elevation.setflags(write=False)
+        terrain = codec.stored_terrain(grid, elevation)
+        return replace(terrain, metadata={**terrain.metadata, "tiles_rc": filled}), filled
+
+    # --- reading tiles ----------------------------------------------------------------------
+    def _meta(self, key: str) -> tuple[dict[str, Any], str] | None:
+        raw, owner = self.ctx.redis.hmget(key, ["grid", "owner"])
+        if raw is None:
+            return None
+        grid = dict(json.loads(raw))
+        if "rows" not in grid:  # stored before tiles: rows and cols from the record
+            record = self.ctx.redis.hget(key, "record")
+            if record is None:
+                return None
+            summary = json.loads(record)
+            grid["rows"], grid["cols"] = int(summary["rows"]), int(summary["cols"])
+        return grid, as_str(owner or "")
+
+    def _cached_whole(self, key: str, owner: str) -> Terrain | None:
+        cache = self.ctx.cache
+        hit = None if cache is None else cache.peek(key)
+        if hit is None or hit[1] != owner:
+            return None
+        terrain: Terrain = hit[0]
         return terrain
+
+    def _load_blob(self, key: str, grid: dict[str, Any]) -> Terrain | None:
+        """A terrain stored before tiles: its one ``elevation`` field, decoded whole."""
+        raw = self.ctx.redis.hget(key, "elevation")
+        if raw is None:
+            return None
+        self.tiles_fetched += 1
+        return codec.rebuild_terrain(grid, codec.unpack_elevation(as_bytes(raw)))
+
+    def _fill(
+        self,
+        key: str,
+        grid: dict[str, Any],
+        owner: str,
+        out: NDArray[np.float64],
+        window: tuple[int, int, int, int],
+        cache_tiles: bool,
+    ) -> bool:
+        """Write the cells of ``window`` into ``out`` (its shape) from the tiles; False when a
+        tile is gone (the terrain was deleted or expired meanwhile)."""
+        row0, row1, col0, col1 = window
+        tiles = TileGrid(int(grid["rows"]), int(grid["cols"]), int(grid["tile_cells"]))
+        wanted = list(tiles.tiles_for(row0, row1, col0, col1))
+        return self._fill_tiles(key, grid, owner, out, wanted, (row0, col0), cache_tiles, window)
+
+    def _fill_tiles(
+        self,
+        key: str,
+        grid: dict[str, Any],
+        owner: str,
+        out: NDArray[np.float64],
+        wanted: list[tuple[int, int]],
+        offset: tuple[int, int],
+        cache_tiles: bool,
+        clip: tuple[int, int, int, int] | None = None,
+    ) -> bool:
+        """Decode the ``wanted`` tiles into ``out`` (whose cell [0, 0] is the terrain's
+        ``offset``), each clipped to ``clip``; in batches of :data:`READ_BATCH_BYTES` so no
+        reply holds the whole grid. Tiles a worker's cache holds are not fetched; fetched ones
+        are kept there when ``cache_tiles`` (a whole-terrain read caches the terrain instead)."""
+        tiles = TileGrid(int(grid["rows"]), int(grid["cols"]), int(grid["tile_cells"]))
+        dtype = str(grid["dtype"])
+        if grid.get("tile_codec") != TILE_CODEC:
+            raise ValueError(f"a stored terrain uses the unknown tile codec {grid.get('tile_codec')!r}")
+        cache = self.ctx.cache
+        r_clip = clip or (0, tiles.rows, 0, tiles.cols)
+
+        def place(ti: int, tj: int, cells: NDArray[np.float64]) -> None:
+            r0, r1, c0, c1 = tiles.bounds(ti, tj)
+            a0, a1 = max(r0, r_clip[0]), min(r1, r_clip[1])
+            b0, b1 = max(c0, r_clip[2]), min(c1, r_clip[3])
+            out[a0 - offset[0] : a1 - offset[0], b0 - offset[1] : b1 - offset[1]] = cells[
+                a0 - r0 : a1 - r0, b0 - c0 : b1 - c0
+            ]
+
+        missing: list[tuple[int, int]] = []
+        for ti, tj in wanted:
+            hit = None if cache is None else cache.peek(f"{key}#{tile_field(ti, tj)}")
+            if hit is not None and hit[1] == owner:
+                place(ti, tj, hit[0])
+            else:
+                missing.append((ti, tj))
+        per_batch = max(1, READ_BATCH_BYTES // (tiles.tile_cells**2 * 8))
+        for i in range(0, len(missing), per_batch):
+            batch = missing[i : i + per_batch]
+            raw = self.ctx.redis.hmget(key, [tile_field(ti, tj) for ti, tj in batch])
+            if any(r is None for r in raw):
+                return False
+            self.tiles_fetched += len(batch)
+            for (ti, tj), data in zip(batch, raw, strict=True):
+                r0, r1, c0, c1 = tiles.bounds(ti, tj)
+                cells = decode_tile(as_bytes(data), (r1 - r0, c1 - c0), dtype)
+                place(ti, tj, cells)
+                if cache_tiles and cache is not None:
+                    cells.setflags(write=False)
+                    cache.put(f"{key}#{tile_field(ti, tj)}", cells, owner, int(cells.nbytes))
+        return True
+
+    def elevation_npy(self, terrain_id: str) -> Iterator[bytes] | None:
+        """The terrain's elevations as the bytes of a ``.npy`` file of float64 (NaN = nodata),
+        in pieces: the header, then one band of tile rows at a time, so the whole grid is never
+        held decoded; the compressed tiles are read first, in one command (a terrain deleted
+        meanwhile cannot cut the file short). None when the terrain is gone."""
+        key = self.ctx.keys.terrain(terrain_id)
+        meta = self._meta(key)
+        if meta is None:
+            return None
+        grid, _ = meta
+        rows, cols = int(grid["rows"]), int(grid["cols"])
+        header = codec.npy_header((rows, cols))
+        if "tile_cells" not in grid:
+            whole = self._load_blob(key, grid)
+            if whole is None:
+                return None
+            return iter([header, np.ascontiguousarray(whole.elevation_m, dtype="<f8").tobytes()])
+        tiles = TileGrid(rows, cols, int(grid["tile_cells"]))
+        names = [tile_field(ti, tj) for ti, tj in tiles.all_tiles()]
+        raw = self.ctx.redis.hmget(key, names)
+        if any(r is None for r in raw):
+            return None
+        self.tiles_fetched += len(names)
+        dtype = str(grid["dtype"])
+
+        def pieces() -> Iterator[bytes]:
+            yield header
+            for ti in range(tiles.tile_rows):
+                r0, r1, _, _ = tiles.bounds(ti, 0)
+                band = np.empty((r1 - r0, cols), dtype="<f8")
+                for tj in range(tiles.tile_cols):
+                    _, _, c0, c1 = tiles.bounds(ti, tj)
+                    data = as_bytes(raw[ti * tiles.tile_cols + tj])
+                    band[:, c0:c1] = decode_tile(data, (r1 - r0, c1 - c0), dtype)
+                    raw[ti * tiles.tile_cols + tj] = b""  # let the compressed tile go
+                yield band.tobytes()
+
+        return pieces()
 
     def renew(self, pipe: Pipeline, terrain_id: str, soil_map_ids: list[str]) -> None:
         """Queue on ``pipe`` a full ``terrain_ttl_s`` for the terrain, its soil-map index and

@@ -144,3 +144,16 @@ def lonlat_of_dem_xy(
 ) -> tuple[float, float]:
     """(longitude, latitude) in degrees of a DEM-frame point."""
     return lonlat_of_map_xy(terrain, *map_xy_of_dem(terrain, x_m, y_m), field)
+
+
+def window_origin_m(
+    origin_m: tuple[float, float], resolution_m: float, rows: int, last_row: int, first_col: int
+) -> tuple[float, float]:
+    """Map-frame (x, y) of the centre of cell ``[last_row, first_col]`` of a north-up grid of
+    ``rows`` rows whose lower-left cell centre is at ``origin_m``: the ``origin_m`` of a window
+    of that grid whose lower-left cell that is (DEM-frame x = col·d, y = (rows − 1 − row)·d)."""
+    d = float(resolution_m)
+    return (
+        float(origin_m[0]) + first_col * d,
+        float(origin_m[1]) + (rows - 1 - last_row) * d,
+    )

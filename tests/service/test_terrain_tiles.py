@@ -1,0 +1,222 @@
+"""Terrains stored as tiles (roverpath.store.tiles, store/terrains.py), on the session's Redis
+under a key prefix of this module's: bit-exact round trips, window reads that fetch only the
+tiles they touch (counted by the repository), atomic saves and deletes, the worker cache of
+tiles, and terrains stored whole by the version before tiles."""
+
+from __future__ import annotations
+
+import io
+import uuid
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+
+from roverpath.store import Store, codec
+from roverpath.store import terrains as terrains_module
+from roverpath.store.tiles import TileGrid, decode_tile, encode_tile
+from roverpath.terrain.fractal import fbm_surface
+from roverpath.terrain.frames import map_xy_of_dem
+from roverpath.terrain.model import Terrain, make_terrain
+
+UTM = 'PROJCS["WGS 84 / UTM zone 33N",GEOGCS["WGS 84",DATUM["WGS_1984",SPHEROID["WGS 84",6378137,298.257223563]],PRIMEM["Greenwich",0],UNIT["degree",0.0174532925199433]],PROJECTION["Transverse_Mercator"],PARAMETER["latitude_of_origin",0],PARAMETER["central_meridian",15],PARAMETER["scale_factor",0.9996],PARAMETER["false_easting",500000],PARAMETER["false_northing",0],UNIT["metre",1]]'  # noqa: E501
+TILE = 16
+
+
+def _store(redis_url: str, cache_bytes: int = 0) -> Store:
+    s = Store.from_url(
+        redis_url, key_prefix=f"tiles-{uuid.uuid4().hex[:12]}", cache_bytes=cache_bytes
+    )
+    s.terrains.tile_cells = TILE
+    return s
+
+
+@pytest.fixture()
+def store(redis_url: str) -> Iterator[Store]:
+    s = _store(redis_url)
+    try:
+        yield s
+    finally:
+        s.purge()
+        s.close()
+
+
+def _terrain(rows: int = 53, cols: int = 41, *, float32: bool = False) -> Terrain:
+    """An fBm terrain of a shape no tile size divides, with a nodata hole, on a UTM origin."""
+    z = 12.5 * fbm_surface(max(rows, cols), 0.8, seed=3)[:rows, :cols] + 1234.0
+    if float32:
+        z = z.astype(np.float32).astype(np.float64)
+    z[5:9, 30:33] = np.nan
+    return make_terrain(
+        z, 0.25, "geotiff", origin_m=(500_000.0, 4_000_000.0), crs_wkt=UTM, max_cells=z.size
+    )
+
+
+def _bits(a: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=np.float64).view(np.uint64)
+
+
+def _legacy_save(store: Store, terrain: Terrain, owner: str = "public") -> str:
+    """A terrain as the version before tiles stored it: one hash with one ``elevation``."""
+    tid = uuid.uuid4().hex
+    key = store.keys.terrain(tid)
+    store.redis.hset(
+        key,
+        mapping={
+            "record": codec.dumps_json({**terrain.summary(), "name": None, "created_at": 0.0}),
+            "grid": codec.dumps_json(codec.terrain_grid(terrain)),
+            "elevation": codec.pack_elevation(terrain.elevation_m),
+            "owner": owner,
+        },
+    )
+    store.redis.expire(key, 600)
+    return tid
+
+
+@pytest.mark.parametrize("float32", [False, True])
+def test_tile_bytes_round_trip_bit_exact(float32: bool) -> None:
+    z = _terrain(float32=float32).elevation_m
+    dtype = "float32" if float32 else "float64"
+    back = decode_tile(encode_tile(z, dtype), z.shape, dtype)
+    assert np.array_equal(_bits(back), _bits(z))
+    with pytest.raises(ValueError, match="values"):
+        decode_tile(encode_tile(z[:-1], dtype), z.shape, dtype)
+
+
+@pytest.mark.parametrize("float32", [False, True])
+def test_saved_terrain_reads_back_bit_identical(store: Store, float32: bool) -> None:
+    terrain = _terrain(float32=float32)
+    record = store.terrains.save(terrain, name="site")
+    key = store.keys.terrain(record.id)
+    fields = {k.decode() for k in store.redis.hkeys(key)}
+    tiles = TileGrid(terrain.rows, terrain.cols, TILE)
+    assert fields == {"record", "grid", "owner"} | {
+        f"tile:{ti}:{tj}" for ti, tj in tiles.all_tiles()
+    }
+    grid = store.terrains.grid(record.id)
+    assert grid is not None
+    assert (grid["rows"], grid["cols"], grid["tile_cells"]) == (53, 41, TILE)
+    assert grid["dtype"] == ("float32" if float32 else "float64")
+    assert grid["crs_wkt"] == UTM and grid["transform"][0] == 500_000.0 - 0.125
+    back = store.terrains.load(record.id)
+    assert back is not None
+    assert np.array_equal(_bits(back.elevation_m), _bits(terrain.elevation_m))
+    assert (back.origin_m, back.crs_wkt, back.resolution_m) == (
+        terrain.origin_m,
+        UTM,
+        terrain.resolution_m,
+    )
+    assert store.terrains.tiles_fetched == tiles.count
+    assert not store.redis.exists(store.keys.terrain_staging(record.id))
+
+
+def test_window_reads_only_its_tiles_and_keeps_the_map_frame(store: Store) -> None:
+    terrain = _terrain()
+    tid = store.terrains.save(terrain).id
+    before = store.terrains.tiles_fetched
+    # rows 17–33 and cols 3–18 touch tile rows 1–2 and tile cols 0–1: four tiles
+    window = store.terrains.load_window(tid, 17, 34, 3, 19)
+    assert window is not None
+    assert store.terrains.tiles_fetched - before == 4
+    assert np.array_equal(_bits(window.elevation_m), _bits(terrain.elevation_m[17:34, 3:19]))
+    # the window's lower-left cell is cell [33, 3] of the terrain: same map point
+    assert window.origin_m == map_xy_of_dem(terrain, *terrain.node_xy_m(33, 3))
+    assert window.metadata["window_rc"] == [17, 34, 3, 19]
+    strided = store.terrains.load_window(tid, 0, 53, 0, 41, step=4)
+    assert strided is not None
+    assert np.array_equal(_bits(strided.elevation_m), _bits(terrain.elevation_m[::4, ::4]))
+    assert strided.resolution_m == 1.0
+    assert strided.origin_m == map_xy_of_dem(terrain, *terrain.node_xy_m(52, 0))
+    with pytest.raises(ValueError, match="not inside"):
+        store.terrains.load_window(tid, 40, 60, 0, 5)
+
+
+def test_in_frame_load_fills_only_the_tiles_asked_for(store: Store) -> None:
+    terrain = _terrain()
+    tid = store.terrains.save(terrain).id
+    before = store.terrains.tiles_fetched
+    loaded = store.terrains.load_in_frame(tid, [(20, 22, 20, 22), (50, 51, 0, 1)])
+    assert loaded is not None
+    partial, filled = loaded
+    assert store.terrains.tiles_fetched - before == 2
+    assert filled == [(16, 32, 16, 32), (48, 53, 0, 16)]
+    assert partial.shape == terrain.shape and partial.origin_m == terrain.origin_m
+    for r0, r1, c0, c1 in filled:
+        assert np.array_equal(
+            _bits(partial.elevation_m[r0:r1, c0:c1]), _bits(terrain.elevation_m[r0:r1, c0:c1])
+        )
+    assert float(partial.elevation_m[0, 40]) == 0.0  # never read
+
+
+def test_elevation_npy_is_the_saved_grid(store: Store) -> None:
+    terrain = _terrain()
+    tid = store.terrains.save(terrain).id
+    pieces = store.terrains.elevation_npy(tid)
+    assert pieces is not None
+    array = np.load(io.BytesIO(b"".join(pieces)), allow_pickle=False)
+    assert array.dtype == np.float64
+    assert np.array_equal(_bits(array), _bits(terrain.elevation_m))
+    assert store.terrains.elevation_npy(uuid.uuid4().hex) is None
+
+
+def test_a_save_that_fails_midway_leaves_nothing(
+    store: Store, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    store.terrains.save(_terrain(20, 20))  # something stored before, to see it kept intact
+    before = store.fingerprint()
+    used = store.quota.used("public")
+    monkeypatch.setattr(terrains_module, "STAGING_BATCH_BYTES", 1)  # one tile per command
+    calls = {"n": 0}
+    real = store.terrains._write_batch
+
+    def failing(staging: str, batch: dict[str, bytes], first: bool) -> None:
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise OSError("the connection dropped")
+        real(staging, batch, first)
+
+    monkeypatch.setattr(store.terrains, "_write_batch", failing)
+    with pytest.raises(OSError):
+        store.terrains.save(_terrain())
+    assert store.fingerprint() == before
+    assert store.quota.used("public") == used
+
+
+def test_delete_removes_every_tile_and_the_cached_ones(redis_url: str) -> None:
+    store = _store(redis_url, cache_bytes=1 << 20)
+    try:
+        terrain = _terrain()
+        tid = store.terrains.save(terrain).id
+        assert store.terrains.load_window(tid, 0, 10, 0, 10) is not None
+        assert store.context.cache is not None and len(store.context.cache) == 1
+        fetched = store.terrains.tiles_fetched
+        assert store.terrains.load_window(tid, 2, 12, 1, 9) is not None  # the cached tile
+        assert store.terrains.tiles_fetched == fetched
+        assert store.terrains.delete(tid)
+        assert not store.redis.exists(store.keys.terrain(tid))
+        assert len(store.context.cache) == 0
+        assert store.terrains.load_window(tid, 0, 10, 0, 10) is None
+        assert store.quota.used("public") == 0
+    finally:
+        store.purge()
+        store.close()
+
+
+def test_terrain_stored_before_tiles_still_loads(store: Store) -> None:
+    terrain = _terrain()
+    tid = _legacy_save(store, terrain)
+    whole = store.terrains.load(tid)
+    assert whole is not None
+    assert np.array_equal(_bits(whole.elevation_m), _bits(terrain.elevation_m))
+    window = store.terrains.load_window(tid, 10, 20, 5, 9)
+    assert window is not None
+    assert np.array_equal(_bits(window.elevation_m), _bits(terrain.elevation_m[10:20, 5:9]))
+    loaded = store.terrains.load_in_frame(tid, [(0, 1, 0, 1)])
+    assert loaded is not None
+    assert np.array_equal(_bits(loaded[0].elevation_m), _bits(terrain.elevation_m))
+    pieces = store.terrains.elevation_npy(tid)
+    assert pieces is not None
+    array = np.load(io.BytesIO(b"".join(pieces)))
+    assert np.array_equal(_bits(array), _bits(terrain.elevation_m))
+    assert store.terrains.delete(tid)
+    assert store.terrains.load(tid) is None
