@@ -1,7 +1,7 @@
 """A worker's cache of decoded terrains and planning documents (roverpath.store.cache), on the
 session's Redis under a key prefix of this module's.
 
-Decodes are counted on the codec functions the repositories call (``unpack_elevation`` for a
+Decodes are counted on the codec functions the repositories call (``stored_terrain`` for a
 terrain, ``unpack_json_text`` for a planning document): a second load is served from the cache,
 and a cached decode is never served for a terrain or plan that expired or that is another
 owner's now.
@@ -53,7 +53,9 @@ def decodes(monkeypatch: pytest.MonkeyPatch) -> dict[str, int]:
 
         return wrapped
 
-    monkeypatch.setattr(codec, "unpack_elevation", counting("terrain", codec.unpack_elevation))
+    monkeypatch.setattr(codec, "stored_terrain", counting("terrain", codec.stored_terrain))
+    # a terrain stored before tiles (one elevation field) is decoded by rebuild_terrain
+    monkeypatch.setattr(codec, "rebuild_terrain", counting("terrain", codec.rebuild_terrain))
     monkeypatch.setattr(codec, "unpack_json_text", counting("planning", codec.unpack_json_text))
     return counts
 
@@ -102,9 +104,16 @@ def test_a_cached_terrain_is_not_served_once_its_owner_is_another(
     cached = store.terrains.load(record.id)
     # the same key holding another owner's terrain (ids are never reused; the check holds anyway)
     other = make_terrain(np.full((9, 9), 7.0), 0.5, "npy")
-    store.redis.hset(
-        store.keys.terrain(record.id),
-        mapping={"owner": "bob", "elevation": codec.pack_elevation(other.elevation_m)},
+    key = store.keys.terrain(record.id)
+    store.redis.delete(key)
+    store.redis.hset(  # as the version before tiles stored a terrain: one elevation field
+        key,
+        mapping={
+            "record": codec.dumps_json(other.summary()),
+            "grid": codec.dumps_json(codec.terrain_grid(other)),
+            "owner": "bob",
+            "elevation": codec.pack_elevation(other.elevation_m),
+        },
     )
     fresh = store.terrains.load(record.id)
     assert fresh is not None and fresh is not cached
