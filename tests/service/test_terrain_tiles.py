@@ -12,6 +12,8 @@ from collections.abc import Iterator
 import numpy as np
 import pytest
 
+from roverpath.errors import PlacementError
+from roverpath.services.plans import PlanService
 from roverpath.store import Store, codec
 from roverpath.store import terrains as terrains_module
 from roverpath.store.tiles import TileGrid, decode_tile, encode_tile
@@ -220,3 +222,60 @@ def test_terrain_stored_before_tiles_still_loads(store: Store) -> None:
     assert np.array_equal(_bits(array), _bits(terrain.elevation_m))
     assert store.terrains.delete(tid)
     assert store.terrains.load(tid) is None
+
+
+class _RecordingQueue:
+    """Stands in for the Celery queue: these tests look at what the store read, not at jobs."""
+
+    def __init__(self) -> None:
+        self.plans: list[str] = []
+
+    def submit_plan(self, plan_id: str, priority: int | None = None) -> None:
+        self.plans.append(plan_id)
+
+    def revoke_plan(self, plan_id: str, labels: list[str], samples: int = 0) -> None:
+        pass
+
+
+def _plan_service(store: Store, redis_url: str) -> PlanService:
+    return PlanService(
+        store, _RecordingQueue(), redis_url=redis_url, key_prefix=store.keys.prefix
+    )
+
+
+def test_plan_submit_reads_only_the_tiles_of_start_and_goal(
+    store: Store, redis_url: str
+) -> None:
+    terrain = _terrain(64, 64)  # 4 × 4 tiles of 16 cells; the hole is in tile (0, 1) and (0, 2)
+    tid = store.terrains.save(terrain).id
+    service = _plan_service(store, redis_url)
+    before = store.terrains.tiles_fetched
+    # start in tile (3, 0) (rows 48–63), goal in tile (1, 2) (rows 16–31, cols 32–47)
+    record, _ = service.submit({"terrain_id": tid, "start_m": [1.0, 1.0], "goal_m": [9.0, 9.0]})
+    assert store.terrains.tiles_fetched - before == 2
+    assert record.request["start_m"] == [1.0, 1.0]
+    # the same plan with start and goal in the map frame: the same two tiles
+    before = store.terrains.tiles_fetched
+    service.submit(
+        {"terrain_id": tid, "start_map": [500_001.0, 4_000_001.0], "goal_map": [500_009.0, 4_000_009.0]}
+    )
+    assert store.terrains.tiles_fetched - before == 2
+
+
+def test_plan_on_nodata_is_refused_from_its_tile(store: Store, redis_url: str) -> None:
+    terrain = _terrain(64, 64)
+    tid = store.terrains.save(terrain).id
+    service = _plan_service(store, redis_url)
+    before = store.fingerprint()
+    x, y = terrain.node_xy_m(6, 31)  # in the nodata hole
+    with pytest.raises(PlacementError, match="nodata"):
+        service.submit({"terrain_id": tid, "start_m": [1.0, 1.0], "goal_m": [float(x), float(y)]})
+    with pytest.raises(PlacementError, match="start_map"):
+        service.submit(
+            {
+                "terrain_id": tid,
+                "start_map": [500_000.0 + float(x), 4_000_000.0 + float(y)],
+                "goal_map": [500_001.0, 4_000_001.0],
+            }
+        )
+    assert store.fingerprint() == before

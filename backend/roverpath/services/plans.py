@@ -126,7 +126,7 @@ class PlanService:
         terrain_id = str(request["terrain_id"])
         owned = self.store.terrains.get_record(terrain_id) if ID_PATTERN.match(terrain_id) else None
         terrain = (
-            self.store.terrains.load(terrain_id)
+            self.endpoint_terrain(terrain_id, request)
             if owned is not None and self.access.can_see(owned.owner)
             else None
         )
@@ -184,6 +184,28 @@ class PlanService:
                 self.store.plans.fail(record.id, not_queued_problem())
             raise
         return record
+
+    def endpoint_terrain(self, terrain_id: str, request: dict[str, Any]) -> Terrain | None:
+        """The terrain in its own frame and shape with only the tiles under the request's start
+        and goal read (:meth:`~roverpath.store.terrains.TerrainRepository.load_in_frame`):
+        enough for every check of :meth:`_submit`, which looks at the cells of the start and
+        goal only; None when the terrain is gone. Start and goal are put in the DEM frame on
+        the bare grid first (no tile read), to know which tiles hold them."""
+        bare = self.store.terrains.load_in_frame(terrain_id, [])
+        if bare is None:
+            return None
+        windows = []
+        try:
+            dem = dem_frame_request(request, bare[0])
+            for name in ("start_m", "goal_m"):
+                x, y = (float(v) for v in dem[name])
+                if bare[0].contains_xy(x, y):
+                    row, col = bare[0].nearest_node(x, y)
+                    windows.append((row, row + 1, col, col + 1))
+        except (InputError, KeyError, TypeError, ValueError):
+            return bare[0]  # the checks that follow refuse it, with their own sentence
+        loaded = self.store.terrains.load_in_frame(terrain_id, windows)
+        return None if loaded is None else loaded[0]
 
     def _check_work(self, inputs: PlanningInputs, params: DynamicsParams) -> None:
         """The work budget (:mod:`roverpath.pipeline.work`): WorkBudgetError when over."""

@@ -212,6 +212,16 @@ class TerrainService:
             raise NotFoundError(unknown_terrain(terrain_id))
         return terrain
 
+    def elevation_npy(self, terrain_id: str) -> Iterator[bytes]:
+        """The caller's terrain's elevations as the pieces of a float64 ``.npy`` file, read
+        from its tiles a band at a time (:meth:`~roverpath.store.terrains.TerrainRepository.
+        elevation_npy`); NotFoundError when it does not exist or is another's."""
+        self.get(terrain_id)
+        pieces = self.store.terrains.elevation_npy(terrain_id)
+        if pieces is None:
+            raise NotFoundError(unknown_terrain(terrain_id))
+        return pieces
+
     def delete(self, terrain_id: str) -> None:
         """Delete the caller's terrain and its soil maps, freeing their storage."""
         self.get(terrain_id)

@@ -6,11 +6,11 @@ thread pool, never on the event loop.
 
 from __future__ import annotations
 
-import io
 from typing import Annotated, Any, Literal
 
 import numpy as np
 from fastapi import APIRouter, File, Form, Query, Response, UploadFile
+from fastapi.responses import StreamingResponse
 
 from roverpath.api.deps import IdempotencyKey, SoilMapServiceDep, TerrainServiceDep
 from roverpath.api.schemas import (
@@ -160,16 +160,14 @@ def get_elevation(
     terrain_id: str,
     format: Annotated[Literal["json", "npy"], Query(description="json or npy")] = "json",
 ) -> Any:
-    record = service.get(terrain_id)
-    terrain = service.load(terrain_id)
-    if format == "npy":
-        buffer = io.BytesIO()
-        np.save(buffer, np.asarray(terrain.elevation_m), allow_pickle=False)
-        return Response(
-            buffer.getvalue(),
+    if format == "npy":  # streamed from the stored tiles, one band of rows at a time
+        return StreamingResponse(
+            service.elevation_npy(terrain_id),
             media_type="application/x-npy",
             headers={"Content-Disposition": f'attachment; filename="{terrain_id}.npy"'},
         )
+    record = service.get(terrain_id)
+    terrain = service.load(terrain_id)
     z = terrain.elevation_m
     rows = np.where(np.isfinite(z), np.round(z, 6), np.nan).tolist()
     grid = [[None if v != v else v for v in row] for row in rows]  # NaN → null
