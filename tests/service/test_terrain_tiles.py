@@ -8,18 +8,23 @@ from __future__ import annotations
 import io
 import uuid
 from collections.abc import Iterator
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
+from roverpath.dynamics import DynamicsParams
 from roverpath.errors import PlacementError
+from roverpath.pipeline import stages
+from roverpath.pipeline.corridor import Corridor, corridor_windows, margin_m
 from roverpath.services.plans import PlanService
 from roverpath.store import Store, codec
 from roverpath.store import terrains as terrains_module
 from roverpath.store.tiles import TileGrid, decode_tile, encode_tile
-from roverpath.terrain.fractal import fbm_surface
+from roverpath.terrain.fractal import FractalSpec, fbm_surface, fractal_terrain
 from roverpath.terrain.frames import map_xy_of_dem
 from roverpath.terrain.model import Terrain, make_terrain
+from roverpath.terrain.sampling import bilinear_elevation
 
 UTM = 'PROJCS["WGS 84 / UTM zone 33N",GEOGCS["WGS 84",DATUM["WGS_1984",SPHEROID["WGS 84",6378137,298.257223563]],PRIMEM["Greenwich",0],UNIT["degree",0.0174532925199433]],PROJECTION["Transverse_Mercator"],PARAMETER["latitude_of_origin",0],PARAMETER["central_meridian",15],PARAMETER["scale_factor",0.9996],PARAMETER["false_easting",500000],PARAMETER["false_northing",0],UNIT["metre",1]]'  # noqa: E501
 TILE = 16
@@ -238,14 +243,10 @@ class _RecordingQueue:
 
 
 def _plan_service(store: Store, redis_url: str) -> PlanService:
-    return PlanService(
-        store, _RecordingQueue(), redis_url=redis_url, key_prefix=store.keys.prefix
-    )
+    return PlanService(store, _RecordingQueue(), redis_url=redis_url, key_prefix=store.keys.prefix)
 
 
-def test_plan_submit_reads_only_the_tiles_of_start_and_goal(
-    store: Store, redis_url: str
-) -> None:
+def test_plan_submit_reads_only_the_tiles_of_start_and_goal(store: Store, redis_url: str) -> None:
     terrain = _terrain(64, 64)  # 4 × 4 tiles of 16 cells; the hole is in tile (0, 1) and (0, 2)
     tid = store.terrains.save(terrain).id
     service = _plan_service(store, redis_url)
@@ -257,7 +258,11 @@ def test_plan_submit_reads_only_the_tiles_of_start_and_goal(
     # the same plan with start and goal in the map frame: the same two tiles
     before = store.terrains.tiles_fetched
     service.submit(
-        {"terrain_id": tid, "start_map": [500_001.0, 4_000_001.0], "goal_map": [500_009.0, 4_000_009.0]}
+        {
+            "terrain_id": tid,
+            "start_map": [500_001.0, 4_000_001.0],
+            "goal_map": [500_009.0, 4_000_009.0],
+        }
     )
     assert store.terrains.tiles_fetched - before == 2
 
@@ -279,3 +284,39 @@ def test_plan_on_nodata_is_refused_from_its_tile(store: Store, redis_url: str) -
             }
         )
     assert store.fingerprint() == before
+
+
+def test_simulation_on_its_corridor_is_bit_identical_to_the_whole_map(store: Store) -> None:
+    store.terrains.tile_cells = 24  # 96² cells: 4 × 4 tiles
+    terrain = fractal_terrain(FractalSpec(size_m=15.36, nodes=96, hurst=0.8, sigma_m=0.1, seed=5))
+    tid = store.terrains.save(terrain).id
+    t = np.linspace(0.0, 1.0, 60)
+    x, y = 2.0 + 3.0 * t, 2.0 + 1.5 * t + 0.3 * np.sin(np.pi * t)
+    z = bilinear_elevation(terrain.elevation_m, terrain.resolution_m, x, y)
+    path = np.column_stack([x, y, z])
+    params = DynamicsParams()
+    d = terrain.resolution_m
+    whole = stages.simulate(terrain, path, params)
+    before = store.terrains.tiles_fetched
+    windows = corridor_windows(path, terrain.rows, d, margin_m(params, d))
+    loaded = store.terrains.load_in_frame(tid, windows)
+    assert loaded is not None
+    part, filled = loaded
+    assert 0 < store.terrains.tiles_fetched - before < 16
+    run = stages.simulate(part, path, params)
+    assert run.status == whole.status and len(run.series) == len(whole.series) > 100
+    for a, b in ((run.series, whole.series), (run.summary, whole.summary)):
+        assert np.array_equal(_bits(a), _bits(b))
+    assert np.array_equal(_bits(run.final_state), _bits(whole.final_state))
+    # no height the run asked for lay outside the corridor: with NaN there, the same run
+    guarded = np.full(terrain.shape, np.nan)
+    for r0, r1, c0, c1 in filled:
+        guarded[r0:r1, c0:c1] = terrain.elevation_m[r0:r1, c0:c1]
+    fenced = stages.simulate(replace(part, elevation_m=guarded), path, params)
+    assert np.array_equal(_bits(fenced.series), _bits(whole.series))
+    corridor = Corridor.of(params, terrain.rows, terrain.cols, d, filled)
+    assert corridor.holds(run.series_dict())
+    # the check bites: against one tile of the corridor, the run is not inside
+    assert not Corridor.of(params, terrain.rows, terrain.cols, d, filled[:1]).holds(
+        run.series_dict()
+    )

@@ -41,7 +41,8 @@ from roverpath.jobs.failures import (
 )
 from roverpath.jobs.names import monte_carlo_chunks
 from roverpath.pipeline import stages, work
-from roverpath.pipeline.inputs import PlanningInputs, planning_inputs
+from roverpath.pipeline.corridor import Corridor, corridor_windows, margin_m
+from roverpath.pipeline.inputs import PlanningInputs, candidate_path, planning_inputs
 from roverpath.pipeline.result import (
     MISSING_SIMULATION,
     planning_document,
@@ -61,6 +62,7 @@ from roverpath.store.records import (
     SIMULATION_DONE_FRACTION,
     PlanRecord,
 )
+from roverpath.terrain.model import Terrain
 from roverpath.terrain.soil_map import SoilMap
 
 __all__ = [
@@ -320,6 +322,30 @@ def run_monte_carlo(
 
 
 # --- simulation -------------------------------------------------------------------------------
+def load_corridor(
+    store: Store, terrain_id: str, candidate: dict[str, Any], inputs: PlanningInputs
+) -> tuple[Terrain | None, Corridor | None]:
+    """The terrain a candidate's run needs: its corridor's tiles only, in the terrain's own
+    frame (:mod:`roverpath.pipeline.corridor`), with the corridor to check the run against;
+    the whole terrain (no corridor) when the candidate has no usable path (the stage then
+    refuses it); (None, None) when the terrain is gone."""
+    grid = store.terrains.grid(terrain_id)
+    if grid is None:
+        return None, None
+    try:
+        params = inputs.dynamics_params()
+        path = candidate_path(candidate)
+        d = float(grid["resolution_m"])
+        windows = corridor_windows(path, int(grid["rows"]), d, margin_m(params, d))
+    except (InputError, KeyError, TypeError, ValueError):
+        return store.terrains.load(terrain_id), None
+    loaded = store.terrains.load_in_frame(terrain_id, windows)
+    if loaded is None:
+        return None, None
+    terrain, filled = loaded
+    return terrain, Corridor.of(params, terrain.rows, terrain.cols, terrain.resolution_m, filled)
+
+
 def _simulation_failure(failure: Failure) -> str:
     if failure.kind == TIMED_OUT:
         return (
@@ -359,7 +385,7 @@ def run_simulation(
     store.plans.update_progress(
         plan_id, candidates={label: CANDIDATE_RUNNING}, message=f"simulating {label}"
     )
-    terrain = store.terrains.load(record.terrain_id)
+    terrain, corridor = load_corridor(store, record.terrain_id, candidate, inputs)
     trajectory: Any | None = None
     if terrain is None:
         summary: dict[str, Any] = {
@@ -369,16 +395,16 @@ def run_simulation(
     else:
         # stage
         with guarded(f"plan {plan_id}: simulation of {label}") as outcome:
-            summary = dict(
-                simulator(
-                    terrain,
-                    candidate,
-                    inputs.rover_name,
-                    inputs.soil_name,
-                    inputs.simulation_options,
-                    **_soil_map_extra(store, record, inputs, should_stop),
+            extra = _soil_map_extra(store, record, inputs, should_stop)
+            args = (candidate, inputs.rover_name, inputs.soil_name, inputs.simulation_options)
+            summary = dict(simulator(terrain, *args, **extra))
+            if corridor is not None and not corridor.holds(summary.get("trajectory")):
+                log.warning(
+                    "plan %s: %s left its corridor; run again on the whole map", plan_id, label
                 )
-            )
+                whole = store.terrains.load(record.terrain_id)
+                if whole is not None:
+                    summary = dict(simulator(whole, *args, **extra))
         if outcome.stopped:
             return None
         if outcome.failure is not None:

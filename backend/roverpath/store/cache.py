@@ -2,12 +2,12 @@
 
 A terrain's elevations never change once stored, nor does a plan's planning document once saved,
 so a worker that decoded one can use the decode again (a whole terrain, or one tile of it under
-``{terrain key}#tile:{ti}:{tj}`` when a job read only a window): for each candidate's simulation and each
-Monte Carlo chunk instead of unpacking the whole terrain (and planning document) again. Nothing
-invalidates an entry, because the values never change; but a value can expire or be deleted, so
-the repositories look (one cheap command: the terrain's ``owner`` field, the planning key's
-existence and its plan's ``owner``) before they hand out a cached decode, and answer as if it
-were not cached when it is gone or its owner is not the one it was decoded for
+``{terrain key}#tile:{ti}:{tj}`` when a job read only a window): for each candidate's simulation
+and each Monte Carlo chunk instead of unpacking the whole terrain (and planning document) again.
+Nothing invalidates an entry, because the values never change; but a value can expire or be
+deleted, so the repositories look (one cheap command: the terrain's ``owner`` field, the
+planning key's existence and its plan's ``owner``) before they hand out a cached decode, and
+answer as if it were not cached when it is gone or its owner is not the one it was decoded for
 (:meth:`roverpath.store.terrains.TerrainRepository.load`,
 :meth:`roverpath.store.plans.PlanRepository.get_planning`).
 

@@ -114,7 +114,9 @@ class TerrainRepository:
             "owner": owner,
         }
         tiles = {
-            tile_field(ti, tj): encode_tile(_cells(terrain.elevation_m, grid, ti, tj), meta["dtype"])
+            tile_field(ti, tj): encode_tile(
+                _cells(terrain.elevation_m, grid, ti, tj), meta["dtype"]
+            )
             for ti, tj in grid.all_tiles()
         }
         nbytes = stored_bytes(*fields.values(), *tiles.values())
@@ -405,7 +407,9 @@ class TerrainRepository:
         tiles = TileGrid(int(grid["rows"]), int(grid["cols"]), int(grid["tile_cells"]))
         dtype = str(grid["dtype"])
         if grid.get("tile_codec") != TILE_CODEC:
-            raise ValueError(f"a stored terrain uses the unknown tile codec {grid.get('tile_codec')!r}")
+            raise ValueError(
+                f"a stored terrain uses the unknown tile codec {grid.get('tile_codec')!r}"
+            )
         cache = self.ctx.cache
         r_clip = clip or (0, tiles.rows, 0, tiles.cols)
 
@@ -427,8 +431,9 @@ class TerrainRepository:
         per_batch = max(1, READ_BATCH_BYTES // (tiles.tile_cells**2 * 8))
         for i in range(0, len(missing), per_batch):
             batch = missing[i : i + per_batch]
-            raw = self.ctx.redis.hmget(key, [tile_field(ti, tj) for ti, tj in batch])
-            if any(r is None for r in raw):
+            got = self.ctx.redis.hmget(key, [tile_field(ti, tj) for ti, tj in batch])
+            raw = [r for r in got if r is not None]
+            if len(raw) < len(batch):
                 return False
             self.tiles_fetched += len(batch)
             for (ti, tj), data in zip(batch, raw, strict=True):
@@ -459,8 +464,9 @@ class TerrainRepository:
             return iter([header, np.ascontiguousarray(whole.elevation_m, dtype="<f8").tobytes()])
         tiles = TileGrid(rows, cols, int(grid["tile_cells"]))
         names = [tile_field(ti, tj) for ti, tj in tiles.all_tiles()]
-        raw = self.ctx.redis.hmget(key, names)
-        if any(r is None for r in raw):
+        got = self.ctx.redis.hmget(key, names)
+        raw = [r for r in got if r is not None]
+        if len(raw) < len(names):
             return None
         self.tiles_fetched += len(names)
         dtype = str(grid["dtype"])

@@ -33,7 +33,7 @@ TILE_ZLIB_LEVEL = 1
 #: how a tile's bytes are laid out (written into the terrain's metadata; a reader refuses others)
 TILE_CODEC = "shuffle-zlib"
 
-_DTYPES = {"float32": np.dtype("<f4"), "float64": np.dtype("<f8")}
+_DTYPES: dict[str, np.dtype[np.floating]] = {"float32": np.dtype("<f4"), "float64": np.dtype("<f8")}
 
 
 @dataclass(frozen=True)
