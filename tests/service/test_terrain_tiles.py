@@ -10,8 +10,10 @@ import uuid
 from collections.abc import Iterator
 from dataclasses import replace
 
+import httpx
 import numpy as np
 import pytest
+from stack_launcher import ServiceStack
 
 from roverpath.dynamics import DynamicsParams
 from roverpath.errors import PlacementError
@@ -320,3 +322,25 @@ def test_simulation_on_its_corridor_is_bit_identical_to_the_whole_map(store: Sto
     assert not Corridor.of(params, terrain.rows, terrain.cols, d, filled[:1]).holds(
         run.series_dict()
     )
+
+
+def test_tiled_terrain_over_http_npy_is_bit_exact_and_delete_takes_every_tile(
+    http: httpx.Client, stack: ServiceStack
+) -> None:
+    spec = {"size_m": 96.0, "nodes": 600, "hurst": 0.8, "sigma_m": 0.3, "seed": 11}
+    made = http.post("/api/v1/terrains/fractal", json=spec)
+    assert made.status_code == 201, made.text
+    tid = made.json()["id"]
+    key = stack.store.keys.terrain(tid)
+    tiles = [k for k in stack.store.redis.hkeys(key) if k.startswith(b"tile:")]
+    assert len(tiles) == 4  # 600² cells in tiles of 512²
+    r = http.get(f"/api/v1/terrains/{tid}/elevation", params={"format": "npy"})
+    assert r.status_code == 200 and r.headers["content-type"] == "application/x-npy"
+    served = np.load(io.BytesIO(r.content), allow_pickle=False)
+    expected = fractal_terrain(FractalSpec(**spec), max_cells=600 * 600).elevation_m
+    assert np.array_equal(_bits(served), _bits(expected))
+    assert http.delete(f"/api/v1/terrains/{tid}").status_code == 204
+    assert not stack.store.redis.exists(key)
+    gone = http.get(f"/api/v1/terrains/{tid}/elevation", params={"format": "npy"})
+    assert gone.status_code == 404
+    assert gone.headers["content-type"].startswith("application/problem+json")

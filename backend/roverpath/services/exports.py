@@ -32,7 +32,7 @@ class ExportService:
     def geojson(self, plan_id: str) -> dict[str, Any]:
         result = self._result(plan_id)
         record = self.plans.get(plan_id)
-        terrain = self.plans.store.terrains.load(record.terrain_id)
+        terrain = self.plans.store.terrains.frame(record.terrain_id)  # no elevation needed
         if terrain is None:
             raise NotFoundError(f"the terrain {record.terrain_id} of plan {plan_id} expired.")
         operator = [p for p in self.paths.list_paths(plan_id) if p.get("smoothed_xyz")]
@@ -63,7 +63,7 @@ class ExportService:
                 )
             xyz = cand["smoothed_xyz"]
         speed = self._speed(plan_id)
-        terrain = self.plans.store.terrains.load(self.plans.get(plan_id).terrain_id)
+        terrain = self.plans.store.terrains.frame(self.plans.get(plan_id).terrain_id)
         to_map = (
             partial(map_xy_of_dem, terrain) if terrain is not None and terrain.crs_wkt else None
         )

@@ -343,6 +343,13 @@ class TerrainRepository:
         terrain = codec.stored_terrain(grid, elevation)
         return replace(terrain, metadata={**terrain.metadata, "tiles_rc": filled}), filled
 
+    def frame(self, terrain_id: str) -> Terrain | None:
+        """The terrain's frame, shape, CRS and metadata without reading any elevation (every
+        cell 0.0, :meth:`load_in_frame` with no window): for converting points between its
+        frames; None when it is gone."""
+        loaded = self.load_in_frame(terrain_id, [])
+        return None if loaded is None else loaded[0]
+
     # --- reading tiles ----------------------------------------------------------------------
     def _meta(self, key: str) -> tuple[dict[str, Any], str] | None:
         raw, owner = self.ctx.redis.hmget(key, ["grid", "owner"])
