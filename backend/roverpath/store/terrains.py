@@ -1,14 +1,24 @@
 """Terrains and the soil maps stored beside them (both immutable once stored).
 
-Keys (:mod:`roverpath.store.keys`): ``P:terrain:{tid}`` (record, grid, compressed elevations,
-owner), ``P:terrain:{tid}:soilmap:{sid}`` and the set ``P:terrain:{tid}:soilmaps``, and the
-owner's index ``P:owner:{oid}:terrains``. A terrain and its soil maps expire together,
-``terrain_ttl_s`` after the terrain was stored, last given a soil map or last used by a plan
-(:meth:`TerrainRepository.renew`).
+Keys (:mod:`roverpath.store.keys`): ``P:terrain:{tid}`` (record, grid — the metadata —, the
+elevations as tiles ``tile:{ti}:{tj}`` (:mod:`roverpath.store.tiles`), owner; a terrain stored
+before tiles holds one ``elevation`` blob instead, read as it is), the staging hash
+``P:terrain:{tid}:staging`` of a save in progress, ``P:terrain:{tid}:soilmap:{sid}`` and the
+set ``P:terrain:{tid}:soilmaps``, and the owner's index ``P:owner:{oid}:terrains``.
 
-A store with a decode cache (a worker's) keeps decoded terrains: :meth:`TerrainRepository.load`
-answers a cached one only after one HGET of the terrain's ``owner`` finds it still stored and
-still the same owner's (:mod:`roverpath.store.cache`).
+Readers take what they need: :meth:`TerrainRepository.load` the whole grid,
+:meth:`TerrainRepository.load_window` a window (a terrain of its own, optionally every
+``step``-th cell), :meth:`TerrainRepository.load_in_frame` some windows inside a grid of the
+terrain's own shape and frame (the start/goal check, a simulation's corridor),
+:meth:`TerrainRepository.elevation_npy` the ``.npy`` bytes a band at a time; each fetches only
+the tiles it touches, counted in :attr:`TerrainRepository.tiles_fetched`.
+
+A terrain and its soil maps expire together, ``terrain_ttl_s`` after the terrain was stored,
+last given a soil map or last used by a plan (:meth:`TerrainRepository.renew`).
+
+A store with a decode cache (a worker's) keeps decoded terrains and tiles: a cached one is
+answered only after the terrain's ``owner`` field, read first, finds it still stored and still
+the same owner's (:mod:`roverpath.store.cache`).
 """
 
 from __future__ import annotations
