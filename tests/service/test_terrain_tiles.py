@@ -17,6 +17,7 @@ from stack_launcher import ServiceStack
 
 from roverpath.dynamics import DynamicsParams
 from roverpath.errors import PlacementError
+from roverpath.jobs import steps
 from roverpath.pipeline import stages
 from roverpath.pipeline.corridor import Corridor, corridor_windows, margin_m
 from roverpath.services.plans import PlanService
@@ -344,3 +345,24 @@ def test_tiled_terrain_over_http_npy_is_bit_exact_and_delete_takes_every_tile(
     gone = http.get(f"/api/v1/terrains/{tid}/elevation", params={"format": "npy"})
     assert gone.status_code == 404
     assert gone.headers["content-type"].startswith("application/problem+json")
+
+
+def test_a_run_that_leaves_its_corridor_runs_again_on_the_whole_map(store: Store) -> None:
+    store.terrains.tile_cells = 24
+    terrain = fractal_terrain(FractalSpec(size_m=15.36, nodes=96, hurst=0.8, sigma_m=0.1, seed=5))
+    tid = store.terrains.save(terrain).id
+    x = np.linspace(2.0, 5.0, 40)
+    y = np.full_like(x, 3.0)
+    z = bilinear_elevation(terrain.elevation_m, terrain.resolution_m, x, y)
+    candidate = {"smoothed_xyz": np.column_stack([x, y, z]).tolist()}
+    params = DynamicsParams()
+    loaded = store.terrains.load_in_frame(tid, [(0, 1, 0, 1)])  # one corner tile: too little
+    assert loaded is not None
+    part, filled = loaded
+    narrow = Corridor.of(params, terrain.rows, terrain.cols, terrain.resolution_m, filled)
+    before = store.terrains.tiles_fetched
+    summary = steps._drive_in_corridor(
+        store, tid, part, narrow, lambda on: stages.simulate_candidate(on, candidate), "test"
+    )
+    assert store.terrains.tiles_fetched - before == 16  # the whole map, read again
+    assert summary == stages.simulate_candidate(terrain, candidate)

@@ -361,6 +361,32 @@ def _simulation_failure(failure: Failure) -> str:
     return str(getattr(failure.exc, "detail", failure.exc))
 
 
+def _drive_in_corridor(
+    store: Store,
+    terrain_id: str,
+    terrain: Terrain,
+    corridor: Corridor | None,
+    run: Callable[[Terrain], dict[str, Any]],
+    what: str,
+) -> dict[str, Any]:
+    """``run`` on the corridor's terrain; again on the whole terrain when the recorded run
+    left the corridor, or became numerically unstable on it (the cells outside it read 0.0,
+    which the whole map would not show: :mod:`roverpath.pipeline.corridor`)."""
+    try:
+        summary: dict[str, Any] | None = run(terrain)
+    except RuntimeError:
+        if corridor is None:
+            raise
+        summary = None
+    if summary is not None and (corridor is None or corridor.holds(summary.get("trajectory"))):
+        return summary
+    log.warning("%s: the run left its corridor; running it again on the whole map", what)
+    whole = store.terrains.load(terrain_id)
+    if whole is None:
+        raise InputError("the terrain expired while the simulation ran; submit a new plan.")
+    return run(whole)
+
+
 def run_simulation(
     store: Store,
     plan_id: str,
@@ -397,14 +423,14 @@ def run_simulation(
         with guarded(f"plan {plan_id}: simulation of {label}") as outcome:
             extra = _soil_map_extra(store, record, inputs, should_stop)
             args = (candidate, inputs.rover_name, inputs.soil_name, inputs.simulation_options)
-            summary = dict(simulator(terrain, *args, **extra))
-            if corridor is not None and not corridor.holds(summary.get("trajectory")):
-                log.warning(
-                    "plan %s: %s left its corridor; run again on the whole map", plan_id, label
-                )
-                whole = store.terrains.load(record.terrain_id)
-                if whole is not None:
-                    summary = dict(simulator(whole, *args, **extra))
+            summary = _drive_in_corridor(
+                store,
+                record.terrain_id,
+                terrain,
+                corridor,
+                lambda on: dict(simulator(on, *args, **extra)),
+                f"plan {plan_id}: {label}",
+            )
         if outcome.stopped:
             return None
         if outcome.failure is not None:

@@ -194,6 +194,8 @@ class PlanService:
         bare = self.store.terrains.load_in_frame(terrain_id, [])
         if bare is None:
             return None
+        if bare[1]:  # a terrain stored before tiles comes whole: nothing more to read
+            return bare[0]
         windows = []
         try:
             dem = dem_frame_request(request, bare[0])
