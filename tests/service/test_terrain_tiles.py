@@ -366,3 +366,15 @@ def test_a_run_that_leaves_its_corridor_runs_again_on_the_whole_map(store: Store
     )
     assert store.terrains.tiles_fetched - before == 16  # the whole map, read again
     assert summary == stages.simulate_candidate(terrain, candidate)
+
+
+def test_plan_on_a_terrain_stored_before_tiles_is_checked_and_stored(
+    store: Store, redis_url: str
+) -> None:
+    terrain = _terrain(64, 64)
+    tid = _legacy_save(store, terrain)
+    record, _ = _plan_service(store, redis_url).submit(
+        {"terrain_id": tid, "start_m": [1.0, 1.0], "goal_m": [9.0, 9.0]}
+    )
+    assert store.terrains.tiles_fetched == 1  # the one blob, decoded once
+    assert store.plans.get(record.id) is not None
