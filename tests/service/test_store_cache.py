@@ -1,10 +1,10 @@
 """A worker's cache of decoded terrains and planning documents (roverpath.store.cache), on the
 session's Redis under a key prefix of this module's.
 
-Decodes are counted on the codec functions the repositories call (``stored_terrain`` for a
-terrain, ``unpack_json_text`` for a planning document): a second load is served from the cache,
-and a cached decode is never served for a terrain or plan that expired or that is another
-owner's now.
+Decodes are counted on the functions the repositories call (``decode_tile``, or
+``unpack_elevation`` for a terrain stored before tiles; ``unpack_json_text`` for a planning
+document): a second load is served from the cache, and a cached decode is never served for a
+terrain or plan that expired or that is another owner's now.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import pytest
 from service_helpers import SMALL_GOAL_M, SMALL_START_M, small_terrain
 
 from roverpath.jobs import context, steps
-from roverpath.store import Store, codec
+from roverpath.store import Store, codec, terrains
 from roverpath.store.cache import DecodedCache
 from roverpath.terrain.model import make_terrain
 
@@ -53,9 +53,10 @@ def decodes(monkeypatch: pytest.MonkeyPatch) -> dict[str, int]:
 
         return wrapped
 
-    monkeypatch.setattr(codec, "stored_terrain", counting("terrain", codec.stored_terrain))
-    # a terrain stored before tiles (one elevation field) is decoded by rebuild_terrain
-    monkeypatch.setattr(codec, "rebuild_terrain", counting("terrain", codec.rebuild_terrain))
+    # a tile (the small terrains here are one tile each), or the one blob of a terrain stored
+    # before tiles
+    monkeypatch.setattr(terrains, "decode_tile", counting("terrain", terrains.decode_tile))
+    monkeypatch.setattr(codec, "unpack_elevation", counting("terrain", codec.unpack_elevation))
     monkeypatch.setattr(codec, "unpack_json_text", counting("planning", codec.unpack_json_text))
     return counts
 
