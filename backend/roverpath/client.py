@@ -173,6 +173,18 @@ class RoverpathClient:
     def elevation(self, terrain_id: str) -> dict[str, Any]:
         return dict(self._json("GET", f"/api/v1/terrains/{terrain_id}/elevation"))
 
+    def elevation_npy(
+        self, terrain_id: str, *, max_side: int | None = None
+    ) -> tuple[bytes, dict[str, str]]:
+        """The elevation grid as ``.npy`` bytes (float64, NaN nodata), at most ``max_side``
+        cells a side when given, and the answer's headers (``x-elevation-step``,
+        ``x-elevation-resolution-m``, ``x-elevation-offset-m``)."""
+        params: dict[str, str | int] = {"format": "npy"}
+        if max_side is not None:
+            params["max_side"] = max_side
+        response = self._request("GET", f"/api/v1/terrains/{terrain_id}/elevation", params=params)
+        return response.content, {k.lower(): v for k, v in response.headers.items()}
+
     # --- soil maps ----------------------------------------------------------------------------
     def upload_soil_map_bytes(
         self, terrain_id: str, content: bytes, filename: str, legend: str

@@ -10,6 +10,11 @@ Conventions (the backend's, docs/planning.md "DEM frame" and docs/terrain-format
   at x = col·d, y = (rows − 1 − row)·d; the cell centres span x ∈ [0, (cols − 1)·d] and
   y ∈ [0, (rows − 1)·d]. Start, goal, waypoints, candidate paths, trajectories and the CSV
   exports of the API are all in this frame.
+- **Coarser grids.** A grid read with ``max_side`` (``GET …/elevation?max_side=N``) is a
+  block-mean copy of the DEM: cells of side k·d (k its ``step``) whose lower-left cell has its
+  centre at ``offset_m`` in the DEM frame (((k − 1)/2·d, (k − 1)/2·d)). Its cell [row, col] is at
+  x = offset_x + col·k·d, y = offset_y + (rows − 1 − row)·k·d: still the DEM frame, so the
+  paths, the start and goal and the clicks need no other conversion.
 - **Map.** Map = DEM frame + the terrain's ``origin_m`` (the map position of the centre of the
   lower-left cell in the source's CRS; (0, 0) when the source is not georeferenced, so then
   map and DEM frame coincide). Only the API's GeoJSON is in map coordinates.
@@ -36,33 +41,38 @@ Coordinate = FloatArray | float
 
 @dataclass(frozen=True)
 class DemFrame:
-    """The frame of one grid: its shape, cell size and map origin."""
+    """The frame of one grid: its shape, cell size, the DEM-frame centre of its lower-left
+    cell (``offset_m``: (0, 0) for the DEM's own grid) and the DEM's map origin."""
 
     rows: int
     cols: int
     resolution_m: float
     origin_m: tuple[float, float] = (0.0, 0.0)
+    offset_m: tuple[float, float] = (0.0, 0.0)
 
     # --- cells ↔ DEM frame ------------------------------------------------------------------
     def xy_of_cell(self, row: Coordinate, col: Coordinate) -> tuple[FloatArray, FloatArray]:
         """DEM-frame (x, y) of the centre of cell [row, col] (fractional indices allowed)."""
         d = self.resolution_m
+        ox, oy = self.offset_m
         row_f = np.asarray(row, dtype=np.float64)
         col_f = np.asarray(col, dtype=np.float64)
-        return col_f * d, (self.rows - 1 - row_f) * d
+        return ox + col_f * d, oy + (self.rows - 1 - row_f) * d
 
     def cell_of_xy(self, x_m: Coordinate, y_m: Coordinate) -> tuple[FloatArray, FloatArray]:
         """Fractional (row, col) of DEM-frame points; integers at cell centres."""
         d = self.resolution_m
-        x = np.asarray(x_m, dtype=np.float64)
-        y = np.asarray(y_m, dtype=np.float64)
+        ox, oy = self.offset_m
+        x = np.asarray(x_m, dtype=np.float64) - ox
+        y = np.asarray(y_m, dtype=np.float64) - oy
         return (self.rows - 1) - y / d, x / d
 
     @property
     def extent_m(self) -> tuple[float, float, float, float]:
         """(x_min, x_max, y_min, y_max) of the cell centres, DEM frame."""
         d = self.resolution_m
-        return 0.0, (self.cols - 1) * d, 0.0, (self.rows - 1) * d
+        ox, oy = self.offset_m
+        return ox, ox + (self.cols - 1) * d, oy, oy + (self.rows - 1) * d
 
     @property
     def size_m(self) -> tuple[float, float]:
@@ -104,13 +114,18 @@ def scene_point(x_m: float, y_m: float, z_m: float) -> tuple[float, float, float
 
 # --- heights ---------------------------------------------------------------------------------
 def bilinear_height(
-    elevation_m: FloatArray, resolution_m: float, x_m: Coordinate, y_m: Coordinate
+    elevation_m: FloatArray,
+    resolution_m: float,
+    x_m: Coordinate,
+    y_m: Coordinate,
+    offset_m: tuple[float, float] = (0.0, 0.0),
 ) -> FloatArray:
-    """Bilinear elevation at DEM-frame (x, y); NaN off the cell centres' extent or next to
-    nodata. Inside the map it equals the planner's ``roverpath.planning.smoothing.elevation_at``
+    """Bilinear elevation at DEM-frame (x, y) on a grid whose lower-left cell centre is at
+    ``offset_m``; NaN off the cell centres' extent or next to nodata. On the DEM's own grid it
+    equals the planner's ``roverpath.planning.smoothing.elevation_at`` inside the map
     (tests/viewer/test_frames.py)."""
     rows, cols = elevation_m.shape
-    row, col = DemFrame(rows, cols, resolution_m).cell_of_xy(x_m, y_m)
+    row, col = DemFrame(rows, cols, resolution_m, offset_m=offset_m).cell_of_xy(x_m, y_m)
     inside = (col >= 0) & (col <= cols - 1) & (row >= 0) & (row <= rows - 1)
     c0 = np.clip(np.floor(col), 0, max(cols - 2, 0)).astype(int)
     r0 = np.clip(np.floor(row), 0, max(rows - 2, 0)).astype(int)

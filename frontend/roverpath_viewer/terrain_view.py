@@ -1,10 +1,13 @@
-"""The terrain as the viewer shows it: a decimated, coloured triangle mesh over the full grid.
+"""The terrain as the viewer shows it: a decimated, coloured triangle mesh over the grid.
 
-The full-resolution elevation grid (from ``GET /terrains/{id}/elevation``) is kept for analysis:
-the slope and roughness layers, the height under a click and the draping of the paths are all
-computed on it. Only the mesh sent to the browser is decimated, to at most
-:data:`MAX_DISPLAY_CELLS` cells, by keeping every k-th row and column (k the smallest stride
-that fits), always including the last row and column so the mesh spans the whole map.
+The viewer reads the elevation as ``.npy`` (``GET /terrains/{id}/elevation?format=npy``) with
+``max_side`` = :data:`MAX_FETCH_SIDE`: the DEM itself up to that many cells a side, beyond it
+the API's block means of k × k cells (``terrain/decimate.py`` in the backend). That grid is the
+viewer's analysis grid: the slope and roughness layers, the height under a click and the
+draping of the paths are all computed on it. The mesh sent to the browser is decimated further,
+to at most :data:`MAX_DISPLAY_CELLS` vertices, by keeping every k-th row and column (k the
+smallest stride that fits), always including the last row and column so the mesh spans the
+whole map.
 
 Every position here is in the DEM frame, which is also the scene's (:mod:`roverpath_viewer.frames`
 says the conventions and does the conversions).
@@ -12,6 +15,7 @@ says the conventions and does the conversions).
 
 from __future__ import annotations
 
+import io
 from dataclasses import dataclass
 from typing import Any
 
@@ -23,6 +27,7 @@ from roverpath_viewer.frames import DemFrame, bilinear_height, dem_of_scene, sce
 FloatArray = NDArray[np.float64]
 
 MAX_DISPLAY_CELLS = 250_000
+MAX_FETCH_SIDE = 1024  # the analysis grid: at most this many cells a side (GET …?max_side=)
 COLOUR_MODES = ("elevation", "slope", "roughness", "soil class")
 
 # Colour ramps as (position, r, g, b) control points, interpolated linearly. Earthy and
@@ -89,11 +94,15 @@ class SoilLayer:
 
 @dataclass(frozen=True)
 class TerrainGrid:
-    """The full-resolution grid: ``elevation_m`` (rows, cols), NaN for nodata."""
+    """The viewer's grid: ``elevation_m`` (rows, cols), NaN for nodata, cells of
+    ``resolution_m``; the DEM itself (``step`` 1) or the API's block means of ``step`` × ``step``
+    DEM cells, its lower-left cell centred at ``offset_m`` in the DEM frame."""
 
     elevation_m: FloatArray
     resolution_m: float
     origin_m: tuple[float, float] = (0.0, 0.0)
+    offset_m: tuple[float, float] = (0.0, 0.0)
+    step: int = 1
 
     @classmethod
     def from_api(cls, body: dict[str, Any]) -> TerrainGrid:
@@ -103,7 +112,42 @@ class TerrainGrid:
             dtype=np.float64,
         )
         origin = body.get("origin_m") or (0.0, 0.0)
-        return cls(z, float(body["resolution_m"]), (float(origin[0]), float(origin[1])))
+        offset = body.get("offset_m") or (0.0, 0.0)
+        return cls(
+            z,
+            float(body["resolution_m"]),
+            (float(origin[0]), float(origin[1])),
+            (float(offset[0]), float(offset[1])),
+            int(body.get("step", 1)),
+        )
+
+    @classmethod
+    def from_npy(
+        cls, content: bytes, headers: dict[str, str], record: dict[str, Any]
+    ) -> TerrainGrid:
+        """From ``GET …/elevation?format=npy`` (its bytes and headers, lower-case names) and
+        the terrain's record (its ``origin_m``)."""
+        z = np.load(io.BytesIO(content), allow_pickle=False)
+        if z.ndim != 2:
+            raise ValueError(f"the API sent an elevation array of shape {z.shape}, not 2-D")
+        step = int(headers.get("x-elevation-step", "1"))
+        resolution = float(headers.get("x-elevation-resolution-m", record["resolution_m"]))
+        ox, oy = (float(v) for v in headers.get("x-elevation-offset-m", "0,0").split(","))
+        origin = record.get("origin_m") or (0.0, 0.0)
+        return cls(
+            np.asarray(z, dtype=np.float64),
+            resolution,
+            (float(origin[0]), float(origin[1])),
+            (ox, oy),
+            step,
+        )
+
+    @classmethod
+    def fetch(cls, api: Any, record: dict[str, Any]) -> TerrainGrid:
+        """The viewer's grid of the terrain ``record`` through ``api`` (a RoverpathClient):
+        binary, at most :data:`MAX_FETCH_SIDE` cells a side."""
+        content, headers = api.elevation_npy(record["id"], max_side=MAX_FETCH_SIDE)
+        return cls.from_npy(content, headers, record)
 
     @property
     def rows(self) -> int:
@@ -115,7 +159,7 @@ class TerrainGrid:
 
     @property
     def frame(self) -> DemFrame:
-        return DemFrame(self.rows, self.cols, self.resolution_m, self.origin_m)
+        return DemFrame(self.rows, self.cols, self.resolution_m, self.origin_m, self.offset_m)
 
     @property
     def extent_m(self) -> tuple[float, float, float, float]:
@@ -128,7 +172,7 @@ class TerrainGrid:
 
     def height_at(self, x_m: FloatArray | float, y_m: FloatArray | float) -> FloatArray:
         """Bilinear elevation at DEM-frame (x, y); NaN off the map or next to nodata."""
-        return bilinear_height(self.elevation_m, self.resolution_m, x_m, y_m)
+        return bilinear_height(self.elevation_m, self.resolution_m, x_m, y_m, self.offset_m)
 
     def slope_deg(self) -> FloatArray:
         """Steepest slope of each cell (central differences), degrees."""

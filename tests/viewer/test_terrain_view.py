@@ -136,3 +136,30 @@ def test_soil_layer_of_another_shape_is_refused() -> None:
     layer = SoilLayer("s", np.zeros((2, 2), dtype=np.int64), {0: "lete-sand"})
     with pytest.raises(ValueError, match="soil map"):
         vertex_colours(grid, display_mesh(grid), "soil class", soil_layer=layer)
+
+
+def test_a_grid_read_in_blocks_keeps_the_dem_frame() -> None:
+    """The viewer's grid of block means (``max_side``) puts every height where the DEM has it:
+    on a plane, the bilinear height at any DEM-frame point inside the full blocks is the
+    plane's, and a click's ray meets it at the DEM-frame point it aims at."""
+    from roverpath.terrain.decimate import decimate
+
+    rows, cols, d = 96, 80, 0.25
+    r, c = np.mgrid[0:rows, 0:cols].astype(float)
+    z = 0.1 * (c * d) + 0.2 * ((rows - 1 - r) * d)
+    g = decimate(z, d, 20)
+    grid = TerrainGrid(g.elevation_m, g.resolution_m, (5e5, 4e6), g.offset_m, g.step)
+    x = np.linspace(g.offset_m[0], g.offset_m[0] + (grid.cols - 1) * g.resolution_m, 37)
+    assert g.step == 5 and grid.rows == 20  # 96 rows: the northern row of blocks is partial
+    y = np.linspace(g.offset_m[1], g.offset_m[1] + (grid.rows - 2) * g.resolution_m, 41)
+    xx, yy = np.meshgrid(x, y)
+    np.testing.assert_allclose(grid.height_at(xx, yy), 0.1 * xx + 0.2 * yy, atol=1e-9)
+    target = (7.3, 11.9, 0.1 * 7.3 + 0.2 * 11.9)
+    hit = grid.ray_hit((target[0] + 3.0, target[1] - 4.0, target[2] + 12.0), (-3.0, 4.0, -12.0))
+    assert hit is not None
+    np.testing.assert_allclose(hit, target, atol=1e-6)
+    e, n = grid.frame.map_of_dem(hit[0], hit[1])
+    assert (float(e), float(n)) == pytest.approx((5e5 + 7.3, 4e6 + 11.9), abs=1e-6)
+    mesh = display_mesh(grid)
+    assert mesh.vertices[:, 0].min() == pytest.approx(g.offset_m[0])
+    assert mesh.vertices[:, 1].min() == pytest.approx(g.offset_m[1])

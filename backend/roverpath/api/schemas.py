@@ -91,6 +91,10 @@ class Elevation(BaseModel):
     cols: int
     resolution_m: float
     origin_m: tuple[float, float]
+    step: int = Field(1, description="source cells per block side (1: the full grid)")
+    offset_m: tuple[float, float] = Field(
+        (0.0, 0.0), description="DEM-frame centre of this grid's lower-left cell"
+    )
     z_min_m: float
     z_max_m: float
     elevation_m: list[list[float | None]]

@@ -39,6 +39,7 @@ class PlansPanel:
             self.goal = gui.add_vector2("goal x, y m", (7.0, 7.0), step=0.01)
             self.start.on_update(lambda _: self.draw_markers())
             self.goal.on_update(lambda _: self.draw_markers())
+            self.map_md = gui.add_markdown("")  # the start and goal in map coordinates
             self.click_mode = gui.add_dropdown("click sets", CLICK_MODES, initial_value="off")
             self.click_mode.on_update(lambda _: self.page.picker.update())
             self.rover = gui.add_dropdown("rover", ("default",), initial_value="default")
@@ -118,6 +119,19 @@ class PlansPanel:
                 f"/markers/{name}", radius=0.08, color=rgb, position=scene_point(x, y, z + 0.08)
             )
             scene.add_label(f"/markers/{name}_label", name, position=scene_point(x, y, z + 0.3))
+        self.map_md.content = self.map_line()
+
+    def map_line(self) -> str:
+        """The start and goal in the terrain's map coordinates (its CRS), on a georeferenced
+        terrain; empty otherwise."""
+        grid, record = self.state.grid, self.state.terrain or {}
+        if grid is None or not record.get("georeferenced"):
+            return ""
+        parts = []
+        for name, value in (("start", self.start.value), ("goal", self.goal.value)):
+            e, n = grid.frame.map_of_dem(float(value[0]), float(value[1]))
+            parts.append(f"{name} E {float(e):.2f} N {float(n):.2f}")
+        return "_map:_ " + " · ".join(parts)
 
     # --- running a plan ---------------------------------------------------------------------
     def _plan_request(self) -> dict[str, Any]:
@@ -279,7 +293,7 @@ class PlansPanel:
 
         def fetch(api: RoverpathClient) -> tuple[dict[str, Any], TerrainGrid]:
             record = dict(api.get_terrain(terrain_id))
-            return record, TerrainGrid.from_api(api.elevation(terrain_id))
+            return record, TerrainGrid.fetch(api, record)
 
         def then(loaded: tuple[dict[str, Any], TerrainGrid]) -> None:
             self.page.terrain_panel.show_terrain(loaded, reset=False)

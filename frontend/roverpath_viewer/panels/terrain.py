@@ -128,7 +128,7 @@ class TerrainPanel:
 
     def fetch_terrain(self, record: dict[str, Any]) -> None:
         def fetch(api: RoverpathClient) -> Loaded:
-            return record, TerrainGrid.from_api(api.elevation(record["id"]))
+            return record, TerrainGrid.fetch(api, record)
 
         self.state.call(fetch, self.show_terrain, "reading the elevation grid")
 
@@ -155,15 +155,25 @@ class TerrainPanel:
     def _describe(self, record: dict[str, Any], grid: TerrainGrid) -> None:
         mesh = self.state.mesh
         assert mesh is not None
+        read = (
+            f"read as means of {grid.step}×{grid.step} cells ({grid.rows}×{grid.cols} of "
+            f"{grid.resolution_m:g} m), "
+            if grid.step > 1
+            else ""
+        )
         decimated = (
             f"shown every {mesh.stride} cells ({mesh.rows.size}×{mesh.cols.size})"
             if mesh.stride > 1
             else "shown at full resolution"
+            if grid.step == 1
+            else "shown at that resolution"
         )
+        rows, cols = record.get("rows", grid.rows), record.get("cols", grid.cols)
+        cell = record.get("resolution_m", grid.resolution_m)
         self.terrain_md.content = (
             f"**{record.get('name') or record.get('source_format', 'terrain')}** "
-            f"`{record['id'][:8]}`  \n{grid.rows}×{grid.cols} cells of "
-            f"{grid.resolution_m:g} m, {decimated}; z {record['z_min_m']:.2f} to "
+            f"`{record['id'][:8]}`  \n{rows}×{cols} cells of "
+            f"{cell:g} m, {read}{decimated}; z {record['z_min_m']:.2f} to "
             f"{record['z_max_m']:.2f} m"
         )
 

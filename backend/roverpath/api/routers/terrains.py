@@ -22,6 +22,7 @@ from roverpath.api.schemas import (
     Terrain,
     TerrainList,
 )
+from roverpath.terrain.decimate import decimate
 from roverpath.terrain.io import SUPPORTED_FORMATS_TEXT
 
 router = APIRouter(prefix="/terrains", tags=["terrains"])
@@ -152,36 +153,52 @@ def delete_terrain(service: TerrainServiceDep, terrain_id: str) -> Response:
     response_model=Elevation,
     summary="The elevation grid",
     description="JSON rows (row 0 the northern edge, null = nodata), or with `format=npy` "
-    "the float64 array as a `.npy` file (NaN = nodata).",
+    "the float64 array as a `.npy` file (NaN = nodata). With `max_side=N` a coarser grid of "
+    "at most N cells a side: the mean of each step × step block of cells that hold data, "
+    "blocks anchored at the south-west corner; its `step`, `resolution_m` and `offset_m` (the "
+    "DEM-frame position of the centre of its lower-left cell) are in the JSON, and in the "
+    "headers `X-Elevation-Step`, `X-Elevation-Resolution-M` and `X-Elevation-Offset-M` (x,y) "
+    "of the npy answer.",
     responses={404: _PROBLEM, 200: {"content": {"application/x-npy": {}}}},
 )
 def get_elevation(
     service: TerrainServiceDep,
     terrain_id: str,
     format: Annotated[Literal["json", "npy"], Query(description="json or npy")] = "json",
+    max_side: Annotated[
+        int | None, Query(ge=2, le=65536, description="at most this many cells a side")
+    ] = None,
 ) -> Any:
     record = service.get(terrain_id)
     terrain = service.load(terrain_id)
+    grid = decimate(terrain.elevation_m, terrain.resolution_m, max_side)
     if format == "npy":
         buffer = io.BytesIO()
-        np.save(buffer, np.asarray(terrain.elevation_m), allow_pickle=False)
+        np.save(buffer, np.asarray(grid.elevation_m), allow_pickle=False)
         return Response(
             buffer.getvalue(),
             media_type="application/x-npy",
-            headers={"Content-Disposition": f'attachment; filename="{terrain_id}.npy"'},
+            headers={
+                "Content-Disposition": f'attachment; filename="{terrain_id}.npy"',
+                "X-Elevation-Step": str(grid.step),
+                "X-Elevation-Resolution-M": repr(grid.resolution_m),
+                "X-Elevation-Offset-M": f"{grid.offset_m[0]!r},{grid.offset_m[1]!r}",
+            },
         )
-    z = terrain.elevation_m
+    z = grid.elevation_m
     rows = np.where(np.isfinite(z), np.round(z, 6), np.nan).tolist()
-    grid = [[None if v != v else v for v in row] for row in rows]  # NaN → null
+    cells = [[None if v != v else v for v in row] for row in rows]  # NaN → null
     return {
         "id": terrain_id,
-        "rows": terrain.rows,
-        "cols": terrain.cols,
-        "resolution_m": terrain.resolution_m,
+        "rows": int(z.shape[0]),
+        "cols": int(z.shape[1]),
+        "resolution_m": grid.resolution_m,
         "origin_m": list(terrain.origin_m),
+        "step": grid.step,
+        "offset_m": list(grid.offset_m),
         "z_min_m": record.record["z_min_m"],
         "z_max_m": record.record["z_max_m"],
-        "elevation_m": grid,
+        "elevation_m": cells,
     }
 
 
