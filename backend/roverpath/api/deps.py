@@ -30,6 +30,7 @@ from roverpath.services.access import (
     owner_of_key,
 )
 from roverpath.services.exports import ExportService
+from roverpath.services.images import ImageService
 from roverpath.services.operator_paths import OperatorPathService
 from roverpath.services.plans import PlanLimits, PlanService
 from roverpath.services.soil_maps import SoilMapService
@@ -190,6 +191,13 @@ async def _soil_map_service(terrains: TerrainServiceDep) -> SoilMapService:
 
 
 SoilMapServiceDep = Annotated[SoilMapService, Depends(_soil_map_service)]
+
+
+async def _image_service(terrains: TerrainServiceDep) -> ImageService:
+    return ImageService(terrains)
+
+
+ImageServiceDep = Annotated[ImageService, Depends(_image_service)]
 
 
 async def _operator_path_service(plans: PlanServiceDep) -> OperatorPathService:

@@ -604,3 +604,17 @@ FIELD_RANGES: dict[str, str] = {
     **field_ranges(PlanRequest),
     **field_ranges(FractalRequest),
 }
+
+
+class OrthoimageRecord(BaseModel):
+    """An orthoimage beside a terrain, resampled onto the terrain's grid."""
+
+    id: str
+    terrain_id: str
+    name: str | None
+    rows: int
+    cols: int
+    coverage: float = Field(description="share of the terrain's cells the image covers")
+    source: dict[str, Any] = Field(description="the file's pixels, bands, type and CRS")
+    created_at: float
+    links: dict[str, str]

@@ -52,6 +52,7 @@ __all__ = [
     "Slots",
     "SlotsBusyError",
     "fractal_isolated",
+    "read_image_isolated",
     "read_upload_isolated",
 ]
 
@@ -167,6 +168,51 @@ def read_upload_isolated(
         return _run_child(request, work_dir, limits or IsolationLimits(), max_cells, filename)
 
 
+def read_image_isolated(
+    upload: bytes, filename: str, grid: Any, *, limits: IsolationLimits | None = None
+) -> Any:
+    """Read an uploaded orthoimage onto ``grid`` (a
+    :class:`roverpath.terrain.orthoimage.ImageGrid`) in a confined child: an
+    :class:`~roverpath.terrain.orthoimage.Orthoimage`. Same rules and errors as
+    :func:`roverpath.terrain.orthoimage.read_orthoimage_at`, plus :class:`ReadLimitError`."""
+    from roverpath.terrain.io import upload_file_name
+
+    cells = int(grid.rows) * int(grid.cols)
+    with tempfile.TemporaryDirectory(prefix="roverpath-image-") as directory:
+        work_dir = Path(directory)
+        stored = work_dir / upload_file_name(filename)
+        stored.write_bytes(upload)
+        request = {
+            "op": "read_image",
+            "path": str(stored),
+            "filename": filename,
+            "grid": dataclasses.asdict(grid),
+        }
+        return _run_child(
+            request, work_dir, limits or IsolationLimits(), cells, filename, _image_from_answer
+        )
+
+
+def _image_from_answer(
+    answer: bytes, returncode: int, limits: IsolationLimits, max_cells: int, name: str
+) -> Any:
+    """The child's orthoimage: (rows, cols, 4) uint8 of exactly the grid's ``max_cells``."""
+    from roverpath.terrain.orthoimage import Orthoimage
+
+    header, payload = _checked_answer(answer, returncode, limits, max_cells, name)
+    try:
+        rows, cols = int(header["rows"]), int(header["cols"])
+        if rows * cols != max_cells or 4 * rows * cols != len(payload):
+            raise ValueError(f"{rows}×{cols} does not match {len(payload)} bytes")
+        rgba = np.frombuffer(payload, dtype=np.uint8).reshape(rows, cols, 4).copy()
+        metadata = header.get("metadata") or {}
+        if not isinstance(metadata, dict):
+            raise ValueError("metadata is not an object")
+    except (KeyError, TypeError, ValueError) as error:
+        raise IsolationError(f"the isolated reader's answer is inconsistent: {error}") from None
+    return Orthoimage(rgba, metadata)
+
+
 def fractal_isolated(
     spec: FractalSpec, *, max_cells: int, limits: IsolationLimits | None = None
 ) -> Terrain:
@@ -209,7 +255,8 @@ def _run_child(
     limits: IsolationLimits,
     max_cells: int,
     name: str,
-) -> Terrain:
+    decode: Any = None,
+) -> Any:
     request = {
         **request,
         "work_dir": str(work_dir),
@@ -264,12 +311,15 @@ def _run_child(
             reader.join(timeout=5)
     if errors:
         log.debug("isolated reader stderr for %s: %s", name, bytes(errors[-2000:]))
-    return _terrain_from_answer(bytes(answer), process.returncode, limits, max_cells, name)
+    return (decode or _terrain_from_answer)(
+        bytes(answer), process.returncode, limits, max_cells, name
+    )
 
 
-def _terrain_from_answer(
+def _checked_answer(
     answer: bytes, returncode: int, limits: IsolationLimits, max_cells: int, name: str
-) -> Terrain:
+) -> tuple[dict[str, Any], bytes]:
+    """The child's header and payload once it answered ``ok``; its refusal raised."""
     if returncode != 0 or not answer:
         if returncode in (-9, -24):  # SIGKILL or SIGXCPU: the CPU limit
             raise ReadLimitError(
@@ -300,6 +350,13 @@ def _terrain_from_answer(
                 field="file",
             )
         raise IsolationError(f"the isolated reader failed: {kind}: {message}")
+    return header, payload
+
+
+def _terrain_from_answer(
+    answer: bytes, returncode: int, limits: IsolationLimits, max_cells: int, name: str
+) -> Terrain:
+    header, payload = _checked_answer(answer, returncode, limits, max_cells, name)
     try:
         rows, cols = int(header["rows"]), int(header["cols"])
         if rows < 0 or cols < 0 or rows * cols > max_cells or 8 * rows * cols != len(payload):

@@ -9,7 +9,9 @@ the installed Python and GDAL/PROJ data, write nothing, start nothing and reach 
 Whatever a hostile file makes GDAL attempt, the files of the server stay out of reach.
 
 Operations: ``read_dem`` (an uploaded DEM or soil-class raster, by :func:`read_dem_bytes`'s
-rules) and ``fractal`` (:func:`roverpath.terrain.fractal.fractal_terrain`).
+rules), ``read_image`` (an orthoimage onto a terrain's grid,
+:func:`roverpath.terrain.orthoimage.read_orthoimage_at`) and ``fractal``
+(:func:`roverpath.terrain.fractal.fractal_terrain`).
 """
 
 from __future__ import annotations
@@ -32,7 +34,8 @@ def _prepare() -> None:
     from rasterio.io import MemoryFile
 
     import roverpath.terrain.fractal
-    import roverpath.terrain.io  # noqa: F401
+    import roverpath.terrain.io
+    import roverpath.terrain.orthoimage  # noqa: F401
 
     with rasterio.Env(GDAL_PAM_ENABLED="NO"):
         CRS.from_epsg(4326).to_wkt()  # opens PROJ's database
@@ -94,11 +97,31 @@ def _answer_terrain(out: BinaryIO, terrain: Any, confined: bool) -> None:
     write_frame(out, header, z.tobytes())
 
 
+def _answer_image(out: BinaryIO, image: Any, confined: bool) -> None:
+    from roverpath.isolation.protocol import write_frame
+
+    rgba = np.ascontiguousarray(image.rgba, dtype=np.uint8)
+    header = {
+        "ok": True,
+        "rows": int(rgba.shape[0]),
+        "cols": int(rgba.shape[1]),
+        "metadata": image.metadata,
+        "confined": confined,
+    }
+    write_frame(out, header, rgba.tobytes())
+
+
 def _run(request: dict[str, Any], confined: bool) -> Any:
     from roverpath.terrain.fractal import FractalSpec, Hill, fractal_terrain
     from roverpath.terrain.io import read_dem_bytes_at
 
     op = request["op"]
+    if op == "read_image":
+        from roverpath.terrain.orthoimage import ImageGrid, read_orthoimage_at
+
+        grid = dict(request["grid"])
+        grid["origin_m"] = tuple(grid["origin_m"])
+        return read_orthoimage_at(Path(request["path"]), request["filename"], ImageGrid(**grid))
     if op == "read_dem":
         return read_dem_bytes_at(Path(request["path"]), request["filename"], **request["options"])
     if op == "fractal":
@@ -135,7 +158,10 @@ def main() -> int:
     except MemoryError:
         write_frame(out, {"ok": False, "error": "MemoryError", "message": "out of memory"})
         return 0
-    _answer_terrain(out, terrain, confined)
+    if request["op"] == "read_image":
+        _answer_image(out, terrain, confined)
+    else:
+        _answer_terrain(out, terrain, confined)
     return 0
 
 

@@ -22,6 +22,7 @@ from roverpath.isolation import (
     Slots,
     SlotsBusyError,
     fractal_isolated,
+    read_image_isolated,
     read_upload_isolated,
 )
 from roverpath.services.access import SHARED, Access
@@ -81,6 +82,11 @@ class UploadParser:
         refuse_label_references(upload, filename)
         with self._slot():
             return read_upload_isolated(upload, filename, limits=self.limits, **options)
+
+    def read_image(self, upload: bytes, filename: str, grid: Any) -> Any:
+        """An orthoimage upload onto a terrain's grid (services/images.py), in a child."""
+        with self._slot():
+            return read_image_isolated(upload, filename, grid, limits=self.limits)
 
     def fractal(self, spec: FractalSpec, *, max_cells: int) -> Terrain:
         with self._slot():
@@ -215,6 +221,7 @@ class TerrainService:
     def delete(self, terrain_id: str) -> None:
         """Delete the caller's terrain and its soil maps, freeing their storage."""
         self.get(terrain_id)
+        self.store.images.delete_all(terrain_id)  # its orthoimages (services/images.py)
         if not self.store.terrains.delete(terrain_id):
             raise NotFoundError(unknown_terrain(terrain_id))
 

@@ -109,8 +109,10 @@ return n
 
 
 def record_kind(record: str) -> str:
-    """``terrain``, ``soil_map`` or ``plan`` of a ledger record name."""
+    """``terrain``, ``soil_map``, ``image`` or ``plan`` of a ledger record name."""
     if record.startswith("terrain:"):
+        if ":image:" in record:
+            return "image"
         return "soil_map" if ":soilmap:" in record else "terrain"
     return "plan" if record.startswith("plan:") else "other"
 

@@ -31,6 +31,7 @@ from roverpath.store.context import (
     storage_problem,
 )
 from roverpath.store.idempotency import IdempotencyRepository
+from roverpath.store.images import ImageRepository
 from roverpath.store.jobs import JobRepository, WorkerRepository
 from roverpath.store.keys import KeyLayout
 from roverpath.store.memory import memory_status
@@ -68,6 +69,7 @@ class Store:
             cache_bytes=cache_bytes,
         )
         self.terrains = TerrainRepository(self.context)
+        self.images = ImageRepository(self.context)  # orthoimages beside a terrain
         self.plans = PlanRepository(self.context, self.terrains)
         self.operator_paths = OperatorPathRepository(self.context)
         self.jobs = JobRepository(self.context, self.plans)

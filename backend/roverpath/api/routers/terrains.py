@@ -12,16 +12,23 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from fastapi import APIRouter, File, Form, Query, Response, UploadFile
 
-from roverpath.api.deps import IdempotencyKey, SoilMapServiceDep, TerrainServiceDep
+from roverpath.api.deps import (
+    IdempotencyKey,
+    ImageServiceDep,
+    SoilMapServiceDep,
+    TerrainServiceDep,
+)
 from roverpath.api.schemas import (
     Elevation,
     FractalRequest,
+    OrthoimageRecord,
     Problem,
     SoilMapRecord,
     SoilRegionsRequest,
     Terrain,
     TerrainList,
 )
+from roverpath.services.images import npy_bytes, png_bytes
 from roverpath.terrain.decimate import decimate
 from roverpath.terrain.io import SUPPORTED_FORMATS_TEXT
 
@@ -263,3 +270,73 @@ def get_soil_map(
     classes: Annotated[bool, Query(description="include the class grid")] = False,
 ) -> dict[str, Any]:
     return service.get(terrain_id, soil_map_id, classes=classes)
+
+
+# --- orthoimages (services/images.py) -------------------------------------------------------
+@router.post(
+    "/{terrain_id}/images",
+    status_code=201,
+    response_model=OrthoimageRecord,
+    summary="Upload an orthoimage beside the DEM",
+    description="Multipart `file`: a GeoTIFF, greyscale or RGB (1–4 bands, the 2nd or 4th "
+    "alpha), uint8, uint16 or float, in the DTM's CRS or one PROJ can reproject from. It is "
+    "read in the same confined reader as DEMs and resampled onto the terrain's grid (one RGBA "
+    "pixel per cell). 422 when it is not a GeoTIFF, has more than 4 bands or too many pixels, "
+    "has no CRS while the terrain has one (or one while the terrain has none), or overlaps "
+    "none of the terrain. Charged to the storage quota; deleted with the terrain.",
+    responses={404: _PROBLEM, 413: _PROBLEM, 422: _PROBLEM, 429: _PROBLEM},
+)
+def upload_image(
+    service: ImageServiceDep,
+    response: Response,
+    terrain_id: str,
+    file: Annotated[UploadFile, File(description="the orthoimage GeoTIFF")],
+) -> dict[str, Any]:
+    record = service.upload(terrain_id, file.file.read(), file.filename or "")
+    response.headers["Location"] = record["links"]["self"]
+    return record
+
+
+@router.get(
+    "/{terrain_id}/images",
+    response_model=list[OrthoimageRecord],
+    summary="The terrain's orthoimages",
+    responses={404: _PROBLEM},
+)
+def list_images(service: ImageServiceDep, terrain_id: str) -> list[dict[str, Any]]:
+    return service.list_images(terrain_id)
+
+
+@router.get(
+    "/{terrain_id}/images/{image_id}",
+    response_model=OrthoimageRecord,
+    summary="An orthoimage's record",
+    responses={404: _PROBLEM},
+)
+def get_image(service: ImageServiceDep, terrain_id: str, image_id: str) -> dict[str, Any]:
+    return service.get(terrain_id, image_id)
+
+
+@router.get(
+    "/{terrain_id}/images/{image_id}/pixels",
+    summary="An orthoimage's pixels on the terrain's grid",
+    description="RGBA, row 0 north, one pixel per terrain cell (A = 0 where the image does not "
+    "cover the cell): a PNG, or with `format=npy` a (rows, cols, 4) uint8 array. With "
+    "`max_side=N` on the same coarser grid as `GET …/elevation?max_side=N` (the mean colour of "
+    "each block's covered cells; header `X-Image-Step`).",
+    responses={404: _PROBLEM, 200: {"content": {"image/png": {}, "application/x-npy": {}}}},
+)
+def get_image_pixels(
+    service: ImageServiceDep,
+    terrain_id: str,
+    image_id: str,
+    format: Annotated[Literal["png", "npy"], Query(description="png or npy")] = "png",
+    max_side: Annotated[
+        int | None, Query(ge=2, le=65536, description="at most this many pixels a side")
+    ] = None,
+) -> Response:
+    rgba, step = service.pixels(terrain_id, image_id, max_side)
+    headers = {"X-Image-Step": str(step)}
+    if format == "npy":
+        return Response(npy_bytes(rgba), media_type="application/x-npy", headers=headers)
+    return Response(png_bytes(rgba), media_type="image/png", headers=headers)
