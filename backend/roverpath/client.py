@@ -185,6 +185,28 @@ class RoverpathClient:
         response = self._request("GET", f"/api/v1/terrains/{terrain_id}/elevation", params=params)
         return response.content, {k.lower(): v for k, v in response.headers.items()}
 
+    # --- orthoimages ---------------------------------------------------------------------------
+    def upload_image_bytes(self, terrain_id: str, content: bytes, filename: str) -> dict[str, Any]:
+        """An orthoimage (GeoTIFF, 1–4 bands) beside a terrain."""
+        files = {"file": (filename, content, "image/tiff")}
+        return dict(self._json("POST", f"/api/v1/terrains/{terrain_id}/images", files=files))
+
+    def images(self, terrain_id: str) -> list[dict[str, Any]]:
+        return list(self._json("GET", f"/api/v1/terrains/{terrain_id}/images"))
+
+    def image_npy(
+        self, terrain_id: str, image_id: str, *, max_side: int | None = None
+    ) -> tuple[bytes, dict[str, str]]:
+        """An orthoimage's RGBA pixels on the terrain's grid (or the coarser grid of
+        ``max_side``, as :meth:`elevation_npy`) as ``.npy`` bytes, and the headers."""
+        params: dict[str, str | int] = {"format": "npy"}
+        if max_side is not None:
+            params["max_side"] = max_side
+        response = self._request(
+            "GET", f"/api/v1/terrains/{terrain_id}/images/{image_id}/pixels", params=params
+        )
+        return response.content, {k.lower(): v for k, v in response.headers.items()}
+
     # --- soil maps ----------------------------------------------------------------------------
     def upload_soil_map_bytes(
         self, terrain_id: str, content: bytes, filename: str, legend: str

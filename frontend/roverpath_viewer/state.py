@@ -15,7 +15,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
 import viser
+from numpy.typing import NDArray
 
 from roverpath.client import RoverpathClient
 from roverpath_viewer.api_calls import ApiRunner
@@ -90,6 +92,9 @@ class TabState:
     terrain: dict[str, Any] | None = None
     grid: TerrainGrid | None = None
     mesh: DisplayMesh | None = None
+    # the orthoimage shown in the "orthoimage" colour layer: RGBA on the grid's cells, its id
+    ortho: NDArray[np.uint8] | None = None
+    ortho_id: str | None = None
     # the soil map shown and used by the next run, and the terrain's maps by id
     soil_layer: SoilLayer | None = None
     soil_maps: dict[str, dict[str, Any]] = field(default_factory=dict)

@@ -28,7 +28,7 @@ FloatArray = NDArray[np.float64]
 
 MAX_DISPLAY_CELLS = 250_000
 MAX_FETCH_SIDE = 1024  # the analysis grid: at most this many cells a side (GET …?max_side=)
-COLOUR_MODES = ("elevation", "slope", "roughness", "soil class")
+COLOUR_MODES = ("elevation", "slope", "roughness", "soil class", "orthoimage")
 
 # Colour ramps as (position, r, g, b) control points, interpolated linearly. Earthy and
 # desaturated, so that the saturated path colours stay distinguishable on top of them.
@@ -317,10 +317,24 @@ def vertex_colours(
     mode: str,
     soil: str | None = None,
     soil_layer: SoilLayer | None = None,
+    ortho: NDArray[np.uint8] | None = None,
 ) -> NDArray[np.uint8]:
     """Colour of each mesh vertex (V, 3) in one of :data:`COLOUR_MODES`; "soil class" uses
-    ``soil_layer`` when given (it must have the grid's shape), else the uniform ``soil``."""
+    ``soil_layer`` when given (it must have the grid's shape), else the uniform ``soil``;
+    "orthoimage" the image's colour at each vertex (``ortho``: RGBA on the grid's cells, as
+    ``GET …/images/{id}/pixels`` gives it), the elevation colours where it covers nothing."""
     rr, cc = np.meshgrid(mesh.rows, mesh.cols, indexing="ij")
+    if mode == "orthoimage":
+        rgb = vertex_colours(grid, mesh, "elevation").reshape(*rr.shape, 3)
+        if ortho is not None:
+            if ortho.shape[:2] != grid.elevation_m.shape:
+                raise ValueError(
+                    f"the image is {ortho.shape[:2]}, the grid {grid.elevation_m.shape}"
+                )
+            pixels = ortho[rr, cc]
+            covered = pixels[..., 3] > 0
+            rgb[covered] = pixels[covered][:, :3]
+        return rgb.reshape(-1, 3)
     if mode == "elevation":
         layer = grid.elevation_m
         rgb = ramp_rgb(layer[rr, cc], _ELEVATION_RAMP, *_finite_range(layer))
@@ -375,6 +389,11 @@ def legend_range(grid: TerrainGrid, mode: str) -> str:
     if mode == "roughness":
         hi = _finite_range(grid.roughness_m())[1]
         return f"roughness (3×3 std. dev.) 0 to {hi * 100:.1f} cm"
+    if mode == "orthoimage":
+        return (
+            "orthoimage: the uploaded image draped on the terrain (elevation colours where it "
+            "has no pixels)"
+        )
     return "soil class: the colour of each cell's soil preset (legend below)"
 
 

@@ -222,3 +222,72 @@ def test_a_click_on_a_mesh_point_picks_that_map_point(site: Session, browser: Br
     north = float(line.split(" N ")[1].split()[0])
     assert (east, north) == pytest.approx((e, n), abs=0.1)
     browser.wait_for(f"document.body.innerText.includes('start E {east:.2f}')", 10, "map line")
+
+
+def blue_pixels(browser: Browser, path: Path) -> int:
+    """Canvas pixels that are clearly blue (the orthoimage's hue; no terrain ramp has it)."""
+    from PIL import Image
+
+    x, y, w, h = canvas_rect(browser)
+    shot = browser.screenshot(path, clip=(x, y, w, h))
+    rgb = np.asarray(Image.open(shot).convert("RGB")).astype(int)
+    return int(((rgb[..., 2] > rgb[..., 0] + 60) & (rgb[..., 2] > rgb[..., 1] + 30)).sum())
+
+
+def test_an_orthoimage_uploaded_through_the_page_colours_the_mesh(
+    site: Session, browser: Browser, tmp_path: Path
+) -> None:
+    """An RGB GeoTIFF in the DTM's CRS over the western half of the site, uploaded through the
+    page: the colour layer turns to *orthoimage*, each mesh vertex it covers takes the API's
+    pixel of its cell (the rest keep the elevation colours), and the canvas turns blue there."""
+    state = site.state
+    mesh = state.mesh
+    assert mesh is not None
+    half = COLS // 2
+    image = np.zeros((3, ROWS, half), np.uint8)
+    image[0] = (np.arange(half) * 4)[None, :]
+    image[1], image[2] = 60, 230  # blue, red growing to the east
+    path = tmp_path / "ortho.tif"
+    with rasterio.open(
+        path,
+        "w",
+        driver="GTiff",
+        height=ROWS,
+        width=half,
+        count=3,
+        dtype="uint8",
+        crs=CRS.from_epsg(32633),
+        transform=from_origin(WEST_M, SOUTH_M + ROWS * CELL_M, CELL_M, CELL_M),
+    ) as dst:
+        dst.write(image)
+    before = blue_pixels(browser, ARTIFACTS / "georef_before_ortho.png")
+    elevation = np.array(site.terrain_panel.last_rgb)
+    browser.evaluate(  # tag the upload button's hidden file input, to select it
+        f"{_button('Upload orthoimage')}.parentElement.querySelector('input[type=file]')"
+        ".setAttribute('data-test', 'upload-ortho')"
+    )
+    browser.set_files("input[data-test=upload-ortho]", [path])
+    poll(lambda: site.terrain_panel.colour_mode.value, lambda v: v == "orthoimage", 60, "layer")
+    browser.wait_for(
+        "[...document.querySelectorAll('input')].some(i => i.value === 'orthoimage')",
+        20,
+        "the colour dropdown to read orthoimage",
+    )
+    rgb = poll(
+        lambda: site.terrain_panel.last_rgb,
+        lambda v: v is not None and not np.array_equal(v, elevation),
+        30,
+        "the mesh recoloured",
+    )
+    assert state.ortho is not None and state.ortho_id is not None
+    got = np.asarray(rgb).reshape(mesh.rows.size, mesh.cols.size, 3)
+    covered = mesh.cols < half
+    np.testing.assert_array_equal(got[:, covered], state.ortho[:, covered][..., :3])
+    np.testing.assert_array_equal(
+        got[:, covered], image[:, :, mesh.cols[covered]].transpose(1, 2, 0)
+    )
+    np.testing.assert_array_equal(got[:, ~covered], elevation.reshape(got.shape)[:, ~covered])
+    browser.wait_for("document.body.innerText.includes('covers 50 %')", 20, "the image line")
+    time.sleep(1.0)  # a rendered frame with the new colours
+    after = blue_pixels(browser, ARTIFACTS / "georef_ortho.png")
+    assert after > before + 20_000, (before, after)

@@ -163,3 +163,27 @@ def test_a_grid_read_in_blocks_keeps_the_dem_frame() -> None:
     mesh = display_mesh(grid)
     assert mesh.vertices[:, 0].min() == pytest.approx(g.offset_m[0])
     assert mesh.vertices[:, 1].min() == pytest.approx(g.offset_m[1])
+
+
+def test_the_orthoimage_layer_takes_the_image_where_it_covers() -> None:
+    grid = plane(20, 30)
+    mesh = display_mesh(grid, max_cells=200)  # decimated: the vertices pick their cells
+    rgba = np.zeros((20, 30, 4), np.uint8)
+    rgba[..., 0] = np.arange(30)[None, :] * 8  # red grows to the east
+    rgba[..., 2] = 200
+    rgba[:, :15, 3] = 255  # the western half is covered
+    got = vertex_colours(grid, mesh, "orthoimage", ortho=rgba).reshape(
+        mesh.rows.size, mesh.cols.size, 3
+    )
+    elevation = vertex_colours(grid, mesh, "elevation").reshape(got.shape)
+    for j, col in enumerate(mesh.cols):
+        if col < 15:
+            assert (got[:, j] == [col * 8, 0, 200]).all()
+        else:
+            assert (got[:, j] == elevation[:, j]).all()
+    # without an image the layer is the elevation colours; a wrong shape is refused
+    np.testing.assert_array_equal(
+        vertex_colours(grid, mesh, "orthoimage"), elevation.reshape(-1, 3)
+    )
+    with pytest.raises(ValueError, match="the image is"):
+        vertex_colours(grid, mesh, "orthoimage", ortho=rgba[:10])

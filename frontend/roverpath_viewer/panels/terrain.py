@@ -1,8 +1,10 @@
-"""Folder "1 · Terrain" (the demo terrain, DEM uploads, the terrain line) and folder "View"
-(colour layer, grid and scale bar, the candidates' legend); draws the terrain mesh."""
+"""Folder "1 · Terrain" (the demo terrain, DEM uploads, the terrain line, the orthoimage) and
+folder "View" (colour layer, grid and scale bar, the candidates' legend); draws the terrain
+mesh."""
 
 from __future__ import annotations
 
+import io
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
@@ -15,6 +17,7 @@ from roverpath_viewer.frames import scene_point
 from roverpath_viewer.state import TabState
 from roverpath_viewer.terrain_view import (
     COLOUR_MODES,
+    MAX_FETCH_SIDE,
     TerrainGrid,
     display_mesh,
     legend_range,
@@ -55,6 +58,15 @@ class TerrainPanel:
             self.upload.on_upload(lambda _: self._on_upload())
             self.upload_md = gui.add_markdown("_Reading the API's upload limit…_")
             self.terrain_md = gui.add_markdown("_No terrain yet: pick the demo or upload a DEM._")
+            self.image_upload = gui.add_upload_button(
+                "Upload orthoimage",
+                icon=viser.Icon.PHOTO,
+                hint="GeoTIFF (grey or RGB) in the DTM's CRS or one it can be reprojected from",
+                disabled=True,
+            )
+            self.image_upload.on_upload(lambda _: self._on_image_upload())
+            self.image_md = gui.add_markdown("")
+        self.last_rgb: np.ndarray | None = None  # the mesh's vertex colours as last sent
 
     def build_view_folder(self) -> None:
         """Folder "View", further down the page (after "Export")."""
@@ -126,6 +138,65 @@ class TerrainPanel:
             f"uploading {name}",
         )
 
+    # --- orthoimages ---------------------------------------------------------------------------
+    def _on_image_upload(self) -> None:
+        state = self.state
+        file = self.image_upload.value
+        size = len(file.content)
+        limit = state.shared.limits.current()
+        if refusal(file.name, size, limit) is not None:
+            self.refuse_upload(file.name, size, limit)
+            return
+        if state.terrain is None or size == 0:
+            state.notify("Upload refused", f"{file.name}: no terrain shown, or an empty file.")
+            return
+        terrain_id, name, content = str(state.terrain["id"]), file.name, file.content
+
+        def send(api: RoverpathClient) -> tuple[dict[str, Any], Any]:
+            record = api.upload_image_bytes(terrain_id, content, name)
+            return record, self._fetch_pixels(api, terrain_id, record)
+
+        def shown(loaded: tuple[dict[str, Any], Any]) -> None:
+            self._show_image(terrain_id, *loaded)
+            self.colour_mode.value = "orthoimage"  # type: ignore[misc]
+
+        state.call(send, shown, f"uploading the orthoimage {name}")
+
+    def _fetch_pixels(self, api: RoverpathClient, terrain_id: str, record: dict[str, Any]) -> Any:
+        """The image's RGBA on the tab's grid (the same ``max_side`` as its elevations)."""
+        content, _ = api.image_npy(terrain_id, str(record["id"]), max_side=MAX_FETCH_SIDE)
+        return np.load(io.BytesIO(content), allow_pickle=False)
+
+    def _load_images(self, terrain_id: str) -> None:
+        """The newest orthoimage of the terrain, if it has one, for the "orthoimage" layer."""
+
+        def fetch(api: RoverpathClient) -> tuple[dict[str, Any], Any] | None:
+            images = api.images(terrain_id)
+            if not images:
+                return None
+            return images[-1], self._fetch_pixels(api, terrain_id, images[-1])
+
+        def got(loaded: tuple[dict[str, Any], Any] | None) -> None:
+            if loaded is not None:
+                self._show_image(terrain_id, *loaded)
+
+        self.state.call(fetch, got, "reading the terrain's orthoimages")
+
+    def _show_image(self, terrain_id: str, record: dict[str, Any], rgba: Any) -> None:
+        state, grid = self.state, self.state.grid
+        if not state.is_terrain(terrain_id) or grid is None:
+            return
+        if rgba.shape[:2] != grid.elevation_m.shape or rgba.shape[2] != 4:
+            state.notify("Orthoimage not shown", "its pixels do not match the terrain's grid.")
+            return
+        state.ortho, state.ortho_id = rgba, str(record["id"])
+        self.image_md.content = (
+            f"orthoimage **{record.get('name') or 'image'}** `{record['id'][:8]}`: covers "
+            f"{100 * float(record['coverage']):.0f} % of the terrain (colour by *orthoimage*)"
+        )
+        if self.colour_mode.value == "orthoimage":
+            self.draw_terrain()
+
     def fetch_terrain(self, record: dict[str, Any]) -> None:
         def fetch(api: RoverpathClient) -> Loaded:
             return record, TerrainGrid.fetch(api, record)
@@ -141,6 +212,11 @@ class TerrainPanel:
         same_terrain = state.is_terrain(record["id"])
         state.terrain, state.grid = record, grid
         state.mesh = display_mesh(grid)
+        if not same_terrain:
+            state.ortho, state.ortho_id = None, None
+            self.image_md.content = ""
+            self._load_images(str(record["id"]))
+        self.image_upload.disabled = False
         if reset or not same_terrain:  # soil maps belong to one terrain
             page.soil_panel.reset()
         if reset:
@@ -187,7 +263,9 @@ class TerrainPanel:
         layer = self.state.soil_layer
         if layer is not None and layer.classes.shape != grid.elevation_m.shape:
             layer = None
-        rgb = vertex_colours(grid, display, mode, soil, layer)
+        ortho = self.state.ortho
+        rgb = vertex_colours(grid, display, mode, soil, layer, ortho)
+        self.last_rgb = rgb
         rgba = np.column_stack([rgb, np.full(len(rgb), 255, np.uint8)])
         mesh = trimesh.Trimesh(
             vertices=display.vertices, faces=display.faces, vertex_colors=rgba, process=False
@@ -196,6 +274,10 @@ class TerrainPanel:
         self.colour_md.content = legend_range(grid, mode)
         if mode == "soil class":
             self.colour_md.content += "  \n" + soil_legend_html(layer, soil)
+        if mode == "orthoimage" and ortho is None:
+            self.colour_md.content += (
+                "  \n_This terrain has no orthoimage yet: upload one (1 · Terrain)._"
+            )
 
     def _draw_grid(self) -> None:
         """The grid under the map and a scale bar along its southern edge, just outside."""
