@@ -2,7 +2,8 @@
 
 :class:`Store` (``repository.py``) holds one Redis context (``context.py``: the client, key
 layout, TTLs, retry policy, storage ledger and a worker's decode cache, ``cache.py``) and one
-repository per resource over it: terrains with their soil maps (``terrains.py``), plans with
+repository per resource over it: terrains with their soil maps (``terrains.py``), their
+orthoimages (``images.py``), plans with
 their planning documents, simulations, samples, trajectories and results (``plans.py``),
 operator paths (``operator_paths.py``), running jobs and workers (``jobs.py``),
 Idempotency-Keys (``idempotency.py``) and the storage ledger (``quota.py``);

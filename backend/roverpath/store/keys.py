@@ -14,6 +14,9 @@ key                                        type    holds
 ``P:terrain:{tid}:soilmap:{sid}``          hash    ``record`` (JSON: legend, class counts ...),
                                                    ``classes`` (zlib ``.npy`` uint8 class grid)
 ``P:terrain:{tid}:soilmaps``               set     the ids of the terrain's soil maps
+``P:terrain:{tid}:image:{iid}``            hash    ``record`` (JSON), ``rgba`` (zlib ``.npy``
+                                                   uint8 RGBA on the terrain grid; images.py)
+``P:terrain:{tid}:images``                 set     the ids of the terrain's orthoimages
 ``P:plan:{pid}``                           hash    ``status``, ``terrain_id``, ``request`` (JSON),
                                                    ``stage``, ``fraction``, ``message``, ``error``
                                                    (JSON problem or empty), ``created_at``,
