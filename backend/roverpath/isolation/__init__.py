@@ -169,11 +169,12 @@ def read_upload_isolated(
 
 
 def read_image_isolated(
-    upload: bytes, filename: str, grid: Any, *, limits: IsolationLimits | None = None
+    upload: IO[bytes] | bytes, filename: str, grid: Any, *, limits: IsolationLimits | None = None
 ) -> Any:
     """Read an uploaded orthoimage onto ``grid`` (a
     :class:`roverpath.terrain.orthoimage.ImageGrid`) in a confined child: an
-    :class:`~roverpath.terrain.orthoimage.Orthoimage`. Same rules and errors as
+    :class:`~roverpath.terrain.orthoimage.Orthoimage`. ``upload``: bytes or a binary stream
+    (copied in chunks, never held whole). Same rules and errors as
     :func:`roverpath.terrain.orthoimage.read_orthoimage_at`, plus :class:`ReadLimitError`."""
     from roverpath.terrain.io import upload_file_name
 
@@ -181,7 +182,12 @@ def read_image_isolated(
     with tempfile.TemporaryDirectory(prefix="roverpath-image-") as directory:
         work_dir = Path(directory)
         stored = work_dir / upload_file_name(filename)
-        stored.write_bytes(upload)
+        with stored.open("wb") as out:
+            if isinstance(upload, bytes | bytearray | memoryview):
+                out.write(upload)
+            else:
+                while chunk := upload.read(_COPY_CHUNK_BYTES):
+                    out.write(chunk)
         request = {
             "op": "read_image",
             "path": str(stored),

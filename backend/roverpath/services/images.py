@@ -12,7 +12,7 @@ with ``max_side``, on the same coarser grid as ``GET …/elevation?max_side=`` (
 from __future__ import annotations
 
 import io
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 import rasterio
@@ -32,10 +32,16 @@ class ImageService:
         self.terrains = terrains
         self.store = terrains.store
 
-    def upload(self, terrain_id: str, data: bytes, filename: str) -> dict[str, Any]:
+    def upload(self, terrain_id: str, data: IO[bytes] | bytes, filename: str) -> dict[str, Any]:
+        """``data``: the file's bytes or a stream (read in chunks by the child's feeder)."""
         self.terrains.get(terrain_id)
         terrain = self.terrains.load(terrain_id)
-        if not data:
+        if isinstance(data, bytes | bytearray | memoryview):
+            empty = not data
+        else:
+            empty = not data.read(1)
+            data.seek(0)
+        if empty:
             raise InputError(
                 "the uploaded orthoimage is empty; send the GeoTIFF in the field 'file'.",
                 field="file",

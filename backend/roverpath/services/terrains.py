@@ -83,7 +83,7 @@ class UploadParser:
         with self._slot():
             return read_upload_isolated(upload, filename, limits=self.limits, **options)
 
-    def read_image(self, upload: bytes, filename: str, grid: Any) -> Any:
+    def read_image(self, upload: IO[bytes] | bytes, filename: str, grid: Any) -> Any:
         """An orthoimage upload onto a terrain's grid (services/images.py), in a child."""
         with self._slot():
             return read_image_isolated(upload, filename, grid, limits=self.limits)

@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from roverpath.store import codec
-from roverpath.store.context import StoreContext, as_str, new_id, stored_bytes
+from roverpath.store.context import StoreContext, as_bytes, as_str, new_id, stored_bytes
 
 
 class ImageRepository:
@@ -100,7 +100,7 @@ class ImageRepository:
         if raw is None:
             return None
         self._renew(terrain_id, [image_id])
-        return np.asarray(codec.unpack_array(raw if isinstance(raw, bytes) else raw.encode()))
+        return np.asarray(codec.unpack_array(as_bytes(raw)))
 
     def delete_all(self, terrain_id: str) -> None:
         """Delete the terrain's images and release their storage (the terrain is going)."""

@@ -292,7 +292,7 @@ def upload_image(
     terrain_id: str,
     file: Annotated[UploadFile, File(description="the orthoimage GeoTIFF")],
 ) -> dict[str, Any]:
-    record = service.upload(terrain_id, file.file.read(), file.filename or "")
+    record = service.upload(terrain_id, file.file, file.filename or "")
     response.headers["Location"] = record["links"]["self"]
     return record
 
