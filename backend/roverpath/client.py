@@ -9,6 +9,13 @@
 
 Every error answer (RFC 9457 problem document) raises :class:`ApiError`, whose message is the
 server's ``detail`` sentence.
+
+429 and 503 answers are retried, honouring ``Retry-After`` (seconds or an HTTP date), at most
+``max_retries`` times and never waiting more than ``max_retry_wait_s`` in all: the API answers
+those two statuses only for refusals that changed nothing (a rate limit, the parsers busy, the
+store unavailable or full, too many streams), so a retry cannot do anything twice. Past the
+bound the last answer raises :class:`ApiError` as any other. :meth:`RoverpathClient.wait`
+follows the plan's event stream and falls back to polling when the server refuses a stream.
 """
 
 from __future__ import annotations
@@ -16,6 +23,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable, Iterator
+from email.utils import parsedate_to_datetime
 from pathlib import Path
 from types import TracebackType
 from typing import Any, Literal, TypedDict, cast
@@ -23,6 +31,10 @@ from typing import Any, Literal, TypedDict, cast
 import httpx
 
 TERMINAL = ("succeeded", "failed", "cancelled")
+#: statuses retried after Retry-After: refusals that changed nothing on the server
+RETRIED_STATUSES = (429, 503)
+#: the wait before a retry of an answer without Retry-After: 0.5 s, 1 s, 2 s, …
+BACKOFF_S = 0.5
 
 
 class TerrainRecord(TypedDict):
@@ -75,6 +87,29 @@ class ApiError(Exception):
         return 400 <= self.status < 500
 
 
+def retry_delay_s(retry_after: str | None, attempt: int, *, now: float | None = None) -> float:
+    """Seconds to wait before retry number ``attempt`` (0 = the first): the ``Retry-After``
+    header's seconds or date when it has one that parses, else a doubling back-off."""
+    if retry_after:
+        value = retry_after.strip()
+        if value.isdigit():
+            return float(value)
+        try:
+            when = parsedate_to_datetime(value).timestamp()
+        except (TypeError, ValueError):
+            pass
+        else:
+            return max(0.0, when - (time.time() if now is None else now))
+    return BACKOFF_S * 2**attempt
+
+
+def _rewind(files: Any) -> None:
+    for item in (files or {}).values():
+        handle = item[1] if isinstance(item, tuple) else item
+        if hasattr(handle, "seek"):
+            handle.seek(0)
+
+
 class PlanTimeoutError(TimeoutError):
     """:meth:`RoverpathClient.wait` gave up before the plan finished."""
 
@@ -87,7 +122,13 @@ class RoverpathClient:
         api_key: str | None = None,
         timeout_s: float = 60.0,
         transport: httpx.BaseTransport | None = None,
+        max_retries: int = 3,
+        max_retry_wait_s: float = 60.0,
+        sleep: Callable[[float], None] = time.sleep,
     ) -> None:
+        self.max_retries = max_retries
+        self.max_retry_wait_s = max_retry_wait_s
+        self._sleep = sleep
         headers = {"Accept": "application/json"}
         if api_key:
             headers["X-API-Key"] = api_key
@@ -111,7 +152,17 @@ class RoverpathClient:
 
     # --- plumbing -----------------------------------------------------------------------------
     def _request(self, method: str, path: str, **kwargs: Any) -> httpx.Response:
-        response = self._http.request(method, path, **kwargs)
+        waited_s = 0.0
+        for attempt in range(self.max_retries + 1):
+            response = self._http.request(method, path, **kwargs)
+            if response.status_code not in RETRIED_STATUSES or attempt == self.max_retries:
+                break
+            delay_s = retry_delay_s(response.headers.get("Retry-After"), attempt)
+            if waited_s + delay_s > self.max_retry_wait_s:
+                break
+            waited_s += delay_s
+            self._sleep(delay_s)
+            _rewind(kwargs.get("files"))  # an uploaded file handle is sent again from its start
         if response.status_code >= 400:
             try:
                 problem = response.json()
@@ -132,14 +183,14 @@ class RoverpathClient:
         *,
         resolution_m: float | None = None,
         z_scale_m: float | None = None,
+        bbox: tuple[float, float, float, float] | None = None,
+        resample_m: float | None = None,
     ) -> TerrainRecord:
-        """Upload a DEM file (GeoTIFF, .npy, .asc, .csv, PNG, PDS3, ISIS3)."""
+        """Upload a DEM file (GeoTIFF, .npy, .asc, .csv, PNG, PDS3, ISIS3); ``bbox``
+        (xmin, ymin, xmax, ymax: map coordinates of the DEM's CRS, DEM frame without one) and
+        ``resample_m`` have the server read only that window, at that coarser cell size."""
         file = Path(path)
-        data: dict[str, str] = {}
-        if resolution_m is not None:
-            data["resolution_m"] = repr(float(resolution_m))
-        if z_scale_m is not None:
-            data["z_scale_m"] = repr(float(z_scale_m))
+        data = _upload_fields(resolution_m, z_scale_m, bbox, resample_m)
         with file.open("rb") as handle:
             files = {"file": (file.name, handle, "application/octet-stream")}
             return cast(
@@ -153,12 +204,10 @@ class RoverpathClient:
         *,
         resolution_m: float | None = None,
         z_scale_m: float | None = None,
+        bbox: tuple[float, float, float, float] | None = None,
+        resample_m: float | None = None,
     ) -> TerrainRecord:
-        data: dict[str, str] = {}
-        if resolution_m is not None:
-            data["resolution_m"] = repr(float(resolution_m))
-        if z_scale_m is not None:
-            data["z_scale_m"] = repr(float(z_scale_m))
+        data = _upload_fields(resolution_m, z_scale_m, bbox, resample_m)
         files = {"file": (filename, content, "application/octet-stream")}
         return cast(TerrainRecord, self._json("POST", "/api/v1/terrains", files=files, data=data))
 
@@ -171,7 +220,23 @@ class RoverpathClient:
         return cast(TerrainRecord, self._json("GET", f"/api/v1/terrains/{terrain_id}"))
 
     def elevation(self, terrain_id: str) -> dict[str, Any]:
+        """The elevation grid as JSON rows (null = nodata); :meth:`elevation_array` is the
+        compact form."""
         return dict(self._json("GET", f"/api/v1/terrains/{terrain_id}/elevation"))
+
+    def elevation_array(self, terrain_id: str, **query: Any) -> Any:
+        """The elevation grid as a numpy array (row 0 the northern edge, NaN = nodata), read
+        from the API's binary ``.npy`` answer; ``query`` adds the endpoint's other parameters."""
+        import io
+
+        import numpy as np
+
+        response = self._request(
+            "GET",
+            f"/api/v1/terrains/{terrain_id}/elevation",
+            params={**query, "format": "npy"},
+        )
+        return np.load(io.BytesIO(response.content), allow_pickle=False)
 
     def elevation_npy(
         self, terrain_id: str, *, max_side: int | None = None
@@ -256,9 +321,13 @@ class RoverpathClient:
     def submit_plan(
         self,
         terrain_id: str,
-        start_m: tuple[float, float],
-        goal_m: tuple[float, float],
+        start_m: tuple[float, float] | None = None,
+        goal_m: tuple[float, float] | None = None,
         *,
+        start_map: tuple[float, float] | None = None,
+        goal_map: tuple[float, float] | None = None,
+        start_lonlat: tuple[float, float] | None = None,
+        goal_lonlat: tuple[float, float] | None = None,
         rover: str | None = None,
         soil: str | None = None,
         planner: dict[str, Any] | None = None,
@@ -267,14 +336,24 @@ class RoverpathClient:
         soil_map_id: str | None = None,
         idempotency_key: str | None = None,
     ) -> PlanRecord:
-        """Queue a plan; ``uncertainty={"samples": N, "seed": S}`` adds the soil Monte Carlo,
-        ``soil_map_id`` plans on a stored soil map, and ``idempotency_key`` makes a retry of
-        this call safe (a repeat gets the first plan, not a second one)."""
-        body: dict[str, Any] = {
-            "terrain_id": terrain_id,
-            "start_m": [float(start_m[0]), float(start_m[1])],
-            "goal_m": [float(goal_m[0]), float(goal_m[1])],
-        }
+        """Queue a plan from start to goal given in one frame: ``start_m``/``goal_m`` (DEM
+        frame, metres from the lower-left cell centre), ``start_map``/``goal_map`` (x, y in
+        the DEM's CRS) or ``start_lonlat``/``goal_lonlat`` (degrees on the DEM's body); the
+        API refuses a mix (422 naming the fields). ``uncertainty={"samples": N, "seed": S}``
+        adds the soil Monte Carlo, ``soil_map_id`` plans on a stored soil map, and
+        ``idempotency_key`` makes a retry of this call safe (a repeat gets the first plan,
+        not a second one)."""
+        body: dict[str, Any] = {"terrain_id": terrain_id}
+        for name, point in (
+            ("start_m", start_m),
+            ("goal_m", goal_m),
+            ("start_map", start_map),
+            ("goal_map", goal_map),
+            ("start_lonlat", start_lonlat),
+            ("goal_lonlat", goal_lonlat),
+        ):
+            if point is not None:
+                body[name] = [float(point[0]), float(point[1])]
         for name, value in (
             ("rover", rover),
             ("soil", soil),
@@ -318,31 +397,84 @@ class RoverpathClient:
         timeout_s: float = 600.0,
         poll_s: float = 0.25,
         on_progress: Callable[[PlanRecord], None] | None = None,
+        stream: bool = True,
     ) -> PlanRecord:
-        """Poll until the plan has finished (succeeded, failed or cancelled) and return it."""
+        """Until the plan has finished (succeeded, failed or cancelled); returns it with its
+        result. Follows the plan's event stream (``on_progress`` gets each change, without the
+        result), re-opening it if the connection drops; polls every ``poll_s`` instead when
+        ``stream`` is False or the server refuses a stream (429/503 past the retries)."""
         deadline = time.monotonic() + timeout_s
         last_version = -1
-        while True:
-            plan = self.get_plan(plan_id)
+
+        def seen(plan: PlanRecord) -> None:
+            nonlocal last_version
             if on_progress is not None and plan["version"] != last_version:
                 on_progress(plan)
             last_version = plan["version"]
-            if plan["status"] in TERMINAL:
-                return plan
+
+        while stream:
+            try:
+                for event, data in self._events(plan_id, deadline):
+                    if event == "progress":
+                        seen(cast(PlanRecord, data))
+                    elif event == "end":
+                        plan = self.get_plan(plan_id)
+                        seen(plan)
+                        return plan
+            except ApiError as exc:
+                if exc.status not in RETRIED_STATUSES:
+                    raise
+                stream = False  # the server holds as many streams as it may: poll
+            except httpx.TransportError:
+                pass  # the connection dropped: open the stream again (or time out)
             if time.monotonic() > deadline:
-                raise PlanTimeoutError(
-                    f"plan {plan_id} is still {plan['status']} after {timeout_s:g} s; it goes on "
-                    "on the server: wait again, or cancel it."
-                )
+                raise self._still_running(plan_id, timeout_s)
+        etag = None
+        while True:
+            # a conditional status read without the result: 304 while nothing changed
+            response = self._request(
+                "GET",
+                f"/api/v1/plans/{plan_id}",
+                params={"result": "false"},
+                headers={"If-None-Match": etag} if etag else {},
+            )
+            if response.status_code != 304:
+                etag = response.headers.get("ETag")
+                plan = cast(PlanRecord, response.json())
+                if plan["status"] in TERMINAL:
+                    plan = self.get_plan(plan_id)
+                    seen(plan)
+                    return plan
+                seen(plan)
+            if time.monotonic() > deadline:
+                raise self._still_running(plan_id, timeout_s)
             time.sleep(poll_s)
 
-    def events(self, plan_id: str) -> Iterator[tuple[str, dict[str, Any]]]:
-        """The plan's server-sent events as (event, data) pairs until it has finished."""
+    def _still_running(self, plan_id: str, timeout_s: float) -> PlanTimeoutError:
+        return PlanTimeoutError(
+            f"plan {plan_id} has not finished after {timeout_s:g} s; it goes on on the server: "
+            "wait again, or cancel it."
+        )
+
+    def _events(self, plan_id: str, deadline: float) -> Iterator[tuple[str, dict[str, Any]]]:
+        """:meth:`events`, ending (TransportError) at ``deadline``: the stream's keep-alive
+        comments arrive every few seconds, so a read timeout bounds the wait."""
+        read_s = max(1.0, min(30.0, deadline - time.monotonic()))
+        for item in self.events(plan_id, read_timeout_s=read_s):
+            yield item
+            if time.monotonic() > deadline:
+                return
+
+    def events(
+        self, plan_id: str, *, read_timeout_s: float | None = None
+    ) -> Iterator[tuple[str, dict[str, Any]]]:
+        """The plan's server-sent events as (event, data) pairs until it has finished
+        (``read_timeout_s``: the longest silence before httpx.ReadTimeout; None: no limit)."""
         with self._http.stream(
             "GET",
             f"/api/v1/plans/{plan_id}/events",
             headers={"Accept": "text/event-stream"},
-            timeout=httpx.Timeout(self._http.timeout.connect, read=None),
+            timeout=httpx.Timeout(self._http.timeout.connect, read=read_timeout_s),
         ) as response:
             if response.status_code >= 400:
                 response.read()
@@ -460,3 +592,22 @@ class RoverpathClient:
     def ready(self) -> dict[str, Any]:
         response = self._http.get("/readyz")
         return dict(response.json())
+
+
+def _upload_fields(
+    resolution_m: float | None,
+    z_scale_m: float | None,
+    bbox: tuple[float, float, float, float] | None,
+    resample_m: float | None,
+) -> dict[str, str]:
+    """The form fields of a terrain upload (numbers as Python writes them back exactly)."""
+    data: dict[str, str] = {}
+    if resolution_m is not None:
+        data["resolution_m"] = repr(float(resolution_m))
+    if z_scale_m is not None:
+        data["z_scale_m"] = repr(float(z_scale_m))
+    if bbox is not None:
+        data["bbox"] = ",".join(repr(float(v)) for v in bbox)
+    if resample_m is not None:
+        data["resample_m"] = repr(float(resample_m))
+    return data

@@ -5,11 +5,16 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from pathlib import Path
 from typing import Any
 
 from roverpath.errors import InputError
+
+#: Exit status of a plan that found no path from start to goal (its result is still written;
+#: 2 is bad input, 1 a failure).
+EXIT_NO_PATH = 3
 
 
 def point_m(text: str) -> tuple[float, float]:
@@ -49,6 +54,92 @@ def _pair(text: str, expected: str) -> tuple[float, float]:
     if not (math.isfinite(a) and math.isfinite(b)):
         raise argparse.ArgumentTypeError(f"expected finite coordinates, got {text!r}")
     return (a, b)
+
+
+def add_api_options(p: argparse.ArgumentParser) -> None:
+    """``--api`` and ``--api-key`` of the commands that talk to the HTTP API."""
+    p.add_argument(
+        "--api",
+        default=os.environ.get("ROVERPATH_API_URL", "http://127.0.0.1:8000"),
+        help="API base URL (ROVERPATH_API_URL, default http://127.0.0.1:8000)",
+    )
+    p.add_argument(
+        "--api-key",
+        default=os.environ.get("ROVERPATH_API_KEY"),
+        help="API key (ROVERPATH_API_KEY)",
+    )
+
+
+def add_endpoint_options(p: argparse.ArgumentParser) -> None:
+    """Start and goal in each frame: ``--start/--goal`` (DEM frame, metres),
+    ``--start-map/--goal-map`` (the DEM's CRS), ``--start-lonlat/--goal-lonlat`` (degrees on the
+    DEM's body); a command takes exactly one pair."""
+    for end in ("start", "goal"):
+        p.add_argument(
+            f"--{end}",
+            type=point_m,
+            help=f"{end} X,Y in metres, DEM frame (negative: --{end}=-3,1)",
+        )
+    for end in ("start", "goal"):
+        p.add_argument(
+            f"--{end}-map",
+            type=point_map,
+            help=f"{end} X,Y in the DEM's coordinate reference system",
+        )
+    for end in ("start", "goal"):
+        p.add_argument(
+            f"--{end}-lonlat",
+            type=point_lonlat,
+            help=f"{end} LON,LAT in degrees on the DEM's body (its CRS's geographic CRS)",
+        )
+
+
+def bbox_arg(text: str) -> tuple[float, float, float, float]:
+    """``XMIN,YMIN,XMAX,YMAX`` (for negative numbers write ``--bbox=-10,-10,10,10``). Only the
+    syntax is checked here; the reader refuses a non-finite, inverted or outside bbox with one
+    sentence of its own."""
+    parts = text.split(",")
+    try:
+        if len(parts) != 4:
+            raise ValueError
+        xmin, ymin, xmax, ymax = (float(part) for part in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected XMIN,YMIN,XMAX,YMAX (four numbers: xmin,ymin,xmax,ymax), got {text!r}"
+        ) from None
+    return (xmin, ymin, xmax, ymax)
+
+
+def add_window_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--bbox`` and ``--resample-m``, on every command that reads or uploads a ``--dem``."""
+    parser.add_argument(
+        "--bbox",
+        type=bbox_arg,
+        metavar="XMIN,YMIN,XMAX,YMAX",
+        help="read only the cells whose centres lie in this box: map coordinates of the DEM's "
+        "CRS, or DEM-frame metres for a DEM without one (negative: --bbox=-10,-10,10,10)",
+    )
+    parser.add_argument(
+        "--resample-m",
+        type=float,
+        metavar="D",
+        help="average to this coarser cell size on read (nodata cells left out of each mean)",
+    )
+
+
+def refuse_window_without_dem(args: argparse.Namespace) -> None:
+    """``--bbox`` / ``--resample-m`` choose what is read of a ``--dem``; without one, refuse."""
+    given = [
+        option
+        for option, value in (("--bbox", args.bbox), ("--resample-m", args.resample_m))
+        if value is not None
+    ]
+    if given:
+        raise InputError(
+            f"{' and '.join(given)} choose{'s' if len(given) == 1 else ''} what is read of a "
+            "DEM file, so give the file with --dem.",
+            field="bbox" if args.bbox is not None else "resample_m",
+        )
 
 
 def write_json(payload: Any, out: str | None, *, to_stdout: bool) -> None:

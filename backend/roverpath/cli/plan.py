@@ -2,6 +2,9 @@
 
 Without ``--plan-only`` it runs :func:`roverpath.pipeline.run.run_pipeline` and prints Table 1 (the
 candidates) and Table 2 (their dynamic mobility index) of the paper and the recommendation.
+
+Exit codes: 0 with candidates, 2 for a bad input (the sentence on stderr), 3 when the map has no
+path from start to goal (the result is still written; its ``no_path.reason`` on stderr).
 """
 
 from __future__ import annotations
@@ -15,7 +18,14 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
-from roverpath.cli.common import point_lonlat, point_m, point_map, table, write_json
+from roverpath.cli.common import (
+    EXIT_NO_PATH,
+    add_endpoint_options,
+    add_window_arguments,
+    refuse_window_without_dem,
+    table,
+    write_json,
+)
 from roverpath.dynamics import DynamicsParams
 from roverpath.errors import InputError
 from roverpath.evaluation.uncertainty import (
@@ -23,7 +33,13 @@ from roverpath.evaluation.uncertainty import (
     DEFAULT_MIN_SUCCESS_PROBABILITY,
     UncertaintySpec,
 )
-from roverpath.exports import paths_geojson, trajectory_csv, waypoints, waypoints_csv
+from roverpath.exports import (
+    paths_geojson,
+    trajectory_csv,
+    waypoints,
+    waypoints_csv,
+    with_map_columns,
+)
 from roverpath.pipeline import PipelineResult, evaluate_operator_path, run_pipeline
 from roverpath.pipeline.inputs import PLANNER_OPTIONS, dem_frame_request, endpoint_fields
 from roverpath.pipeline.result import planning_document
@@ -66,28 +82,8 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("--dem", help="DEM file (GeoTIFF, .npy, .asc, .csv, .png, PDS3/PDS4/ISIS3)")
     p.add_argument("--resolution-m", type=float, help="cell size, for files without one")
     p.add_argument("--z-scale-m", type=float, help="metres per grey level (PNG height maps)")
-    p.add_argument(
-        "--start", type=point_m, help="start X,Y in metres, DEM frame (negative: --start=-3,1)"
-    )
-    p.add_argument(
-        "--goal", type=point_m, help="goal X,Y in metres, DEM frame (negative: --goal=-3,1)"
-    )
-    p.add_argument(
-        "--start-map", type=point_map, help="start X,Y in the DEM's coordinate reference system"
-    )
-    p.add_argument(
-        "--goal-map", type=point_map, help="goal X,Y in the DEM's coordinate reference system"
-    )
-    p.add_argument(
-        "--start-lonlat",
-        type=point_lonlat,
-        help="start LON,LAT in degrees on the DEM's body (its CRS's geographic CRS)",
-    )
-    p.add_argument(
-        "--goal-lonlat",
-        type=point_lonlat,
-        help="goal LON,LAT in degrees on the DEM's body (its CRS's geographic CRS)",
-    )
+    add_window_arguments(p)
+    add_endpoint_options(p)
     p.add_argument("--rover", default="default", help="rover preset (default: default)")
     p.add_argument("--soil", help="soil preset (used by the simulation)")
     p.add_argument(
@@ -145,13 +141,24 @@ def add_parser(subparsers: Any) -> None:
     p.set_defaults(func=run_plan)
 
 
+def _demo_terrain(args: argparse.Namespace) -> Terrain:
+    refuse_window_without_dem(args)
+    return default_demo_terrain()
+
+
 def run_plan(args: argparse.Namespace) -> int:
     if args.soil is not None:
         soil_preset(args.soil)  # refuse an unknown soil before planning
     terrain = (
-        read_dem(args.dem, resolution_m=args.resolution_m, z_scale_m=args.z_scale_m)
+        read_dem(
+            args.dem,
+            resolution_m=args.resolution_m,
+            z_scale_m=args.z_scale_m,
+            bbox=args.bbox,
+            resample_m=args.resample_m,
+        )
         if args.dem
-        else default_demo_terrain()
+        else _demo_terrain(args)
     )
     start, goal = _endpoints_m(args, terrain)
     soil_map = _soil_map(args, terrain)
@@ -179,6 +186,7 @@ def run_plan(args: argparse.Namespace) -> int:
         print(format_plan(result))
     if result.no_path is not None:
         print(f"roverpath: {result.no_path['reason']}", file=sys.stderr)
+        return EXIT_NO_PATH
     return 0
 
 
@@ -301,6 +309,7 @@ def _run_full(
             )
     if result.planning.no_path is not None:
         print(f"roverpath: {result.planning.no_path['reason']}", file=sys.stderr)
+        return EXIT_NO_PATH
     return 0
 
 
@@ -331,7 +340,7 @@ def export_result(
         label = path["label"]
         if label in trajectories:
             f = out_dir / f"trajectory-{label}.csv"
-            f.write_text(trajectory_csv(trajectories[label]))
+            f.write_text(trajectory_csv(with_map_columns(trajectories[label], to_map)))
             written.append(f)
         f = out_dir / f"waypoints-{label}.csv"
         f.write_text(waypoints_csv(waypoints(path["smoothed_xyz"], speed, to_map=to_map)))

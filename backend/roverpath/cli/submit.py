@@ -7,14 +7,22 @@ with a progress bar on stderr and the result as a table or JSON on stdout.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import httpx
 
-from roverpath.cli.common import point_m, table, write_json
+from roverpath.cli.common import (
+    EXIT_NO_PATH,
+    add_api_options,
+    add_endpoint_options,
+    add_window_arguments,
+    refuse_window_without_dem,
+    table,
+    write_json,
+)
 from roverpath.client import ApiError, PlanRecord, PlanTimeoutError, RoverpathClient
 from roverpath.errors import InputError
 from roverpath.terrain.fractal import DEFAULT_DEMO_GOAL_M, DEFAULT_DEMO_START_M
@@ -29,23 +37,14 @@ def add_parser(subparsers: Any) -> None:
         description="Upload a DEM (or use a stored terrain, or the default demo terrain), "
         "submit a plan, follow it with a progress bar and print or save the result.",
     )
-    p.add_argument(
-        "--api",
-        default=os.environ.get("ROVERPATH_API_URL", "http://127.0.0.1:8000"),
-        help="API base URL (ROVERPATH_API_URL, default http://127.0.0.1:8000)",
-    )
-    p.add_argument(
-        "--api-key",
-        default=os.environ.get("ROVERPATH_API_KEY"),
-        help="API key (ROVERPATH_API_KEY)",
-    )
+    add_api_options(p)
     source = p.add_mutually_exclusive_group()
     source.add_argument("--dem", help="DEM file to upload")
     source.add_argument("--terrain-id", help="a terrain already on the server")
     p.add_argument("--resolution-m", type=float, help="cell size, for files without one")
     p.add_argument("--z-scale-m", type=float, help="metres per grey level (PNG height maps)")
-    p.add_argument("--start", type=point_m, help="start X,Y in metres (DEM frame)")
-    p.add_argument("--goal", type=point_m, help="goal X,Y in metres (DEM frame)")
+    add_window_arguments(p)
+    add_endpoint_options(p)
     p.add_argument("--rover", help="rover preset")
     p.add_argument("--soil", help="soil preset")
     p.add_argument("--max-candidates", type=int, help="candidate cap (6)")
@@ -61,9 +60,15 @@ def add_parser(subparsers: Any) -> None:
 
 
 def run_submit(args: argparse.Namespace) -> int:
+    return with_api(args, _submit)
+
+
+def with_api(args: argparse.Namespace, command: Callable[[RoverpathClient, Any], int]) -> int:
+    """Run ``command(api, args)`` against ``--api``: an API refusal (4xx) is bad input (its
+    sentence, exit 2); the API failing, unreachable, or a wait that timed out exit 1."""
     try:
         with RoverpathClient(args.api, api_key=args.api_key) as api:
-            return _submit(api, args)
+            return command(api, args)
     except ApiError as exc:
         if exc.is_client_error:
             raise InputError(str(exc)) from None
@@ -81,28 +86,78 @@ def run_submit(args: argparse.Namespace) -> int:
         return 1
 
 
+def exit_status(done: PlanRecord) -> int:
+    """A finished plan as an exit status, with the reason on stderr when it is not 0: 0
+    succeeded with candidates, 3 succeeded but no path exists, 2 refused for its input (a
+    4xx problem), 1 failed otherwise or cancelled."""
+    if done["status"] == "succeeded":
+        no_path = (done.get("result") or {}).get("no_path")
+        if no_path:
+            print(f"roverpath: {no_path['reason']}", file=sys.stderr)
+            return EXIT_NO_PATH
+        return 0
+    error = done.get("error") or {}
+    reason = error.get("detail") or done["progress"]["message"]
+    print(f"roverpath: plan {done['status']}: {reason}", file=sys.stderr)
+    return 2 if 400 <= int(error.get("status") or 500) < 500 else 1
+
+
+#: The start/goal options, by the request field each gives.
+_ENDPOINT_OPTIONS = {
+    "start_m": "start",
+    "goal_m": "goal",
+    "start_map": "start_map",
+    "goal_map": "goal_map",
+    "start_lonlat": "start_lonlat",
+    "goal_lonlat": "goal_lonlat",
+}
+
+_NEED_ENDPOINTS = (
+    "give --start X,Y and --goal X,Y in metres (DEM frame), --start-map and --goal-map in "
+    "the DEM's coordinate reference system, or --start-lonlat and --goal-lonlat"
+)
+
+
+def _endpoints(args: argparse.Namespace) -> dict[str, tuple[float, float]]:
+    """The start/goal options given, as request fields (the API checks that they are one
+    pair of one frame, and refuses map/lonlat on a terrain without a CRS)."""
+    return {
+        field: value
+        for field, option in _ENDPOINT_OPTIONS.items()
+        if (value := getattr(args, option)) is not None
+    }
+
+
 def _submit(api: RoverpathClient, args: argparse.Namespace) -> int:
+    endpoints = _endpoints(args)
     if args.dem:
         if not Path(args.dem).is_file():
             raise InputError(f"there is no DEM file at {args.dem!r}.")
         terrain = api.upload_terrain(
-            args.dem, resolution_m=args.resolution_m, z_scale_m=args.z_scale_m
+            args.dem,
+            resolution_m=args.resolution_m,
+            z_scale_m=args.z_scale_m,
+            bbox=args.bbox,
+            resample_m=args.resample_m,
         )
-        if args.start is None or args.goal is None:
+        if not endpoints:
             raise InputError(
-                f"uploaded terrain {terrain['id']}; now give --start X,Y and --goal X,Y "
+                f"uploaded terrain {terrain['id']}; now {_NEED_ENDPOINTS} "
                 f"(with --terrain-id {terrain['id']} to reuse it)."
             )
-        start, goal = args.start, args.goal
     elif args.terrain_id:
+        refuse_window_without_dem(args)
         terrain = api.get_terrain(args.terrain_id)
-        if args.start is None or args.goal is None:
-            raise InputError("with --terrain-id, give --start X,Y and --goal X,Y in metres.")
-        start, goal = args.start, args.goal
+        if not endpoints:
+            raise InputError(f"with --terrain-id, {_NEED_ENDPOINTS}.")
     else:
+        refuse_window_without_dem(args)
         terrain = api.fractal_terrain(demo=True)
-        start = args.start or DEFAULT_DEMO_START_M
-        goal = args.goal or DEFAULT_DEMO_GOAL_M
+        if not endpoints or set(endpoints) <= {"start_m", "goal_m"}:
+            endpoints = {
+                "start_m": args.start or DEFAULT_DEMO_START_M,
+                "goal_m": args.goal or DEFAULT_DEMO_GOAL_M,
+            }
     print(
         f"terrain {terrain['id']}: {terrain['rows']}×{terrain['cols']} cells of "
         f"{terrain['resolution_m']:g} m",
@@ -114,7 +169,16 @@ def _submit(api: RoverpathClient, args: argparse.Namespace) -> int:
         if v is not None
     }
     plan = api.submit_plan(
-        terrain["id"], start, goal, rover=args.rover, soil=args.soil, planner=planner or None
+        terrain["id"],
+        endpoints.get("start_m"),
+        endpoints.get("goal_m"),
+        start_map=endpoints.get("start_map"),
+        goal_map=endpoints.get("goal_map"),
+        start_lonlat=endpoints.get("start_lonlat"),
+        goal_lonlat=endpoints.get("goal_lonlat"),
+        rover=args.rover,
+        soil=args.soil,
+        planner=planner or None,
     )
     print(
         f"plan {plan['id']} queued: {args.api.rstrip('/')}/api/v1/plans/{plan['id']}",
@@ -131,12 +195,7 @@ def _submit(api: RoverpathClient, args: argparse.Namespace) -> int:
     write_json(done, args.out, to_stdout=args.json)
     if not args.json:
         print(format_result(done))
-    if done["status"] == "succeeded":
-        return 0
-    error = done.get("error") or {}
-    reason = error.get("detail") or done["progress"]["message"]
-    print(f"roverpath: plan {done['status']}: {reason}", file=sys.stderr)
-    return 2 if 400 <= int(error.get("status") or 500) < 500 else 1
+    return exit_status(done)
 
 
 def _save_trajectories(api: RoverpathClient, plan: PlanRecord, directory: Path) -> None:

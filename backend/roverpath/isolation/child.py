@@ -94,7 +94,7 @@ def _answer_terrain(out: BinaryIO, terrain: Any, confined: bool) -> None:
         "metadata": terrain.metadata,
         "confined": confined,
     }
-    write_frame(out, header, z.tobytes())
+    write_frame(out, header, memoryview(z.data).cast("B"))  # the array itself, not a copy
 
 
 def _answer_image(out: BinaryIO, image: Any, confined: bool) -> None:

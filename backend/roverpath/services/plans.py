@@ -16,12 +16,15 @@ import json
 import math
 from collections.abc import AsyncIterator
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 from roverpath.dynamics import DynamicsParams
 from roverpath.errors import InputError, PlacementError
+from roverpath.exports import with_map_columns
 from roverpath.jobs.dispatch import JobQueue
 from roverpath.jobs.fairness import owner_backlog, rank_priority
+from roverpath.observability.context import current_request_id
 from roverpath.pipeline import work
 from roverpath.pipeline.inputs import (
     PlanningInputs,
@@ -41,6 +44,7 @@ from roverpath.store.keys import ID_PATTERN, LABEL_PATTERN
 from roverpath.store.records import CANCELLED, SUCCEEDED
 from roverpath.store.work import ActivePlans
 from roverpath.terrain import Terrain
+from roverpath.terrain.frames import map_xy_of_dem_origin
 
 API_PREFIX = "/api/v1"
 
@@ -170,6 +174,7 @@ class PlanService:
                 request,
                 owner=owner,
                 expected_bytes=estimate_result_bytes(inputs, terrain),  # 413/429 past the quota
+                request_id=current_request_id() or "",
             )
             self.active.bind(slot, record.id)
         except Exception:
@@ -254,6 +259,7 @@ class PlanService:
                 ),
             },
             "request": record.request,
+            "request_id": record.request_id or None,
             "error": record.error,
             "result": None,
             "links": {
@@ -297,7 +303,16 @@ class PlanService:
             else:
                 why = f"no trajectory: candidate {label} ended as {status!r} without one."
             raise NotFoundError(why)
-        return as_columns(data)
+        return self.in_map_frame(record.terrain_id, as_columns(data))
+
+    def in_map_frame(self, terrain_id: str, columns: dict[str, list[Any]]) -> dict[str, list[Any]]:
+        """A time series with ``x_map``/``y_map`` added when the plan's terrain is
+        georeferenced (from its stored record alone: no elevation grid is read)."""
+        terrain = self.store.terrains.get_record(terrain_id)
+        if terrain is None or not terrain.record.get("georeferenced"):
+            return columns
+        origin_m = tuple(terrain.record["origin_m"])
+        return with_map_columns(columns, partial(map_xy_of_dem_origin, origin_m))
 
     async def events(
         self, plan_id: str, records: AsyncIterator[PlanRecord | None] | None = None
