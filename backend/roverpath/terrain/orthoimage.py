@@ -167,7 +167,8 @@ def _read_dataset(dataset: Any, name: str, grid: ImageGrid) -> Orthoimage:
         masked=True,
     )
     transform = src_transform * Affine.scale(width / out_w, height / out_h)
-    data = np.asarray(raw.filled(np.nan) if raw.dtype.kind == "f" else raw.data, dtype=np.float64)
+    # float32 throughout (exact for uint8 and uint16; ample for display): half the memory
+    data = np.asarray(raw.filled(np.nan) if raw.dtype.kind == "f" else raw.data, dtype=np.float32)
     valid: NDArray[np.bool_] = np.asarray(
         ~np.ma.getmaskarray(raw).any(axis=0) & np.isfinite(data).all(axis=0), dtype=bool
     )
@@ -177,13 +178,16 @@ def _read_dataset(dataset: Any, name: str, grid: ImageGrid) -> Orthoimage:
         top = 255.0 if np.dtype(dataset.dtypes[-1]) == np.uint8 else float(np.nanmax(alpha) or 1)
         valid &= alpha >= 0.5 * top
     colour = _to_bytes(data[:colour_bands], valid, np.dtype(dataset.dtypes[0]))
-    layers = np.concatenate([colour, valid[None].astype(np.float64) * 255.0])
-    out = np.full((layers.shape[0], grid.rows, grid.cols), np.nan)
+    layers = np.concatenate([colour, valid[None].astype(np.float32) * 255.0]).astype(np.float32)
+    del data, raw
+    out = np.full((layers.shape[0], grid.rows, grid.cols), np.nan, dtype=np.float32)
     dst_transform = grid.transform
     pixel_out = math.hypot(transform.a, transform.b)
     for i in range(layers.shape[0]):
         reproject(
-            np.where(valid, layers[i], np.nan) if i < layers.shape[0] - 1 else layers[i],
+            np.where(valid, layers[i], np.float32(np.nan))
+            if i < layers.shape[0] - 1
+            else layers[i],
             out[i],
             src_transform=transform,
             src_crs=src_crs or dst_crs or CRS.from_epsg(3857),
@@ -270,7 +274,7 @@ def _check_overlap(
         )
 
 
-def _to_bytes(bands: NDArray[np.float64], valid: NDArray[np.bool_], dtype: np.dtype[Any]) -> Any:
+def _to_bytes(bands: NDArray[Any], valid: NDArray[np.bool_], dtype: np.dtype[Any]) -> Any:
     """0–255 values of the colour bands: uint8 as they are, others stretched 2–98 %."""
     if dtype == np.uint8:
         return bands
