@@ -120,6 +120,10 @@ class Elevation(BaseModel):
     cols: int
     resolution_m: float
     origin_m: tuple[float, float]
+    step: int = Field(1, description="source cells per block side (1: the full grid)")
+    offset_m: tuple[float, float] = Field(
+        (0.0, 0.0), description="DEM-frame centre of this grid's lower-left cell"
+    )
     z_min_m: float
     z_max_m: float
     elevation_m: list[list[float | None]]
@@ -634,3 +638,17 @@ FIELD_RANGES: dict[str, str] = {
     **field_ranges(PlanRequest),
     **field_ranges(FractalRequest),
 }
+
+
+class OrthoimageRecord(BaseModel):
+    """An orthoimage beside a terrain, resampled onto the terrain's grid."""
+
+    id: str
+    terrain_id: str
+    name: str | None
+    rows: int
+    cols: int
+    coverage: float = Field(description="share of the terrain's cells the image covers")
+    source: dict[str, Any] = Field(description="the file's pixels, bands, type and CRS")
+    created_at: float
+    links: dict[str, str]

@@ -21,6 +21,9 @@ key                                        type    holds
 ``P:terrain:{tid}:soilmap:{sid}``          hash    ``record`` (JSON: legend, class counts ...),
                                                    ``classes`` (zlib ``.npy`` uint8 class grid)
 ``P:terrain:{tid}:soilmaps``               set     the ids of the terrain's soil maps
+``P:terrain:{tid}:image:{iid}``            hash    ``record`` (JSON), ``rgba`` (zlib ``.npy``
+                                                   uint8 RGBA on the terrain grid; images.py)
+``P:terrain:{tid}:images``                 set     the ids of the terrain's orthoimages
 ``P:plan:{pid}``                           hash    ``status``, ``terrain_id``, ``request`` (JSON),
                                                    ``stage``, ``fraction``, ``message``, ``error``
                                                    (JSON problem or empty), ``created_at``,
@@ -105,6 +108,12 @@ class KeyLayout:
 
     def terrain_staging(self, terrain_id: str) -> str:
         return f"{self.prefix}:terrain:{terrain_id}:staging"
+
+    def image(self, terrain_id: str, image_id: str) -> str:
+        return f"{self.terrain(terrain_id)}:image:{image_id}"
+
+    def images(self, terrain_id: str) -> str:
+        return f"{self.terrain(terrain_id)}:images"
 
     def soil_map(self, terrain_id: str, soil_map_id: str) -> str:
         return f"{self.prefix}:terrain:{terrain_id}:soilmap:{soil_map_id}"

@@ -505,12 +505,16 @@ class TerrainRepository:
     def renew(self, pipe: Pipeline, terrain_id: str, soil_map_ids: list[str]) -> None:
         """Queue on ``pipe`` a full ``terrain_ttl_s`` for the terrain, its soil-map index and
         each of ``soil_map_ids``: the one place a terrain's use renews what comes with it, so a
-        soil map never expires before the terrain it belongs to (nor before a plan on it)."""
+        soil map (or orthoimage) never expires before the terrain it belongs to (nor before a
+        plan on it)."""
         keys = self.ctx.keys
+        image_ids = [as_str(v) for v in self.ctx.redis.smembers(keys.images(terrain_id))]
         for k in (
             keys.terrain(terrain_id),
             keys.soil_maps(terrain_id),
             *(keys.soil_map(terrain_id, sid) for sid in soil_map_ids),
+            keys.images(terrain_id),
+            *(keys.image(terrain_id, iid) for iid in image_ids),
         ):
             pipe.expire(k, self.ctx.terrain_ttl_s)
 
