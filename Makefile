@@ -6,7 +6,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
 .DEFAULT_GOAL := help
-.PHONY: help install run test lint format bench docs clean
+.PHONY: help install run test lint format bench docs lock clean
 
 help: ## List the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-8s %s\n", $$1, $$2}'
@@ -39,6 +39,14 @@ bench: $(STAMP) ## Run the benchmarks in bench/ and print their figures
 
 docs: $(STAMP) ## Regenerate the figures in docs/ from the code
 	$(PY) -m docs.make_figures
+
+lock: ## Re-pin requirements/image.lock (what the Dockerfile installs) from a clean install
+	rm -rf /tmp/roverpath-lock && $(PYTHON) -m venv /tmp/roverpath-lock
+	/tmp/roverpath-lock/bin/pip install --quiet '.[server,viewer]'
+	{ echo "# Every package of roverpath[server,viewer] (the Docker image), pinned from a clean install on"; \
+	  echo "# Python 3.11 / linux x86_64: regenerate with make lock. The Dockerfile installs exactly these."; \
+	  /tmp/roverpath-lock/bin/pip freeze --exclude roverpath; } > requirements/image.lock
+	rm -rf /tmp/roverpath-lock
 
 clean: ## Remove the virtualenv and caches
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache

@@ -65,8 +65,13 @@ services:
     <<: *roverpath
     # no ports and no container name, so `--scale worker=N` can start N of them
     command: ["roverpath", "worker", "--concurrency", "2"]
+    # healthy while this container's worker has a live heartbeat in Redis
     healthcheck:
-      disable: true
+      test: ["CMD", "roverpath", "health", "worker"]
+      interval: 15s
+      timeout: 5s
+      start_period: 30s
+      retries: 3
     # a worker finishes (or hands back) its running jobs on SIGTERM
     stop_grace_period: 60s
 
@@ -77,7 +82,11 @@ services:
     ports:
       - "127.0.0.1:8080:8080"
     healthcheck:
-      disable: true
+      test: ["CMD", "roverpath", "health", "viewer"]
+      interval: 15s
+      timeout: 5s
+      start_period: 30s
+      retries: 3
 
 volumes:
   redis-data:
