@@ -22,6 +22,7 @@ from fastapi import Depends, FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 
 from roverpath import __version__
+from roverpath.api.contract import install_contract, operation_id
 from roverpath.api.deps import rate_limited
 from roverpath.api.docs import install_docs
 from roverpath.api.guards import AuthGate, BodyReadTimeout, HeaderCountLimit, SecurityHeaders
@@ -125,6 +126,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         lifespan=lifespan,
         docs_url=None,
         redoc_url=None,
+        generate_unique_id_function=operation_id,
     )
     app.state.settings = settings
     app.state.metrics = ApiMetrics(lambda: app.state.store, settings.queue)
@@ -138,6 +140,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(presets.router, prefix=API_PREFIX, dependencies=secured)
     app.include_router(usage.router, prefix=API_PREFIX, dependencies=secured)
     app.include_router(health.router)
+    install_contract(app, API_PREFIX)
     install_docs(app)
 
     app.add_middleware(

@@ -1,0 +1,126 @@
+"""The OpenAPI document as a contract a client generator can use.
+
+FastAPI's own document lists, for most operations, a 422 in its default JSON shape
+(``HTTPValidationError``) although the API answers every error as an RFC 9457 problem; it does
+not list the statuses the middleware and the shared dependencies give (401 from the key gate,
+413 from the body limit, 429 from the rate limiter, 503 while Redis is away); it names no
+security scheme, and its operation ids read ``submit_plan_api_v1_plans_post``.
+:func:`install_contract` fixes each of these where the document is built:
+
+- operation ids are the route functions' names (``submit_plan``, ``get_plan``, …; unique);
+- every 4xx/5xx answer of an ``/api/v1`` operation is ``application/problem+json`` with the
+  ``Problem`` schema, and each operation lists the statuses every such request can meet (400
+  malformed request, 401 key, 413 body too large, 422 invalid input, 429 rate limit, 503 store
+  unavailable), beside its own;
+- ``X-API-Key`` and ``Authorization: Bearer`` are ``securitySchemes``; an ``/api/v1`` operation
+  takes either, or none on a server without keys (``ROVERPATH_API_KEYS`` unset);
+- a ``201``/``202`` answer documents its ``Location`` header.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import FastAPI
+from fastapi.openapi.utils import get_openapi
+from fastapi.routing import APIRoute
+
+PROBLEM_JSON = "application/problem+json"
+PROBLEM_REF = {"$ref": "#/components/schemas/Problem"}
+
+#: what every /api/v1 request can be answered, whichever operation it is
+COMMON_ERRORS = {
+    "400": "The request is malformed (e.g. a broken multipart body or JSON)",
+    "401": "An API key is needed (the server has keys) and this one is missing or wrong",
+    "413": "The body is larger than the server takes (ROVERPATH_MAX_JSON_BYTES / uploads)",
+    "422": "The input is invalid: `detail` says which and why, `field` names it",
+    "429": "Too many requests for this key or address; `Retry-After` says when to try again",
+    "503": "The store or queue does not answer for a moment (nothing was changed); "
+    "`Retry-After` says when to try again",
+}
+SECURITY_SCHEMES = {
+    "ApiKeyHeader": {
+        "type": "apiKey",
+        "in": "header",
+        "name": "X-API-Key",
+        "description": "One of the server's ROVERPATH_API_KEYS; each key sees only what it made.",
+    },
+    "BearerAuth": {
+        "type": "http",
+        "scheme": "bearer",
+        "description": "The same key as `Authorization: Bearer KEY`.",
+    },
+}
+LOCATION_HEADER = {
+    "Location": {
+        "description": "The URL of the record made (or of the plan queued)",
+        "schema": {"type": "string"},
+    }
+}
+
+
+def operation_id(route: APIRoute) -> str:
+    """The route function's name: ``submit_plan``, ``get_plan``, …"""
+    return route.name
+
+
+def contract(app: FastAPI, api_prefix: str) -> dict[str, Any]:
+    """FastAPI's document for ``app`` with the contract's corrections."""
+    doc = get_openapi(
+        title=app.title,
+        version=app.version,
+        description=app.description,
+        routes=app.routes,
+        tags=app.openapi_tags,
+    )
+    components = doc.setdefault("components", {})
+    components.setdefault("securitySchemes", {}).update(SECURITY_SCHEMES)
+    for path, item in doc["paths"].items():
+        for operation in item.values():
+            responses = operation.setdefault("responses", {})
+            if path.startswith(api_prefix):
+                for status, description in COMMON_ERRORS.items():
+                    responses.setdefault(status, {"description": description})
+                operation["security"] = [{"ApiKeyHeader": []}, {"BearerAuth": []}, {}]
+            for status, response in responses.items():
+                if status.startswith(("4", "5")) and path.startswith(api_prefix):
+                    if status == "422" and response.get("description") == "Validation Error":
+                        response["description"] = COMMON_ERRORS["422"]
+                    response["content"] = {PROBLEM_JSON: {"schema": PROBLEM_REF}}
+                elif status in ("201", "202"):
+                    response.setdefault("headers", {}).update(LOCATION_HEADER)
+    schemas = components.get("schemas", {})
+    for unused in ("HTTPValidationError", "ValidationError"):
+        if unused in schemas and unused not in _refs(doc, exclude=unused):
+            del schemas[unused]
+    return doc
+
+
+def _refs(doc: dict[str, Any], exclude: str) -> set[str]:
+    """Names of the component schemas referenced anywhere but in ``exclude`` itself."""
+    found: set[str] = set()
+
+    def walk(node: Any, inside: str | None) -> None:
+        if isinstance(node, dict):
+            ref = node.get("$ref")
+            if isinstance(ref, str) and inside != exclude:
+                found.add(ref.rsplit("/", 1)[-1])
+            for key, value in node.items():
+                walk(value, key if node is doc.get("components", {}).get("schemas") else inside)
+        elif isinstance(node, list):
+            for value in node:
+                walk(value, inside)
+
+    walk(doc, None)
+    return found
+
+
+def install_contract(app: FastAPI, api_prefix: str) -> None:
+    """``app.openapi()`` builds (once) and returns :func:`contract`'s document."""
+
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is None:
+            app.openapi_schema = contract(app, api_prefix)
+        return app.openapi_schema
+
+    app.openapi = openapi  # type: ignore[method-assign]
