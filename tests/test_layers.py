@@ -31,7 +31,7 @@ ALLOWED: dict[str, set[str]] = {
     "client": {"errors"},
     "cli": CORE
     | {"pipeline", "exports", "client", "api", "jobs", "settings", "isolation", "services"}
-    | {"viewer", "observability"},  # `roverpath viewer` starts the page
+    | {"viewer", "observability", "store"},  # `roverpath health worker` reads a heartbeat  # `roverpath viewer` starts the page
     "devstack": {"cli", "client", "settings", "terrain"},
     "viewer": {"client"},
 }

@@ -343,6 +343,8 @@ def _run(args: argparse.Namespace, data_dir: Path, logs: Path, stack: Stack) -> 
             f"  demo plan {api_url}/api/v1/plans/{plan['id']}",
             f"  events    {api_url}/api/v1/plans/{plan['id']}/events",
         ]
+        if viewer_url:
+            lines.append(f"  the viewer opens on the demo plan: {viewer_url}")
     lines += ["", "Ctrl-C stops everything started here."]
     print("\n".join(lines), flush=True)
     while True:

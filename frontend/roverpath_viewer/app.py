@@ -37,11 +37,13 @@ class ViewerApp:
         timeout_s: float = DEFAULT_TIMEOUT_S,
         api_key: str | None = None,
         allow_origins: Sequence[str] = (),
+        open_newest: bool = True,
     ) -> None:
         # the page's DEM limit: the API's own (GET /limits), lowered by max_upload_bytes
         self.shared = SharedState(
             ApiRunner(api_url, timeout_s=timeout_s, api_key=api_key),
             UploadLimits(max_upload_bytes),
+            open_newest=open_newest,
         )
         # the websocket takes only the viewer's own page and --allow-origin (origin_guard.py)
         server: list[viser.ViserServer] = []

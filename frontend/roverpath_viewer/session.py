@@ -47,7 +47,8 @@ class Session:
             lambda api: api.presets(), self.plans_panel.show_presets, "reading the presets"
         )
         self.terrain_panel.read_upload_limit()
-        self.plans_panel.load_plan_list()
+        # the page opens on the caller's newest plan (the demo's, after make run)
+        self.plans_panel.load_plan_list(open_newest=shared.open_newest)
 
     def _build_page(self) -> None:
         """The panels, in the order they appear on the page."""

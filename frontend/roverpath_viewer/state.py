@@ -38,6 +38,8 @@ class SharedState:
     runner: ApiRunner
     limits: UploadLimits = field(default_factory=UploadLimits)
     presets: dict[str, Any] | None = None
+    #: a new tab opens on the caller's newest plan (roverpath viewer --no-open-newest: empty)
+    open_newest: bool = True
     plans: list[dict[str, Any]] = field(default_factory=list)  # newest first
     lock: threading.Lock = field(default_factory=threading.Lock)
 

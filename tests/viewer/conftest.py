@@ -18,8 +18,11 @@ from viewer_helpers import HEIGHT, WIDTH, Viewer, running_viewer
 
 @pytest.fixture(scope="module")
 def viewer(stack: ServiceStack, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Viewer]:
-    """The viewer on the test stack's API."""
-    with running_viewer(stack.base_url, stack.env, tmp_path_factory.mktemp("viewer")) as v:
+    """The viewer on the test stack's API; its pages open empty (these tests drive a fresh
+    page; tests/viewer/test_earlier_plans.py runs one that opens on the newest plan)."""
+    with running_viewer(
+        stack.base_url, stack.env, tmp_path_factory.mktemp("viewer"), "--no-open-newest"
+    ) as v:
         yield v
 
 

@@ -218,7 +218,7 @@ def test_a_file_over_the_limit_is_refused_before_it_reaches_the_api(
             "document.body.innerText.includes('30×40 cells of 0.2 m')", 60, "the smaller DEM"
         )
         posts = api.requests("POST", "/api/v1/terrains")
-        assert len(posts) == 1 and '" 201' in posts[0], posts
+        assert len(posts) == 1 and " 201 " in posts[0], posts
 
 
 def test_an_unreachable_api_gives_a_notification_and_the_page_still_answers(

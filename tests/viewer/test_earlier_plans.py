@@ -6,7 +6,7 @@ import time
 
 import pytest
 from viewer_cdp import Browser
-from viewer_helpers import _button, choose, click_button
+from viewer_helpers import _button, choose, click_button, running_viewer
 
 pytestmark = pytest.mark.slow
 
@@ -30,5 +30,29 @@ def test_a_plan_made_elsewhere_is_listed_after_refresh_and_opens(viewer, browser
     click_button(browser, "Open plan")
     browser.wait_for(
         f"document.body.innerText.includes('plan {plan['id']} succeeded')", 60, "the plan"
+    )
+    assert "40×40 cells of 0.16 m" in browser.evaluate("document.body.innerText")
+
+
+@pytest.fixture(scope="module")
+def opening_viewer(stack, tmp_path_factory):  # type: ignore[no-untyped-def]
+    """A viewer as `roverpath viewer` runs by default: a new page opens on the newest plan."""
+    with running_viewer(stack.base_url, stack.env, tmp_path_factory.mktemp("opening")) as v:
+        yield v
+
+
+def test_a_fresh_page_opens_the_newest_plan(opening_viewer, browser: Browser) -> None:  # type: ignore[no-untyped-def]
+    from roverpath.client import RoverpathClient
+
+    viewer = opening_viewer
+    with RoverpathClient(viewer.api_url) as api:
+        terrain = api.fractal_terrain(size_m=6.4, nodes=40, hurst=0.8, sigma_m=0.12, seed=8)
+        plan = api.submit_plan(terrain["id"], (1.0, 1.0), (5.0, 5.0))
+        assert api.wait(plan["id"], timeout_s=600)["status"] == "succeeded"
+        newest = api.list_plans(limit=1)[0]["id"]
+    assert newest == plan["id"]
+    browser.navigate(viewer.url)  # no click: the page shows it with its terrain and candidates
+    browser.wait_for(
+        f"document.body.innerText.includes('plan {newest} succeeded')", 90, "the newest plan"
     )
     assert "40×40 cells of 0.16 m" in browser.evaluate("document.body.innerText")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import subprocess
 import sys
 import time
@@ -182,12 +183,15 @@ class Api:
     """A running API process of its own (``roverpath serve``)."""
 
     url: str
-    log: Path  # uvicorn's log at level info: one access line per request
+    log: Path  # the API's log at level info: one access line per request (api/observe.py)
 
     def requests(self, method: str, path: str) -> list[str]:
-        """The access-log lines of ``method path`` so far."""
-        needle = f'"{method} {path} HTTP/'
-        return [line for line in self.log.read_text().splitlines() if needle in line]
+        """The access-log lines of ``method path`` (without its query) so far."""
+        line_of = re.compile(
+            rf"roverpath\.api\.access (?:\[[^\]]*\] )?"
+            rf"{re.escape(method)} {re.escape(path)} \d{{3}} "
+        )
+        return [line for line in self.log.read_text().splitlines() if line_of.search(line)]
 
 
 @contextlib.contextmanager

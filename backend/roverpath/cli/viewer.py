@@ -46,6 +46,11 @@ def add_parser(subparsers: Any) -> None:
         "http://host:port origins are always allowed)",
     )
     p.add_argument(
+        "--no-open-newest",
+        action="store_true",
+        help="open a new page empty instead of on the caller's newest plan",
+    )
+    p.add_argument(
         "--api-timeout-s",
         type=float,
         default=20.0,
@@ -90,6 +95,7 @@ def run_viewer(args: argparse.Namespace) -> int:
         timeout_s=args.api_timeout_s,
         api_key=args.api_key,
         allow_origins=origins,
+        open_newest=not args.no_open_newest,
     )
     key_note = ", with an API key" if args.api_key else ""
     print(f"roverpath viewer at {app.url}  (API {args.api}{key_note})", flush=True)

@@ -233,14 +233,50 @@ class PlansPanel:
         )
 
     # --- earlier plans ----------------------------------------------------------------------
-    def load_plan_list(self) -> None:
-        """The plans the API holds for this viewer's key (newest 50), into the list."""
+    def load_plan_list(self, *, open_newest: bool = False) -> None:
+        """The plans the API holds for this viewer's key (newest 50), into the list; with
+        ``open_newest`` (a tab just opened) the newest of them is shown, unless the tab shows a
+        plan or a terrain by then."""
 
         def got(items: list[dict[str, Any]]) -> None:
             self.state.shared.remember_listed(items)
             self._refresh_plan_list()
+            if open_newest and items and self._untouched():
+                self._open_newest(str(items[0]["id"]))
 
         self.state.call(lambda api: api.list_plans(limit=50), got, "listing the earlier plans")
+
+    def _untouched(self) -> bool:
+        """Nothing shown yet: no terrain, no plan (the person has not uploaded or opened)."""
+        return self.state.plan is None and self.state.grid is None
+
+    def _open_newest(self, plan_id: str) -> None:
+        """The newest plan on a fresh page: read whole (plan, terrain) in the background and
+        shown only if the person has not uploaded or opened something meanwhile; a plan still
+        running is followed as :meth:`open_plan` does."""
+
+        def fetch(api: RoverpathClient) -> tuple[dict[str, Any], Any]:
+            plan = dict(api.get_plan(plan_id))
+            if plan["status"] != "succeeded" or not plan.get("result"):
+                return plan, None
+            record = dict(api.get_terrain(str(plan["terrain_id"])))
+            return plan, (record, TerrainGrid.fetch(api, record))
+
+        def got(loaded: tuple[dict[str, Any], Any]) -> None:
+            plan, terrain = loaded
+            if not self._untouched():
+                return
+            self.state.shared.remember_plan(plan)
+            if terrain is None:
+                if plan["status"] not in TERMINAL:
+                    self._show_progress(plan)
+                    self._follow(plan)
+                return
+            self._show_progress(plan)
+            self.page.terrain_panel.show_terrain(terrain, reset=False)
+            self._show_result(plan, plan.get("request") or {})
+
+        self.state.call(fetch, got, f"opening the newest plan {plan_id[:8]}")
 
     def _refresh_plan_list(self) -> None:
         choices = self.state.shared.plan_choices()
