@@ -31,7 +31,8 @@ ALLOWED: dict[str, set[str]] = {
     "client": {"errors"},
     "cli": CORE
     | {"pipeline", "exports", "client", "api", "jobs", "settings", "isolation", "services"}
-    | {"viewer", "observability", "store"},  # `roverpath health worker` reads a heartbeat  # `roverpath viewer` starts the page
+    # `roverpath viewer` starts the page; `roverpath health worker` reads a heartbeat
+    | {"viewer", "observability", "store"},
     "devstack": {"cli", "client", "settings", "terrain"},
     "viewer": {"client"},
 }
