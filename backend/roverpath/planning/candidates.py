@@ -50,6 +50,20 @@ class CandidateGroup:
     point_indices: tuple[int, ...]
 
 
+class GridXY:
+    """The DEM-frame x, y of cell centres, indexed like a ``(rows, cols, 2)`` array
+    (``grid[rows_idx, cols_idx]`` → ``(n, 2)``) without holding one: 16 bytes a cell saved."""
+
+    def __init__(self, rows: int, resolution_m: float) -> None:
+        self.rows = rows
+        self.resolution_m = resolution_m
+
+    def __getitem__(self, key: tuple[NDArray[np.int_], NDArray[np.int_]]) -> NDArray[np.float64]:
+        row, col = (np.asarray(k, dtype=np.float64) for k in key)
+        d = self.resolution_m
+        return np.stack([col * d, (self.rows - 1 - row) * d], axis=-1)
+
+
 def label_for(index: int) -> str:
     """A, B, ..., Z, AA, AB, ..."""
     letters = string.ascii_uppercase
@@ -63,14 +77,15 @@ def label_for(index: int) -> str:
 
 def group_candidates(
     sweep: SweepResult,
-    node_xy_m: NDArray[np.float64],
+    node_xy_m: NDArray[np.float64] | GridXY,
     *,
     similarity_m: float,
     max_candidates: int,
 ) -> list[CandidateGroup]:
     """Group the sweep's distinct paths into at most ``max_candidates`` candidates.
 
-    ``node_xy_m`` is ``(rows, cols, 2)``: the DEM-frame x, y of every cell centre.
+    ``node_xy_m`` is ``(rows, cols, 2)``: the DEM-frame x, y of every cell centre (or a
+    :class:`GridXY`, which computes them).
     """
     # paths in order of decreasing W_L (their point indices are contiguous and disjoint)
     paths = sorted(sweep.paths, key=lambda p: -max(p.point_indices))

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
@@ -61,46 +62,107 @@ HEADING_NAMES = ("E", "NE", "N", "NW", "W", "SW", "S", "SE")
 class EdgeFeatures:
     """Per-node, per-heading features of one terrain and rover.
 
-    Arrays are indexed ``[orientation, row, col]`` (orientation = heading mod 4) for the
-    footprint features and ``[heading, row, col]`` for length and traversability.
+    The footprint features are stored, indexed ``[orientation, row, col]`` (orientation =
+    heading mod 4); the length and traversability of the eight headings are not: traversability
+    is one bit per heading (``open_bits``) and the length L_ij is recomputed where it is used
+    from the two cells' elevations (:attr:`length_m` tabulates it for the readable reference
+    and the tests; the compiled searches form it per edge, :mod:`roverpath.planning.lattice`).
 
     Attributes:
         roughness_m: ``(4, rows, cols)`` B_ij of Eq. (1), metres; NaN where the footprint
             touches nodata.
         roll_rad, pitch_rad: ``(4, rows, cols)`` Θx, Θy of Eq. (2), radians, magnitudes.
-        length_m: ``(8, rows, cols)`` L_ij of Eq. (3), metres; NaN where n_j is off the map
-            or nodata.
-        traversable: ``(8, rows, cols)`` True where the edge exists and is not blocked.
+        open_bits: ``(rows, cols)`` uint8, bit k set where the edge of heading k exists and is
+            not blocked.
+        elevation_m: ``(rows, cols)`` float64 DEM the lengths come from (the terrain's own).
+        resolution_m: cell size d.
+        length_factor: ``(4, rows, cols)`` footprint-mean soil effort factor multiplying every
+            length (:func:`with_soil_effort`), or None.
         max_inclination_rad: the threshold that blocked edges.
         n_long, n_lat: footprint samples along and across the heading.
+        packed: ``(rows, cols, 4, 3)`` node-major storage whose views the three footprint
+            arrays are (orientation, then roughness, roll, pitch), or None: the compiled
+            searches read a node's twelve values from one cache line.
     """
 
     roughness_m: NDArray[np.floating]
     roll_rad: NDArray[np.floating]
     pitch_rad: NDArray[np.floating]
-    length_m: NDArray[np.floating]
-    traversable: NDArray[np.bool_]
+    open_bits: NDArray[np.uint8]
+    elevation_m: NDArray[np.float64]
+    resolution_m: float
     max_inclination_rad: float
     n_long: int
     n_lat: int
+    length_factor: NDArray[np.floating] | None = None
+    packed: NDArray[np.floating] | None = None
 
     @property
     def shape(self) -> tuple[int, int]:
-        return (int(self.length_m.shape[1]), int(self.length_m.shape[2]))
+        return (int(self.open_bits.shape[0]), int(self.open_bits.shape[1]))
+
+    @property
+    def dtype(self) -> type[np.floating]:
+        return self.roughness_m.dtype.type  # type: ignore[no-any-return]
+
+    @cached_property
+    def traversable(self) -> NDArray[np.bool_]:
+        """``(8, rows, cols)`` True where the edge exists and is not blocked (unpacked bits)."""
+        return np.stack([(self.open_bits >> k) & 1 for k in range(8)]).astype(bool)
+
+    @cached_property
+    def length_m(self) -> NDArray[np.floating]:
+        """``(8, rows, cols)`` L_ij of Eq. (3), metres (times the soil factor on open edges,
+        with a soil map); NaN where n_j is off the map or nodata. Tabulated on first use."""
+        rows, cols = self.shape
+        dtype = self.dtype
+        length = np.full((8, rows, cols), np.nan, dtype=dtype)
+        z64 = self.elevation_m
+        for k, (d_row, d_col) in enumerate(HEADINGS):
+            src, dst = _src_dst(rows, cols, d_row, d_col)
+            dz = z64[dst] - z64[src]
+            planar = self.resolution_m * math.hypot(d_row, d_col)
+            length[k][src] = np.sqrt(planar * planar + dz * dz)
+        if self.length_factor is not None:
+            scaled = length * np.concatenate([self.length_factor, self.length_factor])
+            length = np.where(self.traversable, scaled, length)
+        return length
 
     def normalisation(self) -> dict[str, float]:
         """N_B, N_θx, N_θy, N_L of Eq. (4): map maxima over traversable edges (1 if none > 0)."""
+        from roverpath.planning.lattice import max_open_length
+
         out: dict[str, float] = {}
-        orient_ok = self.traversable[:4] | self.traversable[4:]
-        for name, values, ok in (
-            ("roughness", self.roughness_m, orient_ok),
-            ("roll", self.roll_rad, orient_ok),
-            ("pitch", self.pitch_rad, orient_ok),
-            ("length", self.length_m, self.traversable),
+        for name, values in (
+            ("roughness", self.roughness_m),
+            ("roll", self.roll_rad),
+            ("pitch", self.pitch_rad),
         ):
-            top = float(np.max(values[ok])) if ok.any() else 0.0
+            top = 0.0
+            for o in range(4):
+                ok = ((self.open_bits >> o) & 1) | ((self.open_bits >> (o + 4)) & 1)
+                if ok.any():
+                    top = max(top, float(np.max(values[o][ok.astype(bool)])))
             out[name] = top if top > 0 else 1.0
+        top = max_open_length(self)
+        out["length"] = top if top > 0 else 1.0
         return out
+
+
+def _src_dst(
+    rows: int, cols: int, d_row: int, d_col: int
+) -> tuple[tuple[slice, slice], tuple[slice, slice]]:
+    """Slices of the source cells whose neighbour (row + d_row, col + d_col) is on the map,
+    and of those neighbours."""
+    src = (
+        slice(max(0, -d_row), rows - max(0, d_row)),
+        slice(max(0, -d_col), cols - max(0, d_col)),
+    )
+    dst = (
+        slice(max(0, d_row), rows - max(0, -d_row)),
+        slice(max(0, d_col), cols - max(0, -d_col)),
+    )
+    return src, dst
 
 
 def footprint_stencil(rover: Rover, resolution_m: float) -> tuple[NDArray[np.float64], int, int]:
@@ -137,13 +199,22 @@ def heading_frame_to_cells(
 
 
 class _ShiftedSampler:
-    """Bilinear samples of a padded DEM at one fixed (d_row, d_col) offset for every cell."""
+    """Bilinear samples of a padded DEM at one fixed (d_row, d_col) offset for every cell.
 
-    def __init__(self, elevation: NDArray[np.floating], pad: int) -> None:
-        self.rows, self.cols = elevation.shape
+    ``padded`` is the grid with ``pad`` cells added on every side: NaN off the map (unknown
+    ground, like nodata), or real elevations where the grid is a window of a larger map.
+    """
+
+    def __init__(self, padded: NDArray[np.floating], pad: int) -> None:
+        self.rows = padded.shape[0] - 2 * pad
+        self.cols = padded.shape[1] - 2 * pad
         self.pad = pad
-        # off the map is unknown ground: NaN, like nodata
-        self.padded = np.pad(elevation, pad, mode="constant", constant_values=np.nan)
+        self.padded = padded
+
+    @classmethod
+    def of_map(cls, elevation: NDArray[np.floating], pad: int) -> _ShiftedSampler:
+        """A sampler of a whole map, NaN beyond its edges."""
+        return cls(np.pad(elevation, pad, mode="constant", constant_values=np.nan), pad)
 
     def window(self, d_row: int, d_col: int) -> NDArray[np.floating]:
         r0 = self.pad + d_row
@@ -171,27 +242,51 @@ class _ShiftedSampler:
         return out
 
 
-def compute_edge_features(
-    terrain: Terrain, rover: Rover, *, dtype: type[np.floating] = np.float32
-) -> EdgeFeatures:
-    """Features of every edge of ``terrain`` for ``rover``.
+#: Rows of the map whose features are computed at once: bounds the temporaries (a few float32
+#: arrays of the stripe) and keeps them in cache. The result does not depend on it (tested).
+STRIPE_ROWS = 256
 
-    ``dtype`` is the storage type; float32 halves the memory of large maps and is held to the
-    float64 result by the tests (same optimal paths). Elevations are referred to each node's own
-    elevation before sampling, so float32 keeps millimetres on DEMs at kilometres of altitude.
-    """
-    d = terrain.resolution_m
-    rows, cols = terrain.shape
-    z64 = terrain.elevation_m
-    finite = np.isfinite(z64)
-    z_ref = float(np.nanmean(z64))
-    z = (z64 - z_ref).astype(dtype)
 
-    stencil, n_long, n_lat = footprint_stencil(rover, d)
+def feature_pad_cells(rover: Rover, resolution_m: float) -> int:
+    """Cells of real ground (or NaN) a window needs around the cells whose features it gives."""
+    stencil, _, _ = footprint_stencil(rover, resolution_m)
     corners = contact_points(rover)
-    reach = max(float(np.max(np.abs(stencil))), float(np.max(np.abs(corners)))) / d
-    sampler = _ShiftedSampler(z, pad=math.ceil(reach) + 2)
+    reach = max(float(np.max(np.abs(stencil))), float(np.max(np.abs(corners)))) / resolution_m
+    return math.ceil(reach) + 2
 
+
+def map_window(
+    z64: NDArray[np.float64], row0: int, row1: int, col0: int, col1: int
+) -> NDArray[np.float64]:
+    """Rows ``row0:row1`` and columns ``col0:col1`` of ``z64``, NaN where they leave the map."""
+    rows, cols = z64.shape
+    out = np.full((row1 - row0, col1 - col0), np.nan)
+    r_a, r_b = max(row0, 0), min(row1, rows)
+    c_a, c_b = max(col0, 0), min(col1, cols)
+    if r_a < r_b and c_a < c_b:
+        out[r_a - row0 : r_b - row0, c_a - col0 : c_b - col0] = z64[r_a:r_b, c_a:c_b]
+    return out
+
+
+def window_features(
+    window_m: NDArray[np.float64],
+    pad: int,
+    z_ref_m: float,
+    rover: Rover,
+    resolution_m: float,
+    dtype: type[np.floating],
+) -> tuple[NDArray[np.floating], NDArray[np.floating], NDArray[np.floating], NDArray[np.uint8]]:
+    """(roughness, roll, pitch, open_bits) of the inner cells of a window with ``pad`` cells of
+    surrounding ground (NaN off the map): the body of :func:`compute_edge_features`, which
+    calls it stripe by stripe, as the corridor refinement does tile by tile."""
+    d = resolution_m
+    finite = np.isfinite(window_m)
+    z = (window_m - z_ref_m).astype(dtype)
+    stencil, _, _ = footprint_stencil(rover, d)
+    corners = contact_points(rover)
+    sampler = _ShiftedSampler(z, pad)
+    rows, cols = sampler.rows, sampler.cols
+    z_in = sampler.window(0, 0)
     roughness = np.empty((4, rows, cols), dtype=dtype)
     roll = np.empty((4, rows, cols), dtype=dtype)
     pitch = np.empty((4, rows, cols), dtype=dtype)
@@ -199,7 +294,7 @@ def compute_edge_features(
         total = np.zeros((rows, cols), dtype=dtype)
         total_sq = np.zeros((rows, cols), dtype=dtype)
         for d_row, d_col in heading_frame_to_cells(stencil, k, d):
-            s = sampler.sample(d_row, d_col) - z  # relative to the node: no cancellation
+            s = sampler.sample(d_row, d_col) - z_in  # relative to the node: no cancellation
             total += s
             total_sq += s * s
         n = dtype(len(stencil))
@@ -222,41 +317,63 @@ def compute_edge_features(
         pitch[k] = np.arctan(g_u_max)
         roll[k] = np.arctan2(g_v_max, np.sqrt(1 + g_u_min * g_u_min))
 
-    length = np.full((8, rows, cols), np.nan, dtype=dtype)
-    traversable = np.zeros((8, rows, cols), dtype=bool)
+    bits = np.zeros((rows, cols), dtype=np.uint8)
     threshold = math.radians(rover.max_inclination_deg)
+    finite_in = finite[pad : pad + rows, pad : pad + cols]
     for k, (d_row, d_col) in enumerate(HEADINGS):
-        # source cells whose neighbour (row + d_row, col + d_col) lies on the map
-        src = (
-            slice(max(0, -d_row), rows - max(0, d_row)),
-            slice(max(0, -d_col), cols - max(0, d_col)),
-        )
-        dst = (
-            slice(max(0, d_row), rows - max(0, -d_row)),
-            slice(max(0, d_col), cols - max(0, -d_col)),
-        )
-        dz = z64[dst] - z64[src]
-        planar = d * math.hypot(d_row, d_col)
-        length[k][src] = np.sqrt(planar * planar + dz * dz)
         o = k % 4
+        finite_dst = finite[pad + d_row : pad + d_row + rows, pad + d_col : pad + d_col + cols]
         ok = (
-            finite[src]
-            & finite[dst]
-            & np.isfinite(roughness[o][src])
-            & (roll[o][src] <= threshold)
-            & (pitch[o][src] <= threshold)
+            finite_in
+            & finite_dst
+            & np.isfinite(roughness[o])
+            & (roll[o] <= threshold)
+            & (pitch[o] <= threshold)
         )
-        traversable[k][src] = ok
+        bits |= ok.astype(np.uint8) << np.uint8(k)
+    return roughness, roll, pitch, bits
 
+
+def compute_edge_features(
+    terrain: Terrain,
+    rover: Rover,
+    *,
+    dtype: type[np.floating] = np.float32,
+    stripe_rows: int = STRIPE_ROWS,
+) -> EdgeFeatures:
+    """Features of every edge of ``terrain`` for ``rover``.
+
+    ``dtype`` is the storage type; float32 halves the memory of large maps and is held to the
+    float64 result by the tests (same optimal paths). Elevations are referred to the map's mean
+    and then to each node's own elevation before sampling, so float32 keeps millimetres on DEMs
+    at kilometres of altitude. The map is done ``stripe_rows`` rows at a time, each stripe
+    with the ground around it, so the temporaries are a few stripes' worth.
+    """
+    d = terrain.resolution_m
+    rows, cols = terrain.shape
+    z64 = terrain.elevation_m
+    z_ref = float(np.nanmean(z64))
+    _, n_long, n_lat = footprint_stencil(rover, d)
+    pad = feature_pad_cells(rover, d)
+    packed = np.empty((rows, cols, 4, 3), dtype=dtype)
+    roughness, roll, pitch = (packed[:, :, :, i].transpose(2, 0, 1) for i in range(3))
+    bits = np.empty((rows, cols), dtype=np.uint8)
+    for r0 in range(0, rows, stripe_rows):
+        r1 = min(rows, r0 + stripe_rows)
+        window = map_window(z64, r0 - pad, r1 + pad, -pad, cols + pad)
+        b, ro, pi, ok = window_features(window, pad, z_ref, rover, d, dtype)
+        roughness[:, r0:r1], roll[:, r0:r1], pitch[:, r0:r1], bits[r0:r1] = b, ro, pi, ok
     return EdgeFeatures(
         roughness_m=roughness,
         roll_rad=roll,
         pitch_rad=pitch,
-        length_m=length,
-        traversable=traversable,
-        max_inclination_rad=threshold,
+        open_bits=bits,
+        elevation_m=z64,
+        resolution_m=d,
+        max_inclination_rad=math.radians(rover.max_inclination_deg),
         n_long=n_long,
         n_lat=n_lat,
+        packed=packed,
     )
 
 
@@ -272,7 +389,7 @@ def footprint_mean(
     """
     stencil, _, _ = footprint_stencil(rover, resolution_m)
     reach = float(np.max(np.abs(stencil))) / resolution_m
-    sampler = _ShiftedSampler(np.asarray(values, dtype=dtype), pad=math.ceil(reach) + 2)
+    sampler = _ShiftedSampler.of_map(np.asarray(values, dtype=dtype), pad=math.ceil(reach) + 2)
     out = np.empty((4, *values.shape), dtype=dtype)
     for k in range(4):
         total = np.zeros(values.shape, dtype=dtype)
@@ -297,26 +414,16 @@ def with_soil_effort(
     samples touch a blocked cell (a non-zero bilinear weight) or whose end cell is blocked is
     blocked. Roughness, roll and pitch are unchanged.
     """
-    dtype = features.length_m.dtype.type
+    dtype = features.dtype
     rows, cols = blocked.shape
     f = np.where(blocked, 1.0, factor)
     f_mean = footprint_mean(f, rover, resolution_m, dtype)
     touches = footprint_mean(blocked.astype(dtype), rover, resolution_m, dtype) > 0
-    length = features.length_m.copy()
-    traversable = features.traversable.copy()
+    bits = features.open_bits.copy()
     for k, (d_row, d_col) in enumerate(HEADINGS):
         o = k % 4
-        length[k] *= f_mean[o]
-        src = (
-            slice(max(0, -d_row), rows - max(0, d_row)),
-            slice(max(0, -d_col), cols - max(0, d_col)),
-        )
-        dst = (
-            slice(max(0, d_row), rows - max(0, -d_row)),
-            slice(max(0, d_col), cols - max(0, -d_col)),
-        )
-        ok = traversable[k][src] & ~blocked[src] & ~blocked[dst] & ~touches[o][src]
-        traversable[k][src] = ok
-    # keep the geometric length where the edge is gone (NaN footprints off the map)
-    length = np.where(traversable, length, features.length_m)
-    return replace(features, length_m=length, traversable=traversable)
+        src, dst = _src_dst(rows, cols, d_row, d_col)
+        ok = ~blocked[src] & ~blocked[dst] & ~touches[o][src]
+        bits[src] &= np.where(ok, np.uint8(0xFF), np.uint8(0xFF ^ (1 << k)))
+    # NaN factors (footprints off the map) only ever meet edges that are blocked already
+    return replace(features, open_bits=bits, length_factor=f_mean)

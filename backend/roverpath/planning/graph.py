@@ -139,14 +139,15 @@ class PlanningGraph:
     def out_degree_of(self, node: int) -> int:
         """Traversable edges leaving ``node``."""
         row, col = divmod(node, self.cols)
-        return int(self.features.traversable[:, row, col].sum())
+        return int(self.features.open_bits[row, col]).bit_count()
 
     def in_degree(self, node: int) -> int:
         row, col = divmod(node, self.cols)
+        bits = self.features.open_bits
         count = 0
         for k, (d_row, d_col) in enumerate(HEADINGS):
             r, c = row - d_row, col - d_col
-            if 0 <= r < self.rows and 0 <= c < self.cols and self.features.traversable[k, r, c]:
+            if 0 <= r < self.rows and 0 <= c < self.cols and (int(bits[r, c]) >> k) & 1:
                 count += 1
         return count
 
@@ -165,7 +166,7 @@ class PlanningGraph:
         heading = _HEADING_LUT[step[:, 0] + 1, step[:, 1] + 1]
         r, c = nodes[:-1, 0], nodes[:-1, 1]
         f = self.features
-        if not np.all(f.traversable[heading, r, c]):
+        if not np.all((f.open_bits[r, c] >> heading.astype(np.uint8)) & 1):
             raise ValueError("the path uses a blocked edge")
         o = heading % 4
         n = self.normalisation
@@ -174,7 +175,7 @@ class PlanningGraph:
                 np.sum(f.roughness_m[o, r, c], dtype=np.float64) / n["roughness"],
                 np.sum(f.roll_rad[o, r, c], dtype=np.float64) / n["roll"],
                 np.sum(f.pitch_rad[o, r, c], dtype=np.float64) / n["pitch"],
-                np.sum(f.length_m[heading, r, c], dtype=np.float64) / n["length"],
+                np.sum(path_edge_lengths(f, nodes), dtype=np.float64) / n["length"],
             ]
         )
 
@@ -183,6 +184,20 @@ class PlanningGraph:
         w = np.asarray(weight_vector, dtype=np.float64).copy()
         w[3] += TIE_BREAK_LENGTH_WEIGHT
         return float(self.path_feature_sums(nodes) @ w)
+
+
+def path_edge_lengths(f: EdgeFeatures, nodes: NDArray[np.int64]) -> NDArray[np.floating]:
+    """L_ij of each edge of a node path, the values :attr:`EdgeFeatures.length_m` holds."""
+    step = nodes[1:] - nodes[:-1]
+    heading = _HEADING_LUT[step[:, 0] + 1, step[:, 1] + 1]
+    r, c = nodes[:-1, 0], nodes[:-1, 1]
+    z = f.elevation_m
+    dz = z[nodes[1:, 0], nodes[1:, 1]] - z[r, c]
+    planar = f.resolution_m * np.hypot(step[:, 0], step[:, 1]).astype(np.float64)
+    length = np.sqrt(planar * planar + dz * dz).astype(f.dtype)
+    if f.length_factor is not None:
+        length = length * f.length_factor[heading % 4, r, c]
+    return length
 
 
 def build_graph(features: EdgeFeatures) -> PlanningGraph:
@@ -241,8 +256,10 @@ def shortest_path(
 
 
 def reachable_from(graph: PlanningGraph, start: int) -> NDArray[np.bool_]:
-    """Cells reachable from ``start`` (any weights: blocking does not depend on them)."""
-    dist = dijkstra(
-        graph.matrix(np.ones(graph.n_edges)), directed=True, indices=start, unweighted=True
-    )
-    return np.isfinite(dist).reshape(graph.rows, graph.cols)
+    """Cells reachable from ``start`` (any weights: blocking does not depend on them); a
+    breadth-first search over the open bits, no per-edge arrays."""
+    from roverpath.planning.lattice import Lattice, reach_kernel
+
+    lattice = Lattice.of_features(graph.features)
+    seen = reach_kernel(lattice.geometry(), lattice.open_bits, start)
+    return np.asarray(seen).reshape(graph.rows, graph.cols)

@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from roverpath.errors import InputError, PlacementError
-from roverpath.planning.candidates import CandidateGroup, group_candidates
+from roverpath.planning.candidates import CandidateGroup, GridXY, group_candidates
 from roverpath.planning.features import EdgeFeatures, compute_edge_features, with_soil_effort
 from roverpath.planning.graph import _HEADING_LUT, PlanningGraph, build_graph, reachable_from
 from roverpath.planning.smoothing import smoothed_path_xyz
@@ -325,11 +325,11 @@ def plan_candidates(
 
     if sweep is None:
         return result(None, [], _explain_no_path(graph, s, g, soil_note))
-    rows, cols = terrain.shape
-    xs, ys = terrain.node_xy_m(*np.indices((rows, cols)))
-    node_xy = np.stack([xs, ys], axis=-1).astype(np.float64)
     groups = group_candidates(
-        sweep, node_xy, similarity_m=similarity, max_candidates=spec.max_candidates
+        sweep,
+        GridXY(terrain.rows, terrain.resolution_m),
+        similarity_m=similarity,
+        max_candidates=spec.max_candidates,
     )
     spacing = spec.resample_spacing_m or min(0.5 * terrain.resolution_m, 0.1)
     candidates = [_candidate(terrain, graph, sweep, grp, spacing) for grp in groups]
@@ -421,7 +421,7 @@ def _explain_no_path(
 ) -> dict[str, Any]:
     reach = reachable_from(graph, start)
     n_reach = int(reach.sum())
-    traversable_cells = int(graph.features.traversable.any(axis=0).sum())
+    traversable_cells = int(np.count_nonzero(graph.features.open_bits))
     return {
         "reason": (
             f"no path exists: the goal lies in a part of the map cut off from the start by "

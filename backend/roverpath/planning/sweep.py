@@ -212,6 +212,7 @@ def parametric_sweep(
     goal: int,
     *,
     n_fields: int = 4,
+    threads: int = 2,
     should_stop: Callable[[], bool] | None = None,
 ) -> SweepResult | None:
     """Every distinct optimal path of the sweep, by breakpoint search (module docstring).
@@ -219,6 +220,9 @@ def parametric_sweep(
     The searches are the compiled ones of :mod:`roverpath.planning.grid_search`: a backward
     Dijkstra field from the goal at each end of the range (the end points' paths follow from
     them directly), then A* guided by those fields for every other point probed.
+
+    The backward fields after the first are computed ``threads`` at a time (the compiled
+    kernel releases the GIL); the result does not depend on it.
 
     Returns None when the goal cannot be reached from the start at all (the blocked edges do not
     depend on the weights, so then no weight set has a path). ``should_stop`` is asked before
@@ -253,14 +257,19 @@ def parametric_sweep(
     )
     fields: list[NDArray[np.float64]] = []
     field_keys: list[bytes] = []
-    for t in field_t:
-        check_stop()
-        dist, succ = search.backward_field(float(t), goal)
-        runs += 1
-        if not np.isfinite(dist[start]):
-            return None
+    # the first field alone: when it does not reach the start, no weight set has a path
+    check_stop()
+    first = search.backward_field(float(field_t[0]), goal)
+    runs += 1
+    if not np.isfinite(first[0][start]):
+        return None
+    check_stop()
+    rest = search.backward_fields([float(t) for t in field_t[1:]], goal, threads=threads)
+    runs += len(rest)
+    for dist, hop in [first, *rest]:
         fields.append(dist)
-        field_keys.append(add(search.follow(succ, start, goal)))
+        field_keys.append(add(search.follow(hop, start, goal)))
+    del first, rest
 
     def solve(t: float) -> tuple[float, NDArray[np.int64]]:
         check_stop()

@@ -1,0 +1,416 @@
+"""The planning graph as compiled code sees it: an implicit 8-connected lattice, whole or tiled.
+
+A node is a DEM cell; its edge of heading k goes to the neighbour ``(row + d_row_k,
+col + d_col_k)`` (:data:`~roverpath.planning.features.HEADINGS`). Nothing is stored per edge:
+the searches form each edge's Eq. (4) cost where they relax it, from
+
+* the node's footprint features (roughness, roll, pitch of its 4 orientations, float32 by
+  default, twelve numbers side by side so one cache line holds them),
+* one bit per heading saying whether the edge is open (:attr:`EdgeFeatures.open_bits`),
+* the two cells' float64 elevations, for L_ij of Eq. (3), rounded to the feature type exactly
+  as the tabulated lengths are (:attr:`EdgeFeatures.length_m`), times the soil factor with a
+  soil map,
+
+in the same operations and order as the tabulated costs, so the cost of every edge is the same
+float64 number as the reference's (``PlanningGraph.edge_costs``) and the paths are the same.
+
+**Tiles.** The nodes live in tiles of ``tile_rows × tile_cols`` cells; ``tile_slot`` maps a
+tile of the map to its slot (−1: not held). The whole map is one tile (node = row·cols + col,
+the row-major numbering of :class:`~roverpath.planning.graph.PlanningGraph`); a corridor of
+the coarse-to-fine planner (:mod:`roverpath.planning.hierarchical`) is the tiles it touches,
+and an edge into a tile that is not held does not exist.
+
+Memory: 48 bytes a node of footprint features (float32), 1 of bits, 8 of elevation; a backward
+field adds 8 (cost) + 1 (next hop as a heading), a search 25 (cost, heap, slot index, heading).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+from numpy.typing import NDArray
+
+from roverpath.planning.features import HEADINGS, EdgeFeatures
+
+D_ROW = np.array([h[0] for h in HEADINGS], dtype=np.int64)
+D_COL = np.array([h[1] for h in HEADINGS], dtype=np.int64)
+
+
+@dataclass(frozen=True, eq=False)
+class Lattice:
+    """Nodes (whole map or tiles) and the per-node data the compiled searches read.
+
+    Attributes:
+        rows, cols: the map's shape.
+        tile_rows, tile_cols: tile shape (the map's own for a one-tile lattice).
+        tile_slot: ``(tiles down, tiles across)`` int64, the slot of each tile or −1.
+        tile_row0, tile_col0: ``(slots,)`` int64, the map row and column of each slot's corner.
+        features: ``(nodes, 12)`` footprint features, index ``3·orientation + j`` with j = 0
+            roughness (m), 1 roll, 2 pitch (rad).
+        open_bits: ``(nodes,)`` uint8, bit k = edge of heading k open.
+        elevation_m: ``(nodes,)`` float64, NaN for cells off the map.
+        length_factor: ``(nodes, 4)`` soil factor per orientation, or ``(1, 4)`` ones (unused).
+        has_factor: whether ``length_factor`` applies.
+        planar_m: ``(8,)`` the planar length d·|(d_row, d_col)| of each heading.
+    """
+
+    rows: int
+    cols: int
+    tile_rows: int
+    tile_cols: int
+    tile_slot: NDArray[np.int64]
+    tile_row0: NDArray[np.int64]
+    tile_col0: NDArray[np.int64]
+    features: NDArray[np.floating]
+    open_bits: NDArray[np.uint8]
+    elevation_m: NDArray[np.float64]
+    length_factor: NDArray[np.floating]
+    has_factor: bool
+    planar_m: NDArray[np.float64]
+
+    @property
+    def n_nodes(self) -> int:
+        return int(self.open_bits.shape[0])
+
+    @property
+    def round32(self) -> bool:
+        return bool(self.features.dtype == np.float32)
+
+    def geometry(self) -> tuple:  # type: ignore[type-arg]
+        """The layout as the kernels take it."""
+        return (
+            self.rows,
+            self.cols,
+            self.tile_rows,
+            self.tile_cols,
+            self.tile_slot,
+            self.tile_row0,
+            self.tile_col0,
+        )
+
+    def data(self) -> tuple:  # type: ignore[type-arg]
+        """The per-node data as the kernels take it."""
+        return (
+            self.features,
+            self.open_bits,
+            self.elevation_m,
+            self.length_factor,
+            self.has_factor,
+            self.round32,
+            self.planar_m,
+        )
+
+    @classmethod
+    def of_features(cls, f: EdgeFeatures) -> Lattice:
+        """The whole map as one tile; views of ``f``'s arrays where its storage allows."""
+        rows, cols = f.shape
+        n = rows * cols
+        if f.packed is not None:
+            packed = f.packed.reshape(n, 12)
+        else:
+            packed = np.stack([f.roughness_m, f.roll_rad, f.pitch_rad], axis=-1)  # (4,r,c,3)
+            packed = np.ascontiguousarray(packed.transpose(1, 2, 0, 3)).reshape(n, 12)
+        if f.length_factor is not None:
+            factor = np.ascontiguousarray(f.length_factor.reshape(4, n).T)
+        else:
+            factor = np.ones((1, 4), dtype=packed.dtype)
+        return cls(
+            rows=rows,
+            cols=cols,
+            tile_rows=rows,
+            tile_cols=cols,
+            tile_slot=np.zeros((1, 1), dtype=np.int64),
+            tile_row0=np.zeros(1, dtype=np.int64),
+            tile_col0=np.zeros(1, dtype=np.int64),
+            features=packed,
+            open_bits=f.open_bits.reshape(n),
+            elevation_m=np.ascontiguousarray(f.elevation_m, dtype=np.float64).reshape(n),
+            length_factor=factor,
+            has_factor=f.length_factor is not None,
+            planar_m=planar_lengths(f.resolution_m),
+        )
+
+    def node_of(self, row: NDArray[np.int_], col: NDArray[np.int_]) -> NDArray[np.int64]:
+        """Node index of map cells ``[row, col]`` (arrays); −1 where the tile is not held."""
+        row = np.asarray(row, dtype=np.int64)
+        col = np.asarray(col, dtype=np.int64)
+        tr, tc = row // self.tile_rows, col // self.tile_cols
+        slot = self.tile_slot[tr, tc]
+        local = (row - tr * self.tile_rows) * self.tile_cols + (col - tc * self.tile_cols)
+        return np.where(slot >= 0, slot * (self.tile_rows * self.tile_cols) + local, -1)
+
+    def rc_of(self, nodes: NDArray[np.int64]) -> NDArray[np.int64]:
+        """``(n, 2)`` map [row, col] of node indices."""
+        nodes = np.asarray(nodes, dtype=np.int64)
+        per = self.tile_rows * self.tile_cols
+        slot, local = np.divmod(nodes, per)
+        lr, lc = np.divmod(local, self.tile_cols)
+        return np.stack([self.tile_row0[slot] + lr, self.tile_col0[slot] + lc], axis=1)
+
+
+def planar_lengths(resolution_m: float) -> NDArray[np.float64]:
+    """d·|(d_row, d_col)| of the eight headings, as the tabulated lengths compute it."""
+    return np.array([resolution_m * math.hypot(dr, dc) for dr, dc in HEADINGS])
+
+
+# --- kernels ---------------------------------------------------------------------------------
+
+
+@nb.njit(cache=True, inline="always")
+def _rc(geom, u):  # type: ignore[no-untyped-def]
+    """Map (row, col) of node u."""
+    _, _, tr, tc, _, row0, col0 = geom
+    per = tr * tc
+    slot = u // per
+    local = u - slot * per
+    lr = local // tc
+    return row0[slot] + lr, col0[slot] + local - lr * tc
+
+
+@nb.njit(cache=True, inline="always")
+def _node(geom, r, c):  # type: ignore[no-untyped-def]
+    """Node of map cell (r, c), −1 off the map or in a tile not held."""
+    rows, cols, tr, tc, slot_of, _, _ = geom
+    if r < 0 or r >= rows or c < 0 or c >= cols:
+        return -1
+    a = r // tr
+    b = c // tc
+    slot = slot_of[a, b]
+    if slot < 0:
+        return -1
+    return slot * (tr * tc) + (r - a * tr) * tc + (c - b * tc)
+
+
+@nb.njit(cache=True, inline="always")
+def _edge_length(data, u, v, k):  # type: ignore[no-untyped-def]
+    """L_ij of Eq. (3) (times the soil factor), rounded as the tabulated lengths are."""
+    feats, _, z, factor, has_factor, round32, planar = data
+    dz = z[v] - z[u]
+    length = math.sqrt(planar[k] * planar[k] + dz * dz)
+    if round32:
+        length = np.float64(np.float32(length))
+        if has_factor:
+            length = np.float64(np.float32(length) * np.float32(factor[u, k & 3]))
+    elif has_factor:
+        length = length * factor[u, k & 3]
+    return length
+
+
+@nb.njit(cache=True, inline="always")
+def _edge_cost(data, u, v, k, w0, w1):  # type: ignore[no-untyped-def]
+    """(base, slope) of edge (u, k): its Eq. (4) cost at t is base + t·slope."""
+    feats = data[0]
+    o = 3 * (k & 3)
+    rough = feats[u, o]
+    roll = feats[u, o + 1]
+    pitch = feats[u, o + 2]
+    length = _edge_length(data, u, v, k)
+    base = w0[0] * rough + w0[1] * roll + w0[2] * pitch + w0[3] * length
+    slope = w1[0] * rough + w1[1] * roll + w1[2] * pitch + w1[3] * length
+    return base, slope
+
+
+@nb.njit(cache=True, inline="always")
+def _heap_push_or_decrease(heap_node, heap_key, pos, size, node, value):  # type: ignore[no-untyped-def]
+    """Insert ``node`` with key ``value`` or lower its key; returns the new heap size.
+
+    An indexed binary min-heap: ``heap_node``/``heap_key`` hold the entries side by side (so
+    sifting compares keys without chasing node indices), ``pos[node]`` is the entry's slot,
+    −1 when never queued, −2 once popped (settled).
+    """
+    slot = pos[node]
+    if slot < 0:
+        slot = size
+        size += 1
+    while slot > 0:
+        parent = (slot - 1) >> 1
+        if heap_key[parent] <= value:
+            break
+        heap_node[slot] = heap_node[parent]
+        heap_key[slot] = heap_key[parent]
+        pos[heap_node[slot]] = slot
+        slot = parent
+    heap_node[slot] = node
+    heap_key[slot] = value
+    pos[node] = slot
+    return size
+
+
+@nb.njit(cache=True, inline="always")
+def _heap_pop(heap_node, heap_key, pos, size):  # type: ignore[no-untyped-def]
+    """Remove the entry with the smallest key; returns (node, new size)."""
+    top = heap_node[0]
+    pos[top] = -2
+    size -= 1
+    if size > 0:
+        last = heap_node[size]
+        value = heap_key[size]
+        slot = 0
+        while True:
+            child = 2 * slot + 1
+            if child >= size:
+                break
+            if child + 1 < size and heap_key[child + 1] < heap_key[child]:
+                child += 1
+            if heap_key[child] >= value:
+                break
+            heap_node[slot] = heap_node[child]
+            heap_key[slot] = heap_key[child]
+            pos[heap_node[slot]] = slot
+            slot = child
+        heap_node[slot] = last
+        heap_key[slot] = value
+        pos[last] = slot
+    return top, size
+
+
+@nb.njit(cache=True, nogil=True)
+def backward_kernel(geom, data, w0, w1, t, goal):  # type: ignore[no-untyped-def]
+    """Dijkstra from ``goal`` over reversed edges at t: (cost to goal, heading of the next hop
+    (−1: none)) of every node."""
+    n = data[1].shape[0]
+    bits = data[1]
+    dist = np.full(n, np.inf)
+    hop = np.full(n, -1, dtype=np.int8)
+    heap_node = np.empty(n, dtype=np.int32)
+    heap_key = np.empty(n)
+    pos = np.full(n, -1, dtype=np.int32)
+    dist[goal] = 0.0
+    size = _heap_push_or_decrease(heap_node, heap_key, pos, 0, goal, 0.0)
+    while size > 0:
+        v, size = _heap_pop(heap_node, heap_key, pos, size)
+        dv = dist[v]
+        rv, cv = _rc(geom, v)
+        for k in range(8):
+            u = _node(geom, rv - D_ROW[k], cv - D_COL[k])
+            if u < 0 or pos[u] == -2 or not (bits[u] >> k) & 1:
+                continue
+            base, slope = _edge_cost(data, u, v, k, w0, w1)
+            du = dv + base + t * slope
+            if du < dist[u]:
+                dist[u] = du
+                hop[u] = k
+                size = _heap_push_or_decrease(heap_node, heap_key, pos, size, u, du)
+    return dist, hop
+
+
+@nb.njit(cache=True, nogil=True)
+def astar_kernel(geom, data, w0, w1, t, start, goal, h1, h2, alpha, beta):  # type: ignore[no-untyped-def]
+    """A* start → goal at t with heuristic α·h1 + β·h2 (h arrays may be all zero: Dijkstra).
+
+    Returns (cost, heading by which each node was reached (−1: not reached), settled nodes).
+    """
+    n = data[1].shape[0]
+    bits = data[1]
+    g = np.full(n, np.inf)
+    via = np.full(n, -1, dtype=np.int8)
+    heap_node = np.empty(n, dtype=np.int32)
+    heap_key = np.empty(n)
+    pos = np.full(n, -1, dtype=np.int32)
+    g[start] = 0.0
+    size = _heap_push_or_decrease(heap_node, heap_key, pos, 0, start, 0.0)
+    settled = 0
+    while size > 0:
+        u, size = _heap_pop(heap_node, heap_key, pos, size)
+        settled += 1
+        if u == goal:
+            break
+        gu = g[u]
+        ru, cu = _rc(geom, u)
+        b = bits[u]
+        for k in range(8):
+            if not (b >> k) & 1:
+                continue
+            v = _node(geom, ru + D_ROW[k], cu + D_COL[k])
+            if v < 0:
+                continue
+            hv = alpha * h1[v] + beta * h2[v]
+            if not hv < np.inf:  # v cannot reach the goal (inf, or 0·inf = NaN when α or β is 0)
+                continue
+            base, slope = _edge_cost(data, u, v, k, w0, w1)
+            gv = gu + base + t * slope
+            if gv < g[v]:
+                g[v] = gv
+                via[v] = k
+                if pos[v] == -2:
+                    pos[v] = -1  # reopened (only by rounding: the heuristic is consistent)
+                size = _heap_push_or_decrease(heap_node, heap_key, pos, size, v, gv + hv)
+    return g[goal], via, settled
+
+
+@nb.njit(cache=True)
+def trace_kernel(geom, headings, first, last, forward):  # type: ignore[no-untyped-def]
+    """Nodes of the path along per-node headings: from ``first`` following next hops
+    (``forward``: a backward field's) or from ``last`` back along arrival headings."""
+    n = headings.shape[0]
+    out = np.empty(n, dtype=np.int64)
+    count = 0
+    node = first if forward else last
+    end = last if forward else first
+    out[0] = node
+    count = 1
+    while node != end:
+        k = headings[node]
+        if k < 0 or count >= n:
+            return out[:0]
+        r, c = _rc(geom, node)
+        if forward:
+            node = _node(geom, r + D_ROW[k], c + D_COL[k])
+        else:
+            node = _node(geom, r - D_ROW[k], c - D_COL[k])
+        out[count] = node
+        count += 1
+    path = out[:count].copy()
+    if not forward:
+        path = path[::-1].copy()
+    return path
+
+
+@nb.njit(cache=True)
+def max_length_kernel(geom, data):  # type: ignore[no-untyped-def]
+    """The largest L_ij (times the soil factor) over the open edges."""
+    bits = data[1]
+    top = 0.0
+    for u in range(bits.shape[0]):
+        b = bits[u]
+        if b == 0:
+            continue
+        r, c = _rc(geom, u)
+        for k in range(8):
+            if (b >> k) & 1:
+                v = _node(geom, r + D_ROW[k], c + D_COL[k])
+                if v >= 0:
+                    top = max(top, _edge_length(data, u, v, k))
+    return top
+
+
+@nb.njit(cache=True)
+def reach_kernel(geom, bits, start):  # type: ignore[no-untyped-def]
+    """Nodes reachable from ``start`` over open edges (breadth first)."""
+    n = bits.shape[0]
+    seen = np.zeros(n, dtype=np.bool_)
+    queue = np.empty(n, dtype=np.int64)
+    seen[start] = True
+    queue[0] = start
+    head, tail = 0, 1
+    while head < tail:
+        u = queue[head]
+        head += 1
+        r, c = _rc(geom, u)
+        for k in range(8):
+            if (bits[u] >> k) & 1:
+                v = _node(geom, r + D_ROW[k], c + D_COL[k])
+                if v >= 0 and not seen[v]:
+                    seen[v] = True
+                    queue[tail] = v
+                    tail += 1
+    return seen
+
+
+def max_open_length(f: EdgeFeatures) -> float:
+    """The largest open-edge length of ``f`` (N_L of Eq. (4))."""
+    lattice = Lattice.of_features(f)
+    return float(max_length_kernel(lattice.geometry(), lattice.data()))
