@@ -187,7 +187,7 @@ def _node(geom, r, c):  # type: ignore[no-untyped-def]
 @nb.njit(cache=True, inline="always")
 def _edge_length(data, u, v, k):  # type: ignore[no-untyped-def]
     """L_ij of Eq. (3) (times the soil factor), rounded as the tabulated lengths are."""
-    feats, _, z, factor, has_factor, round32, planar = data
+    _, _, z, factor, has_factor, round32, planar = data
     dz = z[v] - z[u]
     length = math.sqrt(planar[k] * planar[k] + dz * dz)
     if round32:
