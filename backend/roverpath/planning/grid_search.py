@@ -33,7 +33,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from roverpath.planning.graph import TIE_BREAK_LENGTH_WEIGHT, PlanningGraph
-from roverpath.planning.lattice import Lattice, astar_kernel, backward_kernel, trace_kernel
+from roverpath.planning.lattice import (
+    Lattice,
+    astar_kernel,
+    backward_kernel,
+    partial_kernel,
+    trace_kernel,
+)
 
 
 def normalised_weights(
@@ -81,12 +87,15 @@ class GridSearch:
         self._data = lattice.data()
         self._w0 = normalised_weights(normalisation, w0, tie_break=True)
         self._w1 = normalised_weights(normalisation, w1, tie_break=False)
+        self._partial = partial_kernel(lattice.features, self._w0, self._w1)
         self.settled_nodes = 0
 
     def backward_field(self, t: float, goal: int) -> tuple[NDArray[np.float64], NDArray[np.int8]]:
         """(cost to goal, heading of the next hop) of every node at t; inf / −1 where the goal
         is unreachable."""
-        dist, hop = backward_kernel(self._geom, self._data, self._w0, self._w1, float(t), goal)
+        dist, hop = backward_kernel(
+            self._geom, self._data, self._partial, self._w0, self._w1, float(t), goal
+        )
         self.settled_nodes += int(np.isfinite(dist).sum())
         return dist, hop
 
@@ -122,6 +131,7 @@ class GridSearch:
         cost, via, settled = astar_kernel(
             self._geom,
             self._data,
+            self._partial,
             self._w0,
             self._w1,
             float(t),

@@ -20,8 +20,10 @@ the row-major numbering of :class:`~roverpath.planning.graph.PlanningGraph`); a 
 the coarse-to-fine planner (:mod:`roverpath.planning.hierarchical`) is the tiles it touches,
 and an edge into a tile that is not held does not exist.
 
-Memory: 48 bytes a node of footprint features (float32), 1 of bits, 8 of elevation; a backward
-field adds 8 (cost) + 1 (next hop as a heading), a search 25 (cost, heap, slot index, heading).
+Memory: 48 bytes a node of footprint features (float32), 1 of bits, 8 of elevation; a weight
+family adds 64 (the footprint part of each orientation's base and slope, float64, so an edge's
+cost is two fused terms and a square root), a backward field 9 (cost, next hop as a heading),
+a search 25 (cost, heap, slot index, heading).
 """
 
 from __future__ import annotations
@@ -200,17 +202,55 @@ def _edge_length(data, u, v, k):  # type: ignore[no-untyped-def]
 
 
 @nb.njit(cache=True, inline="always")
-def _edge_cost(data, u, v, k, w0, w1):  # type: ignore[no-untyped-def]
-    """(base, slope) of edge (u, k): its Eq. (4) cost at t is base + t·slope."""
-    feats = data[0]
-    o = 3 * (k & 3)
-    rough = feats[u, o]
-    roll = feats[u, o + 1]
-    pitch = feats[u, o + 2]
+def _edge_cost(data, partial, u, v, k, w0, w1):  # type: ignore[no-untyped-def]
+    """(base, slope) of edge (u, k): its Eq. (4) cost at t is base + t·slope.
+
+    ``partial`` holds each node's footprint sums per orientation (:func:`partial_kernel`), so
+    base = ((w_B·B + w_θx·Θx) + w_θy·Θy) + w_L·L in the reference's order of operations.
+    """
+    o = 2 * (k & 3)
     length = _edge_length(data, u, v, k)
-    base = w0[0] * rough + w0[1] * roll + w0[2] * pitch + w0[3] * length
-    slope = w1[0] * rough + w1[1] * roll + w1[2] * pitch + w1[3] * length
-    return base, slope
+    return partial[u, o] + w0[3] * length, partial[u, o + 1] + w1[3] * length
+
+
+@nb.njit(cache=True)
+def partial_kernel(feats, w0, w1):  # type: ignore[no-untyped-def]
+    """``(nodes, 8)`` float64: per orientation o, the footprint part of the base (column 2o)
+    and of the slope (2o + 1) of every edge cost: 64 bytes a node, built once per sweep."""
+    n = feats.shape[0]
+    out = np.empty((n, 8))
+    for u in range(n):
+        for o in range(4):
+            rough = feats[u, 3 * o]
+            roll = feats[u, 3 * o + 1]
+            pitch = feats[u, 3 * o + 2]
+            out[u, 2 * o] = w0[0] * rough + w0[1] * roll + w0[2] * pitch
+            out[u, 2 * o + 1] = w1[0] * rough + w1[1] * roll + w1[2] * pitch
+    return out
+
+
+@nb.njit(cache=True, inline="always")
+def _neighbour(geom, u, r, c, k, forward):  # type: ignore[no-untyped-def]
+    """Node of (r, c) ± heading k's step, −1 off the map or the held tiles; the one-tile
+    lattice takes the row-major shortcut (no divisions)."""
+    rows, cols, tr, tc, _, _, _ = geom
+    sign = 1 if forward else -1
+    r2 = r + sign * D_ROW[k]
+    c2 = c + sign * D_COL[k]
+    if tr == rows and tc == cols:
+        if r2 < 0 or r2 >= rows or c2 < 0 or c2 >= cols:
+            return -1
+        return u + sign * (D_ROW[k] * cols + D_COL[k])
+    return _node(geom, r2, c2)
+
+
+@nb.njit(cache=True, inline="always")
+def _rc_fast(geom, u):  # type: ignore[no-untyped-def]
+    rows, cols, tr, tc, _, _, _ = geom
+    if tr == rows and tc == cols:
+        r = u // cols
+        return r, u - r * cols
+    return _rc(geom, u)
 
 
 @nb.njit(cache=True, inline="always")
@@ -268,7 +308,7 @@ def _heap_pop(heap_node, heap_key, pos, size):  # type: ignore[no-untyped-def]
 
 
 @nb.njit(cache=True, nogil=True)
-def backward_kernel(geom, data, w0, w1, t, goal):  # type: ignore[no-untyped-def]
+def backward_kernel(geom, data, partial, w0, w1, t, goal):  # type: ignore[no-untyped-def]
     """Dijkstra from ``goal`` over reversed edges at t: (cost to goal, heading of the next hop
     (−1: none)) of every node."""
     n = data[1].shape[0]
@@ -283,12 +323,12 @@ def backward_kernel(geom, data, w0, w1, t, goal):  # type: ignore[no-untyped-def
     while size > 0:
         v, size = _heap_pop(heap_node, heap_key, pos, size)
         dv = dist[v]
-        rv, cv = _rc(geom, v)
+        rv, cv = _rc_fast(geom, v)
         for k in range(8):
-            u = _node(geom, rv - D_ROW[k], cv - D_COL[k])
+            u = _neighbour(geom, v, rv, cv, k, False)
             if u < 0 or pos[u] == -2 or not (bits[u] >> k) & 1:
                 continue
-            base, slope = _edge_cost(data, u, v, k, w0, w1)
+            base, slope = _edge_cost(data, partial, u, v, k, w0, w1)
             du = dv + base + t * slope
             if du < dist[u]:
                 dist[u] = du
@@ -298,7 +338,7 @@ def backward_kernel(geom, data, w0, w1, t, goal):  # type: ignore[no-untyped-def
 
 
 @nb.njit(cache=True, nogil=True)
-def astar_kernel(geom, data, w0, w1, t, start, goal, h1, h2, alpha, beta):  # type: ignore[no-untyped-def]
+def astar_kernel(geom, data, partial, w0, w1, t, start, goal, h1, h2, alpha, beta):  # type: ignore[no-untyped-def]
     """A* start → goal at t with heuristic α·h1 + β·h2 (h arrays may be all zero: Dijkstra).
 
     Returns (cost, heading by which each node was reached (−1: not reached), settled nodes).
@@ -319,18 +359,18 @@ def astar_kernel(geom, data, w0, w1, t, start, goal, h1, h2, alpha, beta):  # ty
         if u == goal:
             break
         gu = g[u]
-        ru, cu = _rc(geom, u)
+        ru, cu = _rc_fast(geom, u)
         b = bits[u]
         for k in range(8):
             if not (b >> k) & 1:
                 continue
-            v = _node(geom, ru + D_ROW[k], cu + D_COL[k])
+            v = _neighbour(geom, u, ru, cu, k, True)
             if v < 0:
                 continue
             hv = alpha * h1[v] + beta * h2[v]
             if not hv < np.inf:  # v cannot reach the goal (inf, or 0·inf = NaN when α or β is 0)
                 continue
-            base, slope = _edge_cost(data, u, v, k, w0, w1)
+            base, slope = _edge_cost(data, partial, u, v, k, w0, w1)
             gv = gu + base + t * slope
             if gv < g[v]:
                 g[v] = gv
