@@ -30,14 +30,22 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.spatial import cKDTree
 from scipy.spatial.distance import directed_hausdorff
 
 from roverpath.planning.sweep import SweepPath, SweepResult
 
 
 def hausdorff_m(a_xy: NDArray[np.float64], b_xy: NDArray[np.float64]) -> float:
-    """Symmetric Hausdorff distance between two point sequences ``(n, 2)``, same units."""
+    """Symmetric Hausdorff distance between two point sequences ``(n, 2)``, same units
+    (the readable definition; :func:`hausdorff_tree_m` is the fast one the grouping uses)."""
     return max(directed_hausdorff(a_xy, b_xy)[0], directed_hausdorff(b_xy, a_xy)[0])
+
+
+def hausdorff_tree_m(a: cKDTree, b: cKDTree) -> float:
+    """:func:`hausdorff_m` of two paths from their k-d trees: each point's nearest neighbour
+    on the other path, O(n log m) instead of O(n·m) (tested equal to it)."""
+    return float(max(np.max(b.query(a.data)[0]), np.max(a.query(b.data)[0])))
 
 
 @dataclass(frozen=True, eq=False)
@@ -89,7 +97,7 @@ def group_candidates(
     """
     # paths in order of decreasing W_L (their point indices are contiguous and disjoint)
     paths = sorted(sweep.paths, key=lambda p: -max(p.point_indices))
-    xy = [node_xy_m[p.nodes[:, 0], p.nodes[:, 1]] for p in paths]
+    trees = [cKDTree(node_xy_m[p.nodes[:, 0], p.nodes[:, 1]]) for p in paths]
     n = len(paths)
     memo: dict[tuple[int, int], float] = {}
 
@@ -99,7 +107,7 @@ def group_candidates(
             return 0.0
         key = (min(i, j), max(i, j))
         if key not in memo:
-            memo[key] = hausdorff_m(xy[i], xy[j])
+            memo[key] = hausdorff_tree_m(trees[i], trees[j])
         return memo[key]
 
     groups: list[list[int]] = [[i] for i in range(n)]

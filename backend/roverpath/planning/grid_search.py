@@ -36,6 +36,7 @@ from roverpath.planning.graph import TIE_BREAK_LENGTH_WEIGHT, PlanningGraph
 from roverpath.planning.lattice import (
     Lattice,
     astar_kernel,
+    astar_work,
     backward_kernel,
     partial_kernel,
     trace_kernel,
@@ -88,6 +89,7 @@ class GridSearch:
         self._w0 = normalised_weights(normalisation, w0, tie_break=True)
         self._w1 = normalised_weights(normalisation, w1, tie_break=False)
         self._partial = partial_kernel(lattice.features, self._w0, self._w1)
+        self._work: tuple | None = None  # type: ignore[type-arg]
         self.settled_nodes = 0
 
     def backward_field(self, t: float, goal: int) -> tuple[NDArray[np.float64], NDArray[np.int8]]:
@@ -128,7 +130,9 @@ class GridSearch:
     ) -> tuple[float, NDArray[np.int64]] | None:
         """Least cost and path start → goal at t, heuristic α·h1 + β·h2 (module docstring)."""
         # shave the heuristic by a relative 1e-12 so rounding never makes it overestimate
-        cost, via, settled = astar_kernel(
+        if self._work is None:
+            self._work = astar_work(self.lattice.n_nodes)
+        cost, nodes, settled = astar_kernel(
             self._geom,
             self._data,
             self._partial,
@@ -141,9 +145,9 @@ class GridSearch:
             h2,
             alpha * (1 - 1e-12),
             beta * (1 - 1e-12),
+            self._work,
         )
         self.settled_nodes += int(settled)
         if not np.isfinite(cost):
             return None
-        nodes = trace_kernel(self._geom, via, start, goal, False)
         return float(cost), self.lattice.rc_of(nodes)

@@ -338,19 +338,20 @@ def backward_kernel(geom, data, partial, w0, w1, t, goal):  # type: ignore[no-un
 
 
 @nb.njit(cache=True, nogil=True)
-def astar_kernel(geom, data, partial, w0, w1, t, start, goal, h1, h2, alpha, beta):  # type: ignore[no-untyped-def]
+def astar_kernel(geom, data, partial, w0, w1, t, start, goal, h1, h2, alpha, beta, work):  # type: ignore[no-untyped-def]
     """A* start → goal at t with heuristic α·h1 + β·h2 (h arrays may be all zero: Dijkstra).
 
-    Returns (cost, heading by which each node was reached (−1: not reached), settled nodes).
+    ``work`` is (g, via, pos, heap_node, heap_key, touched) from :func:`astar_work`: reused
+    from search to search, so a search costs what it settles, not the map's size; the entries
+    it touched are reset before it returns. Returns (cost, the path's nodes start → goal (empty
+    when the goal is unreachable), settled nodes).
     """
-    n = data[1].shape[0]
+    g, via, pos, heap_node, heap_key, touched = work
     bits = data[1]
-    g = np.full(n, np.inf)
-    via = np.full(n, -1, dtype=np.int8)
-    heap_node = np.empty(n, dtype=np.int32)
-    heap_key = np.empty(n)
-    pos = np.full(n, -1, dtype=np.int32)
+    n_touched = 0
     g[start] = 0.0
+    touched[n_touched] = start
+    n_touched += 1
     size = _heap_push_or_decrease(heap_node, heap_key, pos, 0, start, 0.0)
     settled = 0
     while size > 0:
@@ -373,12 +374,38 @@ def astar_kernel(geom, data, partial, w0, w1, t, start, goal, h1, h2, alpha, bet
             base, slope = _edge_cost(data, partial, u, v, k, w0, w1)
             gv = gu + base + t * slope
             if gv < g[v]:
+                if g[v] == np.inf:
+                    touched[n_touched] = v
+                    n_touched += 1
                 g[v] = gv
                 via[v] = k
                 if pos[v] == -2:
                     pos[v] = -1  # reopened (only by rounding: the heuristic is consistent)
                 size = _heap_push_or_decrease(heap_node, heap_key, pos, size, v, gv + hv)
-    return g[goal], via, settled
+    cost = g[goal]
+    if cost < np.inf:
+        path = trace_kernel(geom, via, start, goal, False)
+    else:
+        path = np.empty(0, dtype=np.int64)
+    for i in range(n_touched):
+        u = touched[i]
+        g[u] = np.inf
+        via[u] = -1
+        pos[u] = -1
+    return cost, path, settled
+
+
+def astar_work(n_nodes: int) -> tuple:  # type: ignore[type-arg]
+    """Work arrays for :func:`astar_kernel` on a lattice of ``n_nodes``. The heap and the
+    touched list are allocated but untouched beyond what a search uses (no resident memory)."""
+    return (
+        np.full(n_nodes, np.inf),
+        np.full(n_nodes, -1, dtype=np.int8),
+        np.full(n_nodes, -1, dtype=np.int32),
+        np.empty(n_nodes, dtype=np.int32),
+        np.empty(n_nodes),
+        np.empty(n_nodes, dtype=np.int64),
+    )
 
 
 @nb.njit(cache=True)
