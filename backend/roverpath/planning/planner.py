@@ -38,19 +38,41 @@ if TYPE_CHECKING:
 MAX_CANDIDATES_LIMIT = 26
 #: Candidates kept when a request names no ``max_candidates``.
 DEFAULT_MAX_CANDIDATES = 6
+#: ``planner.mode`` values: the exact full-resolution sweep, coarse-to-fine, or by size.
+PLANNER_MODES = ("exact", "hierarchical", "auto")
+#: ``auto`` plans maps of more cells than this coarse-to-fine (docs/planning.md, "Planning at
+#: scale": the exact sweep of a 4096² map fits the time and memory bars, larger ones do not).
+AUTO_HIERARCHICAL_CELLS = 4096 * 4096
 
 
 @dataclass(frozen=True)
 class PlannerSpec:
     """Planner settings. ``similarity_m`` None: the rover's overall width; ``resample_spacing_m``
-    None: half a cell, at most 0.1 m."""
+    None: half a cell, at most 0.1 m. ``mode``: one of :data:`PLANNER_MODES`;
+    ``coarse_factor`` None: :func:`~roverpath.planning.hierarchical.coarse_factor_for`."""
 
     sweep: SweepSpec = field(default_factory=SweepSpec)
     similarity_m: float | None = None
     max_candidates: int = DEFAULT_MAX_CANDIDATES
     resample_spacing_m: float | None = None
+    mode: str = "auto"
+    coarse_factor: int | None = None
 
     def __post_init__(self) -> None:
+        if self.mode not in PLANNER_MODES:
+            raise InputError(
+                f"planner mode must be one of {', '.join(PLANNER_MODES)}, got {self.mode!r}.",
+                field="mode",
+            )
+        if self.coarse_factor is not None and (
+            isinstance(self.coarse_factor, bool)
+            or not isinstance(self.coarse_factor, int)
+            or not 2 <= self.coarse_factor <= 64
+        ):
+            raise InputError(
+                f"coarse_factor must be an integer from 2 to 64, got {self.coarse_factor!r}.",
+                field="coarse_factor",
+            )
         if (
             isinstance(self.max_candidates, bool)
             or not isinstance(self.max_candidates, int)
@@ -130,6 +152,8 @@ class PlanningResult:
     similarity_m: float
     soil_map: SoilMap | None = None
     soil_costs: dict[str, SoilCost] | None = None
+    #: which planner ran: ``{"mode": "exact"}`` or the hierarchical run's facts
+    mode_info: dict[str, Any] = field(default_factory=lambda: {"mode": "exact"})
 
     def soil_dict(self) -> dict[str, Any] | None:
         """The soil map's legend and class counts and each soil's planning cost, or None."""
@@ -179,6 +203,8 @@ class PlanningResult:
                 "normalisation": self.normalisation,
                 "dijkstra_runs": sweep.dijkstra_runs if sweep else 0,
                 "sweep_points": self.spec.sweep.n_points,
+                "mode_requested": self.spec.mode,
+                **self.mode_info,
                 **({"soil": self.soil_dict()} if self.soil_map is not None else {}),
             },
             "start": self.start.to_dict(),
@@ -278,6 +304,20 @@ def plan_candidates(
     """
     rover = rover or Rover()
     spec = spec or PlannerSpec()
+    if spec.mode == "hierarchical" or (
+        spec.mode == "auto"
+        and soil_map is None
+        and terrain.rows * terrain.cols > AUTO_HIERARCHICAL_CELLS
+    ):
+        if soil_map is not None:
+            raise InputError(
+                "the hierarchical planner does not take a soil map yet; use planner mode "
+                "exact (or auto) with a soil map.",
+                field="mode",
+            )
+        from roverpath.planning.coarse_to_fine import plan_hierarchical
+
+        return plan_hierarchical(terrain, start_m, goal_m, rover, spec, should_stop=should_stop)
     features = compute_edge_features(terrain, rover)
     costs: dict[str, SoilCost] | None = None
     soil_note = ""
