@@ -210,6 +210,10 @@ class PlannerOptions(BaseModel):
     max_candidates: int | None = planner_field("max_candidates")
     similarity_m: FiniteFloat | None = planner_field("similarity_m")
     max_inclination_deg: FiniteFloat | None = planner_field("max_inclination_deg")
+    mode: Literal["exact", "hierarchical", "auto"] | None = Field(
+        default=None,
+        description="exact full-resolution sweep, coarse-to-fine, or auto by map size (auto)",
+    )
 
 
 class SpreadOptions(BaseModel):

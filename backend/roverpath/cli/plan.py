@@ -41,6 +41,10 @@ from roverpath.terrain.model import Terrain
 from roverpath.terrain.soil_map import SoilMap, parse_legend, read_soil_map
 from roverpath.terramechanics import soil_preset
 
+#: The largest DEM ``roverpath plan`` reads: 8192² cells, planned coarse-to-fine beyond 4096²
+#: (``--planner-mode auto``, docs/planning.md "Planning at scale").
+CLI_MAX_CELLS = 8192 * 8192
+
 #: The planner options ``roverpath plan`` takes (``--w-b`` …), their defaults and help from
 #: :data:`roverpath.pipeline.inputs.PLANNER_OPTIONS`, the API schema's too.
 PLANNER_ARGS: dict[str, type] = {
@@ -106,6 +110,12 @@ def add_parser(subparsers: Any) -> None:
             default=option.default,
             help=option.described(),
         )
+    p.add_argument(
+        "--planner-mode",
+        choices=("exact", "hierarchical", "auto"),
+        default="auto",
+        help="exact full-resolution sweep, coarse-to-fine, or by map size (default: auto)",
+    )
     p.add_argument("--plan-only", action="store_true", help="stop after the candidate paths")
     p.add_argument("--dt-s", type=float, default=None, help="simulation time step (0.004 s)")
     p.add_argument("--speed-m-s", type=float, default=None, help="driving speed (0.06 m/s)")
@@ -149,7 +159,12 @@ def run_plan(args: argparse.Namespace) -> int:
     if args.soil is not None:
         soil_preset(args.soil)  # refuse an unknown soil before planning
     terrain = (
-        read_dem(args.dem, resolution_m=args.resolution_m, z_scale_m=args.z_scale_m)
+        read_dem(
+            args.dem,
+            resolution_m=args.resolution_m,
+            z_scale_m=args.z_scale_m,
+            max_cells=CLI_MAX_CELLS,
+        )
         if args.dem
         else default_demo_terrain()
     )
@@ -169,6 +184,7 @@ def run_plan(args: argparse.Namespace) -> int:
         ),
         similarity_m=args.similarity_m,
         max_candidates=args.max_candidates,
+        mode=args.planner_mode,
     )
     if not args.plan_only:
         return _run_full(args, terrain, start, goal, rover, spec, soil_map)

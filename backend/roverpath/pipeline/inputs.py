@@ -125,6 +125,7 @@ def planning_inputs(request: dict[str, Any]) -> PlanningInputs:
     soil_preset(soil_name)
     planner: dict[str, Any] = dict(request.get("planner") or {})
     max_inclination = planner.pop("max_inclination_deg", None)
+    mode = planner.pop("mode", None)  # planner.mode: exact | hierarchical | auto
     if max_inclination is not None:
         rover = rover.with_overrides(max_inclination_deg=float(max_inclination))
     sweep = SweepSpec(**{k: planner[k] for k in SWEEP_FIELDS if planner.get(k) is not None})
@@ -139,6 +140,7 @@ def planning_inputs(request: dict[str, Any]) -> PlanningInputs:
         sweep=sweep,
         similarity_m=planner.get("similarity_m"),
         max_candidates=int(planner.get("max_candidates") or DEFAULT_MAX_CANDIDATES),
+        mode=str(mode) if mode is not None else "auto",
     )
     uncertainty = None
     if request.get("uncertainty") is not None:

@@ -1,0 +1,214 @@
+"""Planning at mission scale (docs/planning.md, "Planning at scale"): ``python -m bench scale``.
+
+For fBm DEMs of 2048², 4096² and (with ``--big``, or ``ROVERPATH_BENCH_8192=1``) 8192² cells
+(H = 0.8, 0.16 m cells, RMS height as given below, corner to corner), each case is one
+``roverpath plan --plan-only`` **child process**, so its wall time and peak RSS are the whole
+process's (``resource.getrusage(RUSAGE_CHILDREN)`` read by a small wrapper process around
+each child, so each figure is that child's alone; the DEMs are written first, by children of
+their own). Modes: exact and hierarchical (8192²: hierarchical only).
+
+Then the quality figure on 2048² maps of several seeds: for each hierarchical candidate, its
+cost on the full-resolution graph (Eq. (4) with the full map's N_*) against the exact
+optimum for the same weights, and whether each exact candidate has a hierarchical one within
+the similarity distance (Hausdorff) — the "same candidate set" figure.
+
+:func:`service_cases` is where the service path (upload, plan, API and worker memory) is to be
+measured; it prints nothing yet.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+CELL_M = 0.16
+HURST = 0.8
+#: (cells a side, RMS height m, goal x = y m): corner to corner; the start is (5, 5) m
+CASES = ((2048, 1.5, 320.0), (4096, 2.0, 650.0), (8192, 2.6, 1300.0))
+QUALITY_SEEDS = (1, 2, 3, 4)
+
+
+def write_fbm_dem(path: Path, cells: int, sigma_m: float, seed: int = 1) -> None:
+    """An fBm DEM of ``cells``² cells of :data:`CELL_M` m as float64 ``.npy``."""
+    from roverpath.terrain.fractal import FractalSpec, fractal_terrain
+
+    spec = FractalSpec(
+        size_m=CELL_M * (cells - 1), nodes=cells, hurst=HURST, sigma_m=sigma_m, seed=seed
+    )
+    terrain = fractal_terrain(spec, max_cells=cells * cells)
+    np.save(path, np.asarray(terrain.elevation_m, dtype=np.float64))
+
+
+#: Runs its arguments as a child and prints that child's peak RSS (kB) last: so each case's
+#: figure is its own, not the largest of every child this benchmark started.
+_MEASURE = (
+    "import resource, subprocess, sys; "
+    "p = subprocess.run(sys.argv[1:]); "
+    "print('PEAK_KB', resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss); "
+    "sys.exit(p.returncode)"
+)
+
+
+def _child(args: list[str]) -> tuple[float, float, int, str]:
+    """Run ``python args...`` as a child: (wall s, its peak RSS GiB, exit code, output)."""
+    t0 = time.perf_counter()
+    proc = subprocess.run(
+        [sys.executable, "-c", _MEASURE, sys.executable, *args],
+        capture_output=True,
+        text=True,
+        env=os.environ.copy(),
+    )
+    wall = time.perf_counter() - t0
+    peak_kb = 0
+    lines = []
+    for line in proc.stdout.splitlines():
+        if line.startswith("PEAK_KB "):
+            peak_kb = int(line.split()[1])
+        else:
+            lines.append(line)
+    return wall, peak_kb / 2**20, proc.returncode, "\n".join(lines) + proc.stderr
+
+
+def plan_case(dem: Path, goal_m: float, mode: str, out: Path) -> dict[str, object]:
+    """One ``roverpath plan --plan-only`` child on ``dem``: time, peak RSS, what it found."""
+    wall, peak, rc, text = _child(
+        [
+            "-m", "roverpath.cli", "plan", "--dem", str(dem), "--resolution-m", str(CELL_M),
+            "--start", "5,5", "--goal", f"{goal_m:g},{goal_m:g}", "--plan-only",
+            "--planner-mode", mode, "--json", "--out", str(out),
+        ]
+    )  # fmt: skip
+    row: dict[str, object] = {"mode": mode, "wall_s": wall, "peak_rss_gib": peak, "rc": rc}
+    if rc == 0:
+        doc = json.loads(out.read_text())
+        row.update(
+            ran=doc["planner"].get("mode"),
+            paths=len(doc["paths"]),
+            candidates=len(doc["candidates"]),
+            no_path=doc["no_path"] is not None,
+        )
+    else:
+        row["error"] = text.strip().splitlines()[-1] if text.strip() else "?"
+    return row
+
+
+def quality(seeds: tuple[int, ...] = QUALITY_SEEDS, cells: int = 2048) -> list[dict[str, object]]:
+    """Hierarchical against exact on ``cells``² maps (module docstring), in this process."""
+    from roverpath.planning import PlannerSpec, plan_candidates
+    from roverpath.planning.candidates import GridXY, hausdorff_m
+    from roverpath.planning.features import compute_edge_features
+    from roverpath.planning.graph import build_graph
+    from roverpath.planning.grid_search import GridSearch
+    from roverpath.rover import Rover
+    from roverpath.terrain.fractal import FractalSpec, fractal_terrain
+
+    rows = []
+    for seed in seeds:
+        spec = FractalSpec(
+            size_m=CELL_M * (cells - 1), nodes=cells, hurst=HURST, sigma_m=1.5, seed=seed
+        )
+        terrain = fractal_terrain(spec, max_cells=cells * cells)
+        start, goal = (5.0, 5.0), (CELL_M * cells * 0.97, CELL_M * cells * 0.97)
+        hier = plan_candidates(terrain, start, goal, spec=PlannerSpec(mode="hierarchical"))
+        exact = plan_candidates(terrain, start, goal, spec=PlannerSpec(mode="exact"))
+        if not exact.candidates:
+            rows.append(
+                {
+                    "seed": seed,
+                    "note": "no path on this map",
+                    "hier_no_path": hier.no_path is not None,
+                }
+            )
+            continue
+        graph = build_graph(compute_edge_features(terrain, Rover()))
+        n = terrain.cols
+        s = exact.start.node[0] * n + exact.start.node[1]
+        g = exact.goal.node[0] * n + exact.goal.node[1]
+        zeros = np.zeros(graph.n_nodes)
+        excess = []
+        for cand in hier.candidates:
+            w = exact.spec.sweep.weights(cand.planning_cost_w_l).vector()
+            found = GridSearch(graph, w, np.zeros(4)).astar(0.0, s, g, zeros, zeros, 0.0, 0.0)
+            assert found is not None
+            excess.append(graph.path_cost(cand.nodes, w) / found[0] - 1.0)
+        xy = GridXY(terrain.rows, terrain.resolution_m)
+        matched = 0
+        for cand in exact.candidates:
+            a = xy[cand.nodes[:, 0], cand.nodes[:, 1]]
+            near = min(hausdorff_m(a, xy[k.nodes[:, 0], k.nodes[:, 1]]) for k in hier.candidates)
+            matched += near <= exact.similarity_m
+        rows.append(
+            {
+                "seed": seed,
+                "exact_candidates": len(exact.candidates),
+                "hier_candidates": len(hier.candidates),
+                "max_excess_pct": 100 * max(excess),
+                "mean_excess_pct": 100 * float(np.mean(excess)),
+                "exact_matched": matched,
+                "coarse_factor": hier.mode_info.get("coarse_factor"),
+                "hier_mode": hier.mode_info.get("mode"),
+            }
+        )
+    return rows
+
+
+def service_cases(dems: dict[int, Path]) -> None:
+    """Hook for the service path at these sizes (upload, plan through API and worker, their
+    peak memory): to be filled in beside the stack benchmarks (bench/bench_service.py)."""
+    return None
+
+
+def main(argv: list[str] | None = None) -> None:
+    argv = sys.argv[1:] if argv is None else argv
+    big = "--big" in argv or os.environ.get("ROVERPATH_BENCH_8192") == "1"
+    cases = [c for c in CASES if big or c[0] <= 4096]
+    with open("/proc/loadavg") as fh:
+        print(f"load average at start: {fh.read().split()[:3]}")
+    with tempfile.TemporaryDirectory(prefix="roverpath-scale-") as tmp:
+        dems: dict[int, Path] = {}
+        for cells, sigma, _ in cases:
+            dems[cells] = Path(tmp) / f"dem{cells}.npy"
+            code = (
+                "from bench.bench_scale import write_fbm_dem; from pathlib import Path; "
+                f"write_fbm_dem(Path({str(dems[cells])!r}), {cells}, {sigma})"
+            )
+            _child(["-c", code])
+        # warm the numba cache outside the timed children
+        _child(["-m", "roverpath.cli", "plan", "--plan-only", "--json", "--out", os.devnull])
+        print(
+            f"{'cells':>7}  {'mode':>12}  {'ran':>12}  {'wall s':>7}  {'peak GiB':>8}  paths  cand"
+        )
+        for cells, _, goal in cases:
+            modes = ["exact", "hierarchical"] if cells <= 4096 else ["hierarchical"]
+            for mode in modes:
+                row = plan_case(dems[cells], goal, mode, Path(tmp) / "out.json")
+                print(
+                    f"{cells:>5}²  {mode:>12}  {row.get('ran', '-')!s:>12}  {row['wall_s']:7.1f}  "
+                    f"{row['peak_rss_gib']:8.2f}  {row.get('paths', '-')!s:>5}  "
+                    f"{row.get('candidates', '-')!s:>4}  {row.get('error', '')}",
+                    flush=True,
+                )
+        service_cases(dems)
+    print(
+        "\nquality, hierarchical vs exact, 2048² maps (cost excess on the full graph, same weights)"
+    )
+    for row in quality():
+        print(
+            "  "
+            + ", ".join(
+                f"{k} {v:.4f}" if isinstance(v, float) else f"{k} {v}" for k, v in row.items()
+            )
+        )
+    with open("/proc/loadavg") as fh:
+        print(f"load average at end: {fh.read().split()[:3]}")
+
+
+if __name__ == "__main__":
+    main()
