@@ -201,6 +201,18 @@ class _Solver:
         return shortest_path(self.graph, costs, self.start, self.goal)
 
 
+#: Maps of more nodes than this get :data:`LARGE_MAP_FIELDS` backward fields instead of 4.
+LARGE_MAP_NODES = 2**21
+LARGE_MAP_FIELDS = 6
+
+
+def fields_for(n_nodes: int) -> int:
+    """Backward fields of the sweep: 4, or 6 on large maps. More fields cost full searches
+    but tighten the A* heuristic between them; on a 2048² fBm map 6 fields settle a third of
+    the A* nodes of 4 (docs/planning.md, "Planning at scale"). Results do not depend on it."""
+    return LARGE_MAP_FIELDS if n_nodes > LARGE_MAP_NODES else 4
+
+
 def _key(nodes: NDArray[np.int64]) -> bytes:
     return np.ascontiguousarray(nodes, dtype=np.int64).tobytes()
 
@@ -211,7 +223,7 @@ def parametric_sweep(
     start: int,
     goal: int,
     *,
-    n_fields: int = 4,
+    n_fields: int | None = None,
     threads: int = 2,
     should_stop: Callable[[], bool] | None = None,
 ) -> SweepResult | None:
@@ -221,8 +233,8 @@ def parametric_sweep(
     Dijkstra field from the goal at each end of the range (the end points' paths follow from
     them directly), then A* guided by those fields for every other point probed.
 
-    The backward fields after the first are computed ``threads`` at a time (the compiled
-    kernel releases the GIL); the result does not depend on it.
+    ``n_fields`` backward fields (None: :func:`fields_for`) are computed ``threads`` at a time
+    (the compiled kernel releases the GIL); the result depends on neither.
 
     Returns None when the goal cannot be reached from the start at all (the blocked edges do not
     depend on the weights, so then no weight set has a path). ``should_stop`` is asked before
@@ -235,6 +247,8 @@ def parametric_sweep(
             raise StopRequestedError("the planning sweep was stopped on request")
 
     w0, w1 = spec.affine()
+    if n_fields is None:
+        n_fields = fields_for(graph.n_nodes)
     search = GridSearch(graph, w0, w1)
     tie = np.array([0.0, 0.0, 0.0, TIE_BREAK_LENGTH_WEIGHT])
     grid = spec.w_l_values()
@@ -257,19 +271,18 @@ def parametric_sweep(
     )
     fields: list[NDArray[np.float64]] = []
     field_keys: list[bytes] = []
-    # the first field alone: when it does not reach the start, no weight set has a path
-    check_stop()
-    first = search.backward_field(float(field_t[0]), goal)
-    runs += 1
-    if not np.isfinite(first[0][start]):
-        return None
-    check_stop()
-    rest = search.backward_fields([float(t) for t in field_t[1:]], goal, threads=threads)
-    runs += len(rest)
-    for dist, hop in [first, *rest]:
-        fields.append(dist)
-        field_keys.append(add(search.follow(hop, start, goal)))
-    del first, rest
+    # ``threads`` fields at a time; when the first does not reach the start, no weight set
+    # has a path and the sweep stops there
+    pending = [float(t) for t in field_t]
+    while pending:
+        check_stop()
+        batch, pending = pending[:threads], pending[threads:]
+        for dist, hop in search.backward_fields(batch, goal, threads=threads):
+            runs += 1
+            if not np.isfinite(dist[start]):
+                return None
+            fields.append(dist)
+            field_keys.append(add(search.follow(hop, start, goal)))
 
     def solve(t: float) -> tuple[float, NDArray[np.int64]]:
         check_stop()
