@@ -38,6 +38,7 @@ from roverpath.planning.lattice import (
     astar_kernel,
     astar_work,
     backward_kernel,
+    backward_lazy_kernel,
     partial_kernel,
     trace_kernel,
 )
@@ -94,7 +95,18 @@ class GridSearch:
 
     def backward_field(self, t: float, goal: int) -> tuple[NDArray[np.float64], NDArray[np.int8]]:
         """(cost to goal, heading of the next hop) of every node at t; inf / −1 where the goal
-        is unreachable."""
+        is unreachable. The lazy-deletion kernel; :meth:`backward_field_indexed` is the
+        indexed-heap one it is tested against."""
+        dist, hop = backward_lazy_kernel(
+            self._geom, self._data, self._partial, self._w0, self._w1, float(t), goal
+        )
+        self.settled_nodes += int(np.isfinite(dist).sum())
+        return dist, hop
+
+    def backward_field_indexed(
+        self, t: float, goal: int
+    ) -> tuple[NDArray[np.float64], NDArray[np.int8]]:
+        """:meth:`backward_field` by the indexed binary heap (decrease-key)."""
         dist, hop = backward_kernel(
             self._geom, self._data, self._partial, self._w0, self._w1, float(t), goal
         )

@@ -337,6 +337,89 @@ def backward_kernel(geom, data, partial, w0, w1, t, goal):  # type: ignore[no-un
     return dist, hop
 
 
+@nb.njit(cache=True, inline="always")
+def _lazy_push(keys, nodes, size, key, node):  # type: ignore[no-untyped-def]
+    """Push onto a plain binary min-heap (no decrease-key: a node may sit in it more than
+    once; the stale entries are skipped when popped). Returns the arrays (grown when full)
+    and the new size."""
+    if size == keys.shape[0]:
+        bigger_k = np.empty(2 * size)
+        bigger_n = np.empty(2 * size, dtype=np.int32)
+        bigger_k[:size] = keys
+        bigger_n[:size] = nodes
+        keys, nodes = bigger_k, bigger_n
+    slot = size
+    while slot > 0:
+        parent = (slot - 1) >> 1
+        if keys[parent] <= key:
+            break
+        keys[slot] = keys[parent]
+        nodes[slot] = nodes[parent]
+        slot = parent
+    keys[slot] = key
+    nodes[slot] = node
+    return keys, nodes, size + 1
+
+
+@nb.njit(cache=True, inline="always")
+def _lazy_pop(keys, nodes, size):  # type: ignore[no-untyped-def]
+    """(key, node, new size) of the smallest entry of a :func:`_lazy_push` heap."""
+    top_k = keys[0]
+    top_n = nodes[0]
+    size -= 1
+    if size > 0:
+        key = keys[size]
+        node = nodes[size]
+        slot = 0
+        while True:
+            child = 2 * slot + 1
+            if child >= size:
+                break
+            if child + 1 < size and keys[child + 1] < keys[child]:
+                child += 1
+            if keys[child] >= key:
+                break
+            keys[slot] = keys[child]
+            nodes[slot] = nodes[child]
+            slot = child
+        keys[slot] = key
+        nodes[slot] = node
+    return top_k, top_n, size
+
+
+@nb.njit(cache=True, nogil=True)
+def backward_lazy_kernel(geom, data, partial, w0, w1, t, goal):  # type: ignore[no-untyped-def]
+    """:func:`backward_kernel` with a plain heap and lazy deletion: the heap holds only the
+    frontier (no per-node slot index), and a settled node is one byte. Same costs; the same
+    next hops except between exactly tied routes (tested against the indexed heap)."""
+    n = data[1].shape[0]
+    bits = data[1]
+    dist = np.full(n, np.inf)
+    hop = np.full(n, -1, dtype=np.int8)
+    done = np.zeros(n, dtype=np.uint8)
+    keys = np.empty(4096)
+    nodes = np.empty(4096, dtype=np.int32)
+    dist[goal] = 0.0
+    keys, nodes, size = _lazy_push(keys, nodes, 0, 0.0, goal)
+    while size > 0:
+        dv, v, size = _lazy_pop(keys, nodes, size)
+        if done[v]:
+            continue
+        done[v] = 1
+        rv, cv = _rc_fast(geom, v)
+        for k in range(8):
+            u = _neighbour(geom, v, rv, cv, k, False)
+            if u < 0 or not (bits[u] >> k) & 1 or done[u]:
+                continue
+            base, slope = _edge_cost(data, partial, u, v, k, w0, w1)
+            du = dv + base + t * slope
+            if du < dist[u]:
+                dist[u] = du
+                hop[u] = k
+                keys, nodes, size = _lazy_push(keys, nodes, size, du, u)
+    return dist, hop
+
+
 @nb.njit(cache=True, nogil=True)
 def astar_kernel(geom, data, partial, w0, w1, t, start, goal, h1, h2, alpha, beta, work):  # type: ignore[no-untyped-def]
     """A* start → goal at t with heuristic α·h1 + β·h2 (h arrays may be all zero: Dijkstra).
