@@ -7,7 +7,7 @@ run under ``planner`` (``mode``, ``coarse_factor``, the corridor's size, widenin
 
 Where the coarse level cannot plan (its start or goal block is blocked or nodata, or it finds
 no connection) or no candidate has a path inside the widest corridor, the map is planned
-exactly when it is small enough (:data:`~roverpath.planning.planner.AUTO_HIERARCHICAL_CELLS`),
+exactly when it is small enough (:data:`EXACT_FALLBACK_CELLS`),
 and otherwise the result has no candidates and a ``no_path`` reason saying what failed.
 """
 
@@ -25,7 +25,6 @@ from roverpath.planning import hierarchical as h
 from roverpath.planning.features import HEADINGS
 from roverpath.planning.graph import TIE_BREAK_LENGTH_WEIGHT
 from roverpath.planning.planner import (
-    AUTO_HIERARCHICAL_CELLS,
     Candidate,
     Endpoint,
     PlannerSpec,
@@ -38,6 +37,10 @@ from roverpath.planning.smoothing import smoothed_path_xyz
 from roverpath.planning.sweep import SweepPath, SweepResult
 from roverpath.rover import Rover
 from roverpath.terrain.model import Terrain
+
+#: Maps up to this many cells fall back to the exact planner when coarse-to-fine fails: its
+#: memory fits (docs/planning.md, "Planning at scale"), its time is minutes at worst.
+EXACT_FALLBACK_CELLS = 4096 * 4096
 
 
 def _endpoint(terrain: Terrain, xy_m: tuple[float, float], which: str) -> Endpoint:
@@ -94,7 +97,7 @@ def plan_hierarchical(
         )
     factor = spec.coarse_factor or h.coarse_factor_for(terrain.shape)
     info: dict[str, Any] = {"mode": "hierarchical", "coarse_factor": factor}
-    small = terrain.rows * terrain.cols <= AUTO_HIERARCHICAL_CELLS
+    small = terrain.rows * terrain.cols <= EXACT_FALLBACK_CELLS
 
     def fall_back(reason: str) -> PlanningResult:
         if small:

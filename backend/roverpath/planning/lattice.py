@@ -564,3 +564,21 @@ def max_open_length(f: EdgeFeatures) -> float:
     """The largest open-edge length of ``f`` (N_L of Eq. (4))."""
     lattice = Lattice.of_features(f)
     return float(max_length_kernel(lattice.geometry(), lattice.data()))
+
+
+@nb.njit(cache=True)
+def tabulate_kernel(geom, data, partial, w0, w1):  # type: ignore[no-untyped-def]
+    """``(nodes, 8)`` base and slope of every open edge as the searches form them (inf where
+    closed): the bridge by which the tests hold the per-edge costs to the reference's."""
+    bits = data[1]
+    n = bits.shape[0]
+    base = np.full((n, 8), np.inf)
+    slope = np.full((n, 8), np.inf)
+    for u in range(n):
+        r, c = _rc_fast(geom, u)
+        for k in range(8):
+            if (bits[u] >> k) & 1:
+                v = _neighbour(geom, u, r, c, k, True)
+                if v >= 0:
+                    base[u, k], slope[u, k] = _edge_cost(data, partial, u, v, k, w0, w1)
+    return base, slope

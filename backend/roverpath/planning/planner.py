@@ -41,8 +41,8 @@ DEFAULT_MAX_CANDIDATES = 6
 #: ``planner.mode`` values: the exact full-resolution sweep, coarse-to-fine, or by size.
 PLANNER_MODES = ("exact", "hierarchical", "auto")
 #: ``auto`` plans maps of more cells than this coarse-to-fine (docs/planning.md, "Planning at
-#: scale": the exact sweep of a 4096² map fits the time and memory bars, larger ones do not).
-AUTO_HIERARCHICAL_CELLS = 4096 * 4096
+#: scale": the exact sweep of a 2048² map takes about 20 s here, of a 4096² one minutes).
+AUTO_HIERARCHICAL_CELLS = 2048 * 2048
 
 
 @dataclass(frozen=True)

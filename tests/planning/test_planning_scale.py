@@ -1,0 +1,270 @@
+"""Planning at scale (docs/planning.md, "Planning at scale").
+
+The lean lattice's per-edge costs against the tabulated reference (bit for bit), the striped
+features against the whole-map ones, the lazy-deletion backward field against the indexed one,
+the tiled corridor against the whole map, the hierarchical planner's quality and its failure
+cases (a corridor that loses the path, nodata walls), ``planner.mode`` on every surface, and a
+rover smaller than one cell.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from roverpath.api.schemas import PlannerOptions
+from roverpath.errors import InputError
+from roverpath.planning import PlannerSpec, plan_candidates
+from roverpath.planning import hierarchical as h
+from roverpath.planning.features import HEADINGS, compute_edge_features
+from roverpath.planning.graph import build_graph, shortest_path
+from roverpath.planning.grid_search import GridSearch
+from roverpath.planning.lattice import tabulate_kernel
+from roverpath.planning.sweep import SweepSpec, brute_force_sweep, parametric_sweep
+from roverpath.rover import Rover
+from roverpath.terrain.fractal import FractalSpec, fractal_terrain
+from roverpath.terrain.model import make_terrain
+
+ROVER = Rover()
+
+
+def rough_map(nodes: int = 120, seed: int = 3, holes: bool = True):  # type: ignore[no-untyped-def]
+    terrain = fractal_terrain(FractalSpec(size_m=0.16 * nodes, nodes=nodes, sigma_m=0.3, seed=seed))
+    if not holes:
+        return terrain
+    z = terrain.elevation_m.copy()
+    z[40:46, 50:58] = np.nan  # a nodata hole
+    z[90, 10] = np.nan
+    return make_terrain(z, terrain.resolution_m, "npy")
+
+
+def test_striped_features_are_the_whole_map_features() -> None:
+    terrain = rough_map()
+    whole = compute_edge_features(terrain, ROVER, stripe_rows=10**6)
+    striped = compute_edge_features(terrain, ROVER, stripe_rows=7)
+    for name in ("roughness_m", "roll_rad", "pitch_rad", "open_bits"):
+        np.testing.assert_array_equal(getattr(striped, name), getattr(whole, name), err_msg=name)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_lattice_edge_costs_equal_the_tabulated_reference(dtype: type[np.floating]) -> None:
+    """Every open edge's base and slope, formed per edge from the node data, is the same
+    float64 number as PlanningGraph.dense_costs gives (the reference's edge_costs)."""
+    graph = build_graph(compute_edge_features(rough_map(), ROVER, dtype=dtype))
+    w0, w1 = SweepSpec().affine()
+    search = GridSearch(graph, w0, w1)
+    base, slope = tabulate_kernel(
+        search._geom, search._data, search._partial, search._w0, search._w1
+    )
+    open_ = graph.features.traversable.reshape(8, -1).T
+    ref_base = graph.dense_costs(w0, tie_break=True).reshape(8, -1).T
+    ref_slope = graph.dense_costs(w1, tie_break=False).reshape(8, -1).T
+    assert np.array_equal(np.isfinite(base), open_)
+    np.testing.assert_array_equal(base[open_], ref_base[open_])
+    np.testing.assert_array_equal(slope[open_], ref_slope[open_])
+
+
+def test_lazy_backward_field_equals_the_indexed_heap_one() -> None:
+    graph = build_graph(compute_edge_features(rough_map(), ROVER))
+    w0, w1 = SweepSpec().affine()
+    search = GridSearch(graph, w0, w1)
+    goal = 100 * graph.cols + 100
+    for t in (0.0, 0.37, 0.75):
+        lazy = search.backward_field(t, goal)
+        indexed = search.backward_field_indexed(t, goal)
+        np.testing.assert_array_equal(lazy[0], indexed[0])
+        np.testing.assert_array_equal(lazy[1], indexed[1])
+
+
+def test_sweep_does_not_depend_on_fields_or_threads() -> None:
+    graph = build_graph(compute_edge_features(rough_map(holes=False, seed=5), ROVER))
+    start, goal = 8 * graph.cols + 8, 110 * graph.cols + 112
+    ref = brute_force_sweep(graph, SweepSpec(), start, goal)
+    assert ref is not None
+    for n_fields, threads in ((4, 1), (6, 2), (2, 2)):
+        sweep = parametric_sweep(
+            graph, SweepSpec(), start, goal, n_fields=n_fields, threads=threads
+        )
+        assert sweep is not None
+        for i in range(len(ref.w_l_values)):
+            a = sweep.paths[int(sweep.point_path_ids[i])].nodes
+            b = ref.paths[int(ref.point_path_ids[i])].nodes
+            np.testing.assert_array_equal(a, b)
+
+
+def test_a_corridor_of_every_tile_is_the_whole_map() -> None:
+    """Features, N_* and the least-cost path on a tiled lattice holding every tile equal the
+    whole map's (tiles straddle the map's south and east edges: 150 is not a multiple of 64)."""
+    terrain = rough_map(nodes=150)
+    features = compute_edge_features(terrain, ROVER)
+    graph = build_graph(features)
+    mask = np.ones((math.ceil(150 / h.TILE), math.ceil(150 / h.TILE)), dtype=bool)
+    corridor = h.build_corridor(terrain, ROVER, mask, radius=0)
+    assert corridor.normalisation == graph.normalisation
+    rows, cols = np.indices(terrain.shape)
+    idx = corridor.lattice.node_of(rows.ravel(), cols.ravel())
+    np.testing.assert_array_equal(corridor.lattice.open_bits[idx], features.open_bits.ravel())
+    for o in range(4):
+        np.testing.assert_array_equal(
+            corridor.lattice.features[idx, 3 * o], features.roughness_m[o].ravel()
+        )
+    w = SweepSpec().weights(0.3).vector()
+    found = h.refine(corridor, (10, 10), (140, 135), w)
+    ref = shortest_path(graph, graph.edge_costs(w), 10 * 150 + 10, 140 * 150 + 135)
+    assert found is not None and ref is not None
+    np.testing.assert_array_equal(found[1], ref.nodes)
+    assert found[0] == pytest.approx(ref.cost, rel=1e-12)
+    assert float(
+        h.path_sums(corridor, found[1]) @ (w + np.array([0, 0, 0, 1e-6]))
+    ) == pytest.approx(graph.path_cost(found[1], w), rel=1e-12)
+
+
+def test_hierarchical_candidates_are_near_optimal() -> None:
+    """On a 400² fBm map each refined candidate costs within 1 % of the exact optimum for its
+    weights (Eq. (4) on the full map's graph), and the result says which planner ran."""
+    terrain = fractal_terrain(FractalSpec(size_m=64.0, nodes=400, sigma_m=1.0, seed=1))
+    start, goal = (3.0, 3.0), (60.0, 60.0)
+    result = plan_candidates(terrain, start, goal, spec=PlannerSpec(mode="hierarchical"))
+    planner = result.to_dict()["planner"]
+    assert planner["mode"] == "hierarchical" and planner["coarse_factor"] == 2
+    assert planner["coarse_shape"] == [200, 200] and planner["dropped"] == []
+    assert result.candidates
+    graph = build_graph(compute_edge_features(terrain, ROVER))
+    s = result.start.node[0] * 400 + result.start.node[1]
+    g = result.goal.node[0] * 400 + result.goal.node[1]
+    for cand in result.candidates:
+        w = SweepSpec().weights(cand.planning_cost_w_l).vector()
+        best = shortest_path(graph, graph.edge_costs(w), s, g)
+        assert best is not None
+        assert graph.path_cost(cand.nodes, w) <= 1.01 * best.cost
+        assert (
+            tuple(cand.nodes[0]) == result.start.node and tuple(cand.nodes[-1]) == result.goal.node
+        )
+
+
+def holed_block_map():  # type: ignore[no-untyped-def]
+    """Flat 0.1 m cells with one nodata cell 6 cells from the start, in the start's 8 × 8
+    block: the full-resolution rover's footprint (3.4 cells from its centre) never touches it,
+    but the coarse level's block is nodata."""
+    z = np.zeros((160, 160))
+    z[100 + 6, 16 + 6] = (
+        np.nan
+    )  # start cell [100, 16] is (1.6, 5.9) m; its block is [96:104, 16:24]
+    z[100, 16] = 0.0
+    return make_terrain(z, 0.1, "npy")
+
+
+def test_a_coarse_level_that_cannot_plan_falls_back_to_exact() -> None:
+    terrain = holed_block_map()
+    start, goal = (1.6, 5.9), (14.0, 5.9)
+    spec = PlannerSpec(mode="hierarchical", coarse_factor=8)
+    result = plan_candidates(terrain, start, goal, spec=spec)
+    planner = result.to_dict()["planner"]
+    assert planner["mode"] == "exact"  # fell back: the map is small enough
+    assert "coarse level" in planner["fallback"]
+    assert result.candidates and result.no_path is None
+
+
+def test_a_large_map_whose_coarse_level_fails_gets_a_reason(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """Above the exact planner's size the failure is reported, not planned around (the size
+    limit is lowered here to stand for a map too large for the exact planner)."""
+    from roverpath.planning import coarse_to_fine
+
+    monkeypatch.setattr(coarse_to_fine, "EXACT_FALLBACK_CELLS", 0)
+    result = plan_candidates(
+        holed_block_map(),
+        (1.6, 5.9),
+        (14.0, 5.9),
+        spec=PlannerSpec(mode="hierarchical", coarse_factor=8),
+    )
+    assert result.candidates == []
+    assert "coarse level (8× cells) cannot use the start or goal" in result.no_path["reason"]  # type: ignore[index]
+    assert result.to_dict()["planner"]["mode"] == "hierarchical"
+
+
+def test_nodata_wall_gives_a_reason_in_both_modes() -> None:
+    z = np.zeros((200, 200))
+    z[:, 100:103] = np.nan  # no way across
+    terrain = make_terrain(z, 0.1, "npy")
+    for mode in ("exact", "hierarchical"):
+        result = plan_candidates(terrain, (3.0, 10.0), (17.0, 10.0), spec=PlannerSpec(mode=mode))
+        assert result.candidates == []
+        assert "no path" in result.no_path["reason"]  # type: ignore[index]
+
+
+def test_auto_mode_is_exact_below_the_threshold() -> None:
+    terrain = rough_map(holes=False)
+    result = plan_candidates(terrain, (2.0, 2.0), (17.0, 17.0))
+    assert result.to_dict()["planner"]["mode"] == "exact"
+    assert result.to_dict()["planner"]["mode_requested"] == "auto"
+
+
+def test_planner_mode_is_checked_everywhere() -> None:
+    with pytest.raises(InputError, match="planner mode must be one of"):
+        PlannerSpec(mode="fast")
+    with pytest.raises(InputError, match="coarse_factor"):
+        PlannerSpec(coarse_factor=1)
+    with pytest.raises(ValueError):
+        PlannerOptions.model_validate({"mode": "fast"})
+    assert PlannerOptions.model_validate({"mode": "hierarchical"}).mode == "hierarchical"
+
+
+def test_block_mean_keeps_nodata_and_partial_blocks() -> None:
+    z = np.arange(30, dtype=float).reshape(5, 6)
+    z[0, 0] = np.nan
+    coarse = h.block_mean(make_terrain(z, 1.0, "npy"), 2)
+    assert coarse.shape == (3, 3) and coarse.resolution_m == 2.0
+    assert math.isnan(coarse.elevation_m[0, 0])
+    assert coarse.elevation_m[0, 1] == pytest.approx((2 + 3 + 8 + 9) / 4)
+    assert coarse.elevation_m[2, 2] == pytest.approx((28 + 29) / 2)  # the partial south row
+
+
+# --- a rover smaller than one cell ----------------------------------------------------------
+
+SMALL = Rover().with_overrides(
+    wheelbase_m=0.3, track_m=0.3, wheel_radius_m=0.06, wheel_width_m=0.08
+)
+
+
+def test_small_rover_on_a_coarse_dtm_samples_within_cells() -> None:
+    """A 0.42 × 0.38 m rover on 1 m cells: 3 × 3 footprint samples and four contact points,
+    all strictly inside the cells around the node, by bilinear interpolation. On a plane
+    (which bilinear interpolation reproduces exactly) roll and pitch are the plane's own and
+    the roughness is the standard deviation of the ramp over the 3 × 3 samples, exactly as for
+    a rover many cells long: the sampling does not snap to cell centres."""
+    assert SMALL.footprint_length_m < 1.0 and SMALL.footprint_width_m < 1.0
+    slope = math.tan(math.radians(8.0))
+    x = np.arange(30, dtype=float)
+    z = np.tile(slope * x, (30, 1))  # rising to the east
+    f = compute_edge_features(make_terrain(z, 1.0, "npy"), SMALL, dtype=np.float64)
+    assert (f.n_long, f.n_lat) == (3, 3)
+    inner = (slice(3, -3), slice(3, -3))
+    np.testing.assert_allclose(f.pitch_rad[0][inner], math.radians(8.0), rtol=1e-12)
+    np.testing.assert_allclose(f.roll_rad[0][inner], 0.0, atol=1e-12)
+    np.testing.assert_allclose(f.roll_rad[2][inner], math.radians(8.0), rtol=1e-12)
+    ramp = math.sqrt(2 / 3)  # population std of (-1, 0, 1)
+    np.testing.assert_allclose(
+        f.roughness_m[0][inner], slope * SMALL.footprint_length_m / 2 * ramp, rtol=1e-9
+    )
+    np.testing.assert_allclose(
+        f.roughness_m[2][inner], slope * SMALL.footprint_width_m / 2 * ramp, rtol=1e-9
+    )
+
+
+def test_small_rover_feels_a_bump_only_through_the_cells_it_overlaps() -> None:
+    """One raised cell: the footprint of a node one cell away reaches 0.21 m into the cells
+    around it and takes the bump with bilinear weight 0.21; two cells away it sees nothing."""
+    z = np.zeros((21, 21))
+    z[10, 10] = 0.05
+    f = compute_edge_features(make_terrain(z, 1.0, "npy"), SMALL, dtype=np.float64)
+    assert f.roughness_m[0, 10, 11] > 0  # east neighbour, heading E: footprint reaches back
+    assert f.roughness_m[0, 10, 12] == pytest.approx(0.0, abs=1e-12)
+    assert f.roughness_m[0, 10, 10] > 0
+    # the contact points sit 0.15 m from the node along and across: the bump at the node
+    # itself raises all four wheels alike (weight 0.85·0.85 each) — no tilt
+    assert f.pitch_rad[0, 10, 10] == pytest.approx(0.0, abs=1e-12)
+    assert f.roll_rad[0, 10, 10] == pytest.approx(0.0, abs=1e-12)
+    assert f.open_bits[10, 10] == 0xFF
+    assert len(HEADINGS) == 8
