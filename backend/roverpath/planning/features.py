@@ -103,7 +103,7 @@ class EdgeFeatures:
 
     @property
     def dtype(self) -> type[np.floating]:
-        return self.roughness_m.dtype.type  # type: ignore[no-any-return]
+        return self.roughness_m.dtype.type
 
     @cached_property
     def traversable(self) -> NDArray[np.bool_]:

@@ -90,7 +90,7 @@ class GridSearch:
         self._w0 = normalised_weights(normalisation, w0, tie_break=True)
         self._w1 = normalised_weights(normalisation, w1, tie_break=False)
         self._partial = partial_kernel(lattice.features, self._w0, self._w1)
-        self._work: tuple | None = None  # type: ignore[type-arg]
+        self._work: tuple | None = None
         self.settled_nodes = 0
 
     def backward_field(self, t: float, goal: int) -> tuple[NDArray[np.float64], NDArray[np.int8]]:

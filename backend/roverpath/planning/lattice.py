@@ -81,7 +81,7 @@ class Lattice:
     def round32(self) -> bool:
         return bool(self.features.dtype == np.float32)
 
-    def geometry(self) -> tuple:  # type: ignore[type-arg]
+    def geometry(self) -> tuple:
         """The layout as the kernels take it."""
         return (
             self.rows,
@@ -93,7 +93,7 @@ class Lattice:
             self.tile_col0,
         )
 
-    def data(self) -> tuple:  # type: ignore[type-arg]
+    def data(self) -> tuple:
         """The per-node data as the kernels take it."""
         return (
             self.features,
@@ -478,7 +478,7 @@ def astar_kernel(geom, data, partial, w0, w1, t, start, goal, h1, h2, alpha, bet
     return cost, path, settled
 
 
-def astar_work(n_nodes: int) -> tuple:  # type: ignore[type-arg]
+def astar_work(n_nodes: int) -> tuple:
     """Work arrays for :func:`astar_kernel` on a lattice of ``n_nodes``. The heap and the
     touched list are allocated but untouched beyond what a search uses (no resident memory)."""
     return (
