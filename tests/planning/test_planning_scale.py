@@ -194,6 +194,16 @@ def test_nodata_wall_gives_a_reason_in_both_modes() -> None:
         assert "no path" in result.no_path["reason"]  # type: ignore[index]
 
 
+def test_a_map_too_small_for_a_coarse_level_is_planned_exactly() -> None:
+    from roverpath.terrain.fractal import default_demo_terrain
+
+    spec = PlannerSpec(mode="hierarchical", coarse_factor=4)  # 50 cells → 12 coarse
+    result = plan_candidates(default_demo_terrain(), (1.0, 1.0), (7.0, 7.0), spec=spec)
+    assert len(result.candidates) == 4
+    planner = result.to_dict()["planner"]
+    assert planner["mode"] == "exact" and "too small" in planner["fallback"]
+
+
 def test_auto_mode_is_exact_below_the_threshold() -> None:
     terrain = rough_map(holes=False)
     result = plan_candidates(terrain, (2.0, 2.0), (17.0, 17.0))

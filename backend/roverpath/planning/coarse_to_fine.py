@@ -124,6 +124,11 @@ def plan_hierarchical(
             mode_info={**info, "fallback": None},
         )
 
+    if min(terrain.shape) // factor < h.MIN_COARSE_SIDE_CELLS:
+        return fall_back(
+            f"the map ({terrain.rows}×{terrain.cols} cells) is too small for a coarse level of "
+            f"{factor}× cells (fewer than {h.MIN_COARSE_SIDE_CELLS} coarse cells a side)."
+        )
     coarse = h.block_mean(terrain, factor)
     info["coarse_shape"] = list(coarse.shape)
     info["coarse_resolution_m"] = coarse.resolution_m

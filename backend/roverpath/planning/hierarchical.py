@@ -41,6 +41,8 @@ from roverpath.terrain.model import Terrain
 TILE = 64
 #: The coarse level aims at this many cells a side (the factor is the smallest that gets there).
 COARSE_SIDE_CELLS = 1024
+#: A coarse level with fewer cells a side than this is not built (the map is planned exactly).
+MIN_COARSE_SIDE_CELLS = 16
 #: Times a corridor that holds no path for a candidate is doubled in width before giving up.
 MAX_WIDENINGS = 2
 
