@@ -278,3 +278,28 @@ def test_small_rover_feels_a_bump_only_through_the_cells_it_overlaps() -> None:
     assert f.roll_rad[0, 10, 10] == pytest.approx(0.0, abs=1e-12)
     assert f.open_bits[10, 10] == 0xFF
     assert len(HEADINGS) == 8
+
+
+def test_cli_planner_mode(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """``--planner-mode`` reaches the planner and the result says which ran; a bad value is
+    one sentence on stderr and exit code 2."""
+    import json
+
+    from roverpath import cli
+
+    z = fractal_terrain(FractalSpec(size_m=32.0, nodes=200, sigma_m=0.4, seed=2)).elevation_m
+    dem = tmp_path / "dem.npy"
+    np.save(dem, z)
+    out = tmp_path / "plan.json"
+    argv = ["plan", "--dem", str(dem), "--resolution-m", "0.16", "--start", "2,2"]
+    argv += ["--goal", "30,30", "--plan-only", "--planner-mode", "hierarchical"]
+    assert cli.main([*argv, "--out", str(out)]) == 0
+    planner = json.loads(out.read_text())["planner"]
+    assert planner["mode_requested"] == "hierarchical"
+    assert planner["mode"] in ("hierarchical", "exact")
+    assert planner["mode"] == "hierarchical" or planner["fallback"]
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as stop:
+        cli.main([*argv[:-1], "fastest"])
+    assert stop.value.code == 2
+    assert "invalid choice: 'fastest'" in capsys.readouterr().err
