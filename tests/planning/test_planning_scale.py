@@ -43,9 +43,12 @@ def rough_map(nodes: int = 120, seed: int = 3, holes: bool = True):  # type: ign
 def test_striped_features_are_the_whole_map_features() -> None:
     terrain = rough_map()
     whole = compute_edge_features(terrain, ROVER, stripe_rows=10**6)
-    striped = compute_edge_features(terrain, ROVER, stripe_rows=7)
-    for name in ("roughness_m", "roll_rad", "pitch_rad", "open_bits"):
-        np.testing.assert_array_equal(getattr(striped, name), getattr(whole, name), err_msg=name)
+    for threads in (1, 2):
+        striped = compute_edge_features(terrain, ROVER, stripe_rows=7, threads=threads)
+        for name in ("roughness_m", "roll_rad", "pitch_rad", "open_bits"):
+            np.testing.assert_array_equal(
+                getattr(striped, name), getattr(whole, name), err_msg=name
+            )
 
 
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])

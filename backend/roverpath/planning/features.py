@@ -35,6 +35,7 @@ smooth, and the planner would hug them.)
 from __future__ import annotations
 
 import math
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from functools import cached_property
 
@@ -340,6 +341,7 @@ def compute_edge_features(
     *,
     dtype: type[np.floating] = np.float32,
     stripe_rows: int = STRIPE_ROWS,
+    threads: int = 2,
 ) -> EdgeFeatures:
     """Features of every edge of ``terrain`` for ``rover``.
 
@@ -347,7 +349,8 @@ def compute_edge_features(
     float64 result by the tests (same optimal paths). Elevations are referred to the map's mean
     and then to each node's own elevation before sampling, so float32 keeps millimetres on DEMs
     at kilometres of altitude. The map is done ``stripe_rows`` rows at a time, each stripe
-    with the ground around it, so the temporaries are a few stripes' worth.
+    with the ground around it, ``threads`` stripes at once, so the temporaries are a few
+    stripes' worth; neither changes a number (tested).
     """
     d = terrain.resolution_m
     rows, cols = terrain.shape
@@ -358,11 +361,21 @@ def compute_edge_features(
     packed = np.empty((rows, cols, 4, 3), dtype=dtype)
     roughness, roll, pitch = (packed[:, :, :, i].transpose(2, 0, 1) for i in range(3))
     bits = np.empty((rows, cols), dtype=np.uint8)
-    for r0 in range(0, rows, stripe_rows):
+
+    def stripe(r0: int) -> None:
         r1 = min(rows, r0 + stripe_rows)
         window = map_window(z64, r0 - pad, r1 + pad, -pad, cols + pad)
         b, ro, pi, ok = window_features(window, pad, z_ref, rover, d, dtype)
         roughness[:, r0:r1], roll[:, r0:r1], pitch[:, r0:r1], bits[r0:r1] = b, ro, pi, ok
+
+    starts = range(0, rows, stripe_rows)
+    if threads > 1 and len(starts) > 1:
+        # numpy releases the GIL in the array operations: stripes run side by side
+        with ThreadPoolExecutor(max_workers=threads) as pool:
+            list(pool.map(stripe, starts))
+    else:
+        for r0 in starts:
+            stripe(r0)
     return EdgeFeatures(
         roughness_m=roughness,
         roll_rad=roll,
