@@ -5,6 +5,7 @@ Bad input must exit 2 with one sentence on stderr and nothing on stdout (README.
 
 from __future__ import annotations
 
+import csv
 import json
 from pathlib import Path
 from typing import Any
@@ -131,7 +132,7 @@ def test_terrain_fractal_refuses_an_unknown_extension(
     assert not (tmp_path / "x.png").exists()
 
 
-def test_unreachable_goal_prints_the_reason_on_stderr_and_exits_0(
+def test_unreachable_goal_prints_the_reason_on_stderr_and_exits_3(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     z = np.zeros((30, 30))
@@ -140,11 +141,14 @@ def test_unreachable_goal_prints_the_reason_on_stderr_and_exits_0(
     np.save(dem, z)
     plan = ["plan", "--plan-only", "--dem", str(dem), "--resolution-m", "0.2"]
     code = run([*plan, "--start", "1,3", "--goal", "5,3", "--json"])
-    assert code == 0
+    assert code == 3
     captured = capsys.readouterr()
     payload = json.loads(captured.out)
     assert payload["candidates"] == [] and payload["no_path"]["reason"]
     assert "no path" in captured.err
+    # the whole chain too: nothing to simulate, the same exit status
+    assert run([*plan[:1], *plan[2:], "--start", "1,3", "--goal", "5,3", "--json"]) == 3
+    assert "no path" in capsys.readouterr().err
 
 
 def test_a_vanishing_sweep_step_is_bad_input(capsys: pytest.CaptureFixture[str]) -> None:
@@ -343,5 +347,11 @@ def test_exports_of_a_georeferenced_plan_are_in_its_map_frame(
     first = dict(zip(lines[0].split(","), lines[1].split(","), strict=True))
     assert float(first["x_map"]) == pytest.approx(ox + float(first["x_m"]), abs=1e-4)
     assert float(first["y_map"]) == pytest.approx(oy + float(first["y_m"]), abs=1e-4)
+    rows = list(csv.DictReader((out / "trajectory-A.csv").read_text().splitlines()))
+    header = list(rows[0])
+    assert header[header.index("y_m") + 1 : header.index("y_m") + 3] == ["x_map", "y_map"]
+    for row in (rows[0], rows[-1]):
+        assert float(row["x_map"]) == pytest.approx(ox + float(row["x_m"]), abs=1e-4)
+        assert float(row["y_map"]) == pytest.approx(oy + float(row["y_m"]), abs=1e-4)
     doc = json.loads((out / "paths.geojson").read_text())
     assert doc["features"][0]["geometry"]["coordinates"][0][0] == pytest.approx(ox + 1, abs=0.2)

@@ -41,6 +41,30 @@ class Problem(BaseModel):
     errors: list[dict[str, Any]] | None = Field(
         default=None, description="each schema violation (422 from validation only)"
     )
+    request_id: str | None = Field(
+        default=None, description="the request's X-Request-ID (also in the answer's headers)"
+    )
+
+
+class TerrainSource(BaseModel):
+    """The part of the file a terrain was read from (upload fields ``bbox``, ``resample_m``)."""
+
+    bbox: tuple[float, float, float, float] | None = Field(
+        description="the bbox asked for (xmin, ymin, xmax, ymax), null without one"
+    )
+    bbox_frame: Literal["map", "dem"] = Field(
+        description="map: the DEM's CRS; dem: the DEM frame of the whole file (no CRS)"
+    )
+    window_rc: tuple[int, int, int, int] = Field(
+        description="first row, first column, rows, columns of the cells read, in the file's "
+        "north-up grid (row 0 its northern edge)"
+    )
+    resample_m: float | None = Field(description="the cell size asked for, null without one")
+    resampling: Literal["average"] | None = Field(
+        description="average: area-weighted mean of the valid fine cells; null: not resampled"
+    )
+    source_shape: tuple[int, int] = Field(description="rows, columns of the whole file")
+    source_resolution_m: float = Field(description="the file's own cell size")
 
 
 class Terrain(BaseModel):
@@ -80,6 +104,11 @@ class Terrain(BaseModel):
     source_format: str
     origin_m: tuple[float, float]
     georeferenced: bool
+    source: TerrainSource | None = Field(
+        default=None,
+        description="which window and cell size of the file this terrain is; null when the "
+        "whole file was read at its own resolution",
+    )
     created_at: float
 
 
@@ -91,6 +120,10 @@ class Elevation(BaseModel):
     cols: int
     resolution_m: float
     origin_m: tuple[float, float]
+    step: int = Field(1, description="source cells per block side (1: the full grid)")
+    offset_m: tuple[float, float] = Field(
+        (0.0, 0.0), description="DEM-frame centre of this grid's lower-left cell"
+    )
     z_min_m: float
     z_max_m: float
     elevation_m: list[list[float | None]]
@@ -414,6 +447,11 @@ class Plan(BaseModel):
     version: int = Field(description="bumped on every change; the events stream's id")
     progress: Progress
     request: dict[str, Any]
+    request_id: str | None = Field(
+        default=None,
+        description="the X-Request-ID of the request that created the plan; its jobs' log "
+        "lines carry it",
+    )
     error: Problem | None = None
     result: dict[str, Any] | None = Field(
         default=None,
@@ -604,3 +642,17 @@ FIELD_RANGES: dict[str, str] = {
     **field_ranges(PlanRequest),
     **field_ranges(FractalRequest),
 }
+
+
+class OrthoimageRecord(BaseModel):
+    """An orthoimage beside a terrain, resampled onto the terrain's grid."""
+
+    id: str
+    terrain_id: str
+    name: str | None
+    rows: int
+    cols: int
+    coverage: float = Field(description="share of the terrain's cells the image covers")
+    source: dict[str, Any] = Field(description="the file's pixels, bands, type and CRS")
+    created_at: float
+    links: dict[str, str]

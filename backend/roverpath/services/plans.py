@@ -16,12 +16,15 @@ import json
 import math
 from collections.abc import AsyncIterator
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 from roverpath.dynamics import DynamicsParams
 from roverpath.errors import InputError, PlacementError
+from roverpath.exports import with_map_columns
 from roverpath.jobs.dispatch import JobQueue
 from roverpath.jobs.fairness import owner_backlog, rank_priority
+from roverpath.observability.context import current_request_id
 from roverpath.pipeline import work
 from roverpath.pipeline.inputs import (
     PlanningInputs,
@@ -41,6 +44,7 @@ from roverpath.store.keys import ID_PATTERN, LABEL_PATTERN
 from roverpath.store.records import CANCELLED, SUCCEEDED
 from roverpath.store.work import ActivePlans
 from roverpath.terrain import Terrain
+from roverpath.terrain.frames import map_xy_of_dem_origin
 
 API_PREFIX = "/api/v1"
 
@@ -126,7 +130,7 @@ class PlanService:
         terrain_id = str(request["terrain_id"])
         owned = self.store.terrains.get_record(terrain_id) if ID_PATTERN.match(terrain_id) else None
         terrain = (
-            self.store.terrains.load(terrain_id)
+            self.endpoint_terrain(terrain_id, request)
             if owned is not None and self.access.can_see(owned.owner)
             else None
         )
@@ -170,6 +174,7 @@ class PlanService:
                 request,
                 owner=owner,
                 expected_bytes=estimate_result_bytes(inputs, terrain),  # 413/429 past the quota
+                request_id=current_request_id() or "",
             )
             self.active.bind(slot, record.id)
         except Exception:
@@ -184,6 +189,30 @@ class PlanService:
                 self.store.plans.fail(record.id, not_queued_problem())
             raise
         return record
+
+    def endpoint_terrain(self, terrain_id: str, request: dict[str, Any]) -> Terrain | None:
+        """The terrain in its own frame and shape with only the tiles under the request's start
+        and goal read (:meth:`~roverpath.store.terrains.TerrainRepository.load_in_frame`):
+        enough for every check of :meth:`_submit`, which looks at the cells of the start and
+        goal only; None when the terrain is gone. Start and goal are put in the DEM frame on
+        the bare grid first (no tile read), to know which tiles hold them."""
+        bare = self.store.terrains.load_in_frame(terrain_id, [])
+        if bare is None:
+            return None
+        if bare[1]:  # a terrain stored before tiles comes whole: nothing more to read
+            return bare[0]
+        windows = []
+        try:
+            dem = dem_frame_request(request, bare[0])
+            for name in ("start_m", "goal_m"):
+                x, y = (float(v) for v in dem[name])
+                if bare[0].contains_xy(x, y):
+                    row, col = bare[0].nearest_node(x, y)
+                    windows.append((row, row + 1, col, col + 1))
+        except (InputError, KeyError, TypeError, ValueError):
+            return bare[0]  # the checks that follow refuse it, with their own sentence
+        loaded = self.store.terrains.load_in_frame(terrain_id, windows)
+        return None if loaded is None else loaded[0]
 
     def _check_work(self, inputs: PlanningInputs, params: DynamicsParams) -> None:
         """The work budget (:mod:`roverpath.pipeline.work`): WorkBudgetError when over."""
@@ -254,6 +283,7 @@ class PlanService:
                 ),
             },
             "request": record.request,
+            "request_id": record.request_id or None,
             "error": record.error,
             "result": None,
             "links": {
@@ -297,7 +327,16 @@ class PlanService:
             else:
                 why = f"no trajectory: candidate {label} ended as {status!r} without one."
             raise NotFoundError(why)
-        return as_columns(data)
+        return self.in_map_frame(record.terrain_id, as_columns(data))
+
+    def in_map_frame(self, terrain_id: str, columns: dict[str, list[Any]]) -> dict[str, list[Any]]:
+        """A time series with ``x_map``/``y_map`` added when the plan's terrain is
+        georeferenced (from its stored record alone: no elevation grid is read)."""
+        terrain = self.store.terrains.get_record(terrain_id)
+        if terrain is None or not terrain.record.get("georeferenced"):
+            return columns
+        origin_m = tuple(terrain.record["origin_m"])
+        return with_map_columns(columns, partial(map_xy_of_dem_origin, origin_m))
 
     async def events(
         self, plan_id: str, records: AsyncIterator[PlanRecord | None] | None = None

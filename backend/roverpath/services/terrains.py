@@ -22,6 +22,7 @@ from roverpath.isolation import (
     Slots,
     SlotsBusyError,
     fractal_isolated,
+    read_image_isolated,
     read_upload_isolated,
 )
 from roverpath.services.access import SHARED, Access
@@ -32,6 +33,7 @@ from roverpath.store.keys import ID_PATTERN
 from roverpath.terrain import Terrain
 from roverpath.terrain.fractal import DEFAULT_DEMO_SPEC, FractalSpec, Hill
 from roverpath.terrain.io import refuse_label_references
+from roverpath.terrain.window import ReadWindow
 
 
 class ParsersBusyError(UnavailableError):
@@ -82,6 +84,11 @@ class UploadParser:
         with self._slot():
             return read_upload_isolated(upload, filename, limits=self.limits, **options)
 
+    def read_image(self, upload: IO[bytes] | bytes, filename: str, grid: Any) -> Any:
+        """An orthoimage upload onto a terrain's grid (services/images.py), in a child."""
+        with self._slot():
+            return read_image_isolated(upload, filename, grid, limits=self.limits)
+
     def fractal(self, spec: FractalSpec, *, max_cells: int) -> Terrain:
         with self._slot():
             return fractal_isolated(spec, max_cells=max_cells, limits=self.limits)
@@ -126,13 +133,18 @@ class TerrainService:
         resolution_m: float | None = None,
         z_scale_m: float | None = None,
         z_offset_m: float = 0.0,
+        bbox: tuple[float, float, float, float] | None = None,
+        resample_m: float | None = None,
         idempotency_key: str | None = None,
     ) -> tuple[TerrainRecord, bool]:
         """Read and validate the file, then store it; nothing is stored when it is refused.
 
         ``data`` is the file's bytes or a seekable binary stream (a spooled upload: it is
-        hashed and copied in chunks, never held whole). Returns the record and whether it is a
-        repeat of an earlier request with the same ``idempotency_key``."""
+        hashed and copied in chunks, never held whole). ``bbox`` and ``resample_m`` choose a
+        window and a coarser cell size, read in the confined child
+        (:mod:`roverpath.terrain.window`). Returns the record and whether it is a repeat of an
+        earlier request with the same ``idempotency_key``."""
+        window = ReadWindow.of(bbox, resample_m)  # refuse bad numbers before any work
         if isinstance(data, bytes | bytearray | memoryview):
             digest, size = hashlib.sha256(data).digest(), len(data)
         else:
@@ -151,17 +163,22 @@ class TerrainService:
                 z_scale_m=z_scale_m,
                 z_offset_m=z_offset_m,
                 max_cells=self.max_grid_cells,
+                bbox=None if window is None else window.bbox,
+                resample_m=None if window is None else window.resample_m,
             )
             return self.store.terrains.save(
                 terrain, name=filename or None, owner=self.access.owner
             ).id
 
-        fields = {
+        fields: dict[str, object] = {
             "filename": filename,
             "resolution_m": resolution_m,
             "z_scale_m": z_scale_m,
             "z_offset_m": z_offset_m,
         }
+        if window is not None:  # only when given, so earlier keys still match their requests
+            fields["bbox"] = None if window.bbox is None else list(window.bbox)
+            fields["resample_m"] = window.resample_m
         request = fingerprint("terrains", fields, blob_sha256=digest)
         return self._once(idempotency_key, request, create)
 
@@ -212,9 +229,20 @@ class TerrainService:
             raise NotFoundError(unknown_terrain(terrain_id))
         return terrain
 
+    def elevation_npy(self, terrain_id: str) -> Iterator[bytes]:
+        """The caller's terrain's elevations as the pieces of a float64 ``.npy`` file, read
+        from its tiles a band at a time (:meth:`~roverpath.store.terrains.TerrainRepository.
+        elevation_npy`); NotFoundError when it does not exist or is another's."""
+        self.get(terrain_id)
+        pieces = self.store.terrains.elevation_npy(terrain_id)
+        if pieces is None:
+            raise NotFoundError(unknown_terrain(terrain_id))
+        return pieces
+
     def delete(self, terrain_id: str) -> None:
         """Delete the caller's terrain and its soil maps, freeing their storage."""
         self.get(terrain_id)
+        self.store.images.delete_all(terrain_id)  # its orthoimages (services/images.py)
         if not self.store.terrains.delete(terrain_id):
             raise NotFoundError(unknown_terrain(terrain_id))
 

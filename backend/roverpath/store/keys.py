@@ -7,13 +7,23 @@
 key                                        type    holds
 =========================================  ======  ===============================================
 ``P:terrain:{tid}``                        hash    ``record`` (JSON terrain record),
-                                                   ``grid`` (JSON: resolution, origin, CRS ...),
-                                                   ``elevation`` (zlib-compressed ``.npy`` bytes
-                                                   of the float64 elevations, NaN = nodata),
-                                                   ``owner`` (owner id)
+                                                   ``grid`` (JSON: rows, cols, resolution,
+                                                   origin, CRS, transform, z range, tile size,
+                                                   storage dtype ...), ``tile:{ti}:{tj}`` (one
+                                                   compressed tile of elevations each, NaN =
+                                                   nodata; :mod:`roverpath.store.tiles`),
+                                                   ``owner`` (owner id); a terrain stored before
+                                                   tiles has ``elevation`` (zlib ``.npy`` of
+                                                   the float64 grid) instead of tiles
+``P:terrain:{tid}:staging``                hash    the tiles of a terrain being saved, renamed
+                                                   to ``P:terrain:{tid}`` once all are written
+                                                   (expires after an hour if the save died)
 ``P:terrain:{tid}:soilmap:{sid}``          hash    ``record`` (JSON: legend, class counts ...),
                                                    ``classes`` (zlib ``.npy`` uint8 class grid)
 ``P:terrain:{tid}:soilmaps``               set     the ids of the terrain's soil maps
+``P:terrain:{tid}:image:{iid}``            hash    ``record`` (JSON), ``rgba`` (zlib ``.npy``
+                                                   uint8 RGBA on the terrain grid; images.py)
+``P:terrain:{tid}:images``                 set     the ids of the terrain's orthoimages
 ``P:plan:{pid}``                           hash    ``status``, ``terrain_id``, ``request`` (JSON),
                                                    ``stage``, ``fraction``, ``message``, ``error``
                                                    (JSON problem or empty), ``created_at``,
@@ -96,6 +106,15 @@ class KeyLayout:
     def terrain(self, terrain_id: str) -> str:
         return f"{self.prefix}:terrain:{terrain_id}"
 
+    def terrain_staging(self, terrain_id: str) -> str:
+        return f"{self.prefix}:terrain:{terrain_id}:staging"
+
+    def image(self, terrain_id: str, image_id: str) -> str:
+        return f"{self.terrain(terrain_id)}:image:{image_id}"
+
+    def images(self, terrain_id: str) -> str:
+        return f"{self.terrain(terrain_id)}:images"
+
     def soil_map(self, terrain_id: str, soil_map_id: str) -> str:
         return f"{self.prefix}:terrain:{terrain_id}:soilmap:{soil_map_id}"
 
@@ -138,6 +157,19 @@ class KeyLayout:
     @property
     def active_plans(self) -> str:
         return f"{self.prefix}:plans:active"
+
+    @property
+    def plan_counts(self) -> str:
+        """Plans by status they reached (hash: status → count), for /metrics."""
+        return f"{self.prefix}:metrics:plans"
+
+    def stage_durations(self, stage: str) -> str:
+        """A job stage's duration histogram (hash: bucket bounds, sum, count), for /metrics."""
+        return f"{self.prefix}:metrics:stage:{stage}"
+
+    @property
+    def metrics_pattern(self) -> str:
+        return f"{self.prefix}:metrics:*"
 
     @property
     def reaper_lock(self) -> str:

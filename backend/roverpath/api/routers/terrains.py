@@ -11,18 +11,28 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 from fastapi import APIRouter, File, Form, Query, Response, UploadFile
+from fastapi.responses import StreamingResponse
 
-from roverpath.api.deps import IdempotencyKey, SoilMapServiceDep, TerrainServiceDep
+from roverpath.api.deps import (
+    IdempotencyKey,
+    ImageServiceDep,
+    SoilMapServiceDep,
+    TerrainServiceDep,
+)
 from roverpath.api.schemas import (
     Elevation,
     FractalRequest,
+    OrthoimageRecord,
     Problem,
     SoilMapRecord,
     SoilRegionsRequest,
     Terrain,
     TerrainList,
 )
+from roverpath.services.images import npy_bytes, png_bytes
+from roverpath.terrain.decimate import decimate
 from roverpath.terrain.io import SUPPORTED_FORMATS_TEXT
+from roverpath.terrain.window import parse_bbox
 
 router = APIRouter(prefix="/terrains", tags=["terrains"])
 
@@ -63,7 +73,14 @@ def list_terrains(service: TerrainServiceDep, limit: ListLimit = 50) -> dict[str
     summary="Upload a DEM",
     description=f"Multipart upload (field `file`). Formats: {SUPPORTED_FORMATS_TEXT}. The "
     "format is recognised by content, then extension. Cell size comes from georeferencing "
-    "where present; give `resolution_m` otherwise (and `z_scale_m` for PNG height maps)."
+    "where present; give `resolution_m` otherwise (and `z_scale_m` for PNG height maps). "
+    "To read part of a big raster give `bbox` = `xmin,ymin,xmax,ymax` (four numbers, comma "
+    "separated, in the map coordinates of the DEM's CRS, or in its DEM frame, metres from the "
+    "centre of the lower-left cell, for a DEM without one): the cells whose centres lie in it. "
+    "`resample_m` averages to a coarser cell size on read (nodata cells left out of each "
+    "mean). Only that window is read; the record's `source` says which window and cell size "
+    "the terrain came from. A bbox outside the raster, an empty or inverted one, fewer than "
+    "3×3 cells, or `resample_m` finer than the file's cells: 422, nothing stored."
     + IDEMPOTENCY_TEXT,
     responses={
         413: {**_PROBLEM, "description": "body over the upload limit, or grid over max cells"},
@@ -90,6 +107,23 @@ def upload_terrain(
     z_offset_m: Annotated[
         float, Form(allow_inf_nan=False, description="metres added after scaling")
     ] = 0.0,
+    bbox: Annotated[
+        str | None,
+        Form(
+            max_length=400,
+            description="`xmin,ymin,xmax,ymax`: read only the cells whose centres lie in it "
+            "(map coordinates of the DEM's CRS; DEM frame without one), e.g. "
+            "`500010,4000020,500040,4000060`",
+        ),
+    ] = None,
+    resample_m: Annotated[
+        float | None,
+        Form(
+            gt=0,
+            allow_inf_nan=False,
+            description="a coarser cell size in metres, averaged on read (nodata respected)",
+        ),
+    ] = None,
     idempotency_key: IdempotencyKey = None,
 ) -> dict[str, Any]:
     record, replayed = service.upload(
@@ -98,6 +132,8 @@ def upload_terrain(
         resolution_m=resolution_m,
         z_scale_m=z_scale_m,
         z_offset_m=z_offset_m,
+        bbox=None if bbox is None else parse_bbox(bbox),
+        resample_m=resample_m,
         idempotency_key=idempotency_key,
     )
     _created(response, record.id, replayed)
@@ -152,36 +188,65 @@ def delete_terrain(service: TerrainServiceDep, terrain_id: str) -> Response:
     response_model=Elevation,
     summary="The elevation grid",
     description="JSON rows (row 0 the northern edge, null = nodata), or with `format=npy` "
-    "the float64 array as a `.npy` file (NaN = nodata).",
+    "the float64 array as a `.npy` file (NaN = nodata). With `max_side=N` a coarser grid of "
+    "at most N cells a side: the mean of each step × step block of cells that hold data, "
+    "blocks anchored at the south-west corner; its `step`, `resolution_m` and `offset_m` (the "
+    "DEM-frame position of the centre of its lower-left cell) are in the JSON, and in the "
+    "headers `X-Elevation-Step`, `X-Elevation-Resolution-M` and `X-Elevation-Offset-M` (x,y) "
+    "of the npy answer.",
     responses={404: _PROBLEM, 200: {"content": {"application/x-npy": {}}}},
 )
 def get_elevation(
     service: TerrainServiceDep,
     terrain_id: str,
     format: Annotated[Literal["json", "npy"], Query(description="json or npy")] = "json",
+    max_side: Annotated[
+        int | None, Query(ge=2, le=65536, description="at most this many cells a side")
+    ] = None,
 ) -> Any:
     record = service.get(terrain_id)
+    rows_n, cols_n = int(record.record["rows"]), int(record.record["cols"])
+    whole = max_side is None or max(rows_n, cols_n) <= max_side
+    if format == "npy" and whole:  # streamed from the stored tiles, one band of rows at a time
+        return StreamingResponse(
+            service.elevation_npy(terrain_id),
+            media_type="application/x-npy",
+            headers={
+                "Content-Disposition": f'attachment; filename="{terrain_id}.npy"',
+                "X-Elevation-Step": "1",
+                "X-Elevation-Resolution-M": repr(float(record.record["resolution_m"])),
+                "X-Elevation-Offset-M": "0.0,0.0",
+            },
+        )
     terrain = service.load(terrain_id)
+    grid = decimate(terrain.elevation_m, terrain.resolution_m, max_side)
     if format == "npy":
         buffer = io.BytesIO()
-        np.save(buffer, np.asarray(terrain.elevation_m), allow_pickle=False)
+        np.save(buffer, np.asarray(grid.elevation_m), allow_pickle=False)
         return Response(
             buffer.getvalue(),
             media_type="application/x-npy",
-            headers={"Content-Disposition": f'attachment; filename="{terrain_id}.npy"'},
+            headers={
+                "Content-Disposition": f'attachment; filename="{terrain_id}.npy"',
+                "X-Elevation-Step": str(grid.step),
+                "X-Elevation-Resolution-M": repr(grid.resolution_m),
+                "X-Elevation-Offset-M": f"{grid.offset_m[0]!r},{grid.offset_m[1]!r}",
+            },
         )
-    z = terrain.elevation_m
+    z = grid.elevation_m
     rows = np.where(np.isfinite(z), np.round(z, 6), np.nan).tolist()
-    grid = [[None if v != v else v for v in row] for row in rows]  # NaN → null
+    cells = [[None if v != v else v for v in row] for row in rows]  # NaN → null
     return {
         "id": terrain_id,
-        "rows": terrain.rows,
-        "cols": terrain.cols,
-        "resolution_m": terrain.resolution_m,
+        "rows": int(z.shape[0]),
+        "cols": int(z.shape[1]),
+        "resolution_m": grid.resolution_m,
         "origin_m": list(terrain.origin_m),
+        "step": grid.step,
+        "offset_m": list(grid.offset_m),
         "z_min_m": record.record["z_min_m"],
         "z_max_m": record.record["z_max_m"],
-        "elevation_m": grid,
+        "elevation_m": cells,
     }
 
 
@@ -246,3 +311,73 @@ def get_soil_map(
     classes: Annotated[bool, Query(description="include the class grid")] = False,
 ) -> dict[str, Any]:
     return service.get(terrain_id, soil_map_id, classes=classes)
+
+
+# --- orthoimages (services/images.py) -------------------------------------------------------
+@router.post(
+    "/{terrain_id}/images",
+    status_code=201,
+    response_model=OrthoimageRecord,
+    summary="Upload an orthoimage beside the DEM",
+    description="Multipart `file`: a GeoTIFF, greyscale or RGB (1–4 bands, the 2nd or 4th "
+    "alpha), uint8, uint16 or float, in the DTM's CRS or one PROJ can reproject from. It is "
+    "read in the same confined reader as DEMs and resampled onto the terrain's grid (one RGBA "
+    "pixel per cell). 422 when it is not a GeoTIFF, has more than 4 bands or too many pixels, "
+    "has no CRS while the terrain has one (or one while the terrain has none), or overlaps "
+    "none of the terrain. Charged to the storage quota; deleted with the terrain.",
+    responses={404: _PROBLEM, 413: _PROBLEM, 422: _PROBLEM, 429: _PROBLEM},
+)
+def upload_image(
+    service: ImageServiceDep,
+    response: Response,
+    terrain_id: str,
+    file: Annotated[UploadFile, File(description="the orthoimage GeoTIFF")],
+) -> dict[str, Any]:
+    record = service.upload(terrain_id, file.file, file.filename or "")
+    response.headers["Location"] = record["links"]["self"]
+    return record
+
+
+@router.get(
+    "/{terrain_id}/images",
+    response_model=list[OrthoimageRecord],
+    summary="The terrain's orthoimages",
+    responses={404: _PROBLEM},
+)
+def list_images(service: ImageServiceDep, terrain_id: str) -> list[dict[str, Any]]:
+    return service.list_images(terrain_id)
+
+
+@router.get(
+    "/{terrain_id}/images/{image_id}",
+    response_model=OrthoimageRecord,
+    summary="An orthoimage's record",
+    responses={404: _PROBLEM},
+)
+def get_image(service: ImageServiceDep, terrain_id: str, image_id: str) -> dict[str, Any]:
+    return service.get(terrain_id, image_id)
+
+
+@router.get(
+    "/{terrain_id}/images/{image_id}/pixels",
+    summary="An orthoimage's pixels on the terrain's grid",
+    description="RGBA, row 0 north, one pixel per terrain cell (A = 0 where the image does not "
+    "cover the cell): a PNG, or with `format=npy` a (rows, cols, 4) uint8 array. With "
+    "`max_side=N` on the same coarser grid as `GET …/elevation?max_side=N` (the mean colour of "
+    "each block's covered cells; header `X-Image-Step`).",
+    responses={404: _PROBLEM, 200: {"content": {"image/png": {}, "application/x-npy": {}}}},
+)
+def get_image_pixels(
+    service: ImageServiceDep,
+    terrain_id: str,
+    image_id: str,
+    format: Annotated[Literal["png", "npy"], Query(description="png or npy")] = "png",
+    max_side: Annotated[
+        int | None, Query(ge=2, le=65536, description="at most this many pixels a side")
+    ] = None,
+) -> Response:
+    rgba, step = service.pixels(terrain_id, image_id, max_side)
+    headers = {"X-Image-Step": str(step)}
+    if format == "npy":
+        return Response(npy_bytes(rgba), media_type="application/x-npy", headers=headers)
+    return Response(png_bytes(rgba), media_type="image/png", headers=headers)
