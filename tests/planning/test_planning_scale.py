@@ -306,3 +306,15 @@ def test_cli_planner_mode(tmp_path, capsys) -> None:  # type: ignore[no-untyped-
         cli.main([*argv[:-1], "fastest"])
     assert stop.value.code == 2
     assert "invalid choice: 'fastest'" in capsys.readouterr().err
+
+
+def test_request_planner_mode_reaches_the_spec() -> None:
+    """The API's ``planner.mode`` goes through the request inputs into the PlannerSpec the
+    worker plans with; a bad one is refused there too."""
+    from roverpath.pipeline.inputs import planning_inputs
+
+    request = {"start_m": [1.0, 1.0], "goal_m": [7.0, 7.0], "planner": {"mode": "hierarchical"}}
+    assert planning_inputs(request).spec.mode == "hierarchical"
+    assert planning_inputs({"start_m": [1.0, 1.0], "goal_m": [7.0, 7.0]}).spec.mode == "auto"
+    with pytest.raises(InputError, match="planner mode"):
+        planning_inputs({**request, "planner": {"mode": "fast"}})
