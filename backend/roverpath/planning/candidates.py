@@ -30,14 +30,22 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.spatial import cKDTree
 from scipy.spatial.distance import directed_hausdorff
 
 from roverpath.planning.sweep import SweepPath, SweepResult
 
 
 def hausdorff_m(a_xy: NDArray[np.float64], b_xy: NDArray[np.float64]) -> float:
-    """Symmetric Hausdorff distance between two point sequences ``(n, 2)``, same units."""
+    """Symmetric Hausdorff distance between two point sequences ``(n, 2)``, same units
+    (the readable definition; :func:`hausdorff_tree_m` is the fast one the grouping uses)."""
     return max(directed_hausdorff(a_xy, b_xy)[0], directed_hausdorff(b_xy, a_xy)[0])
+
+
+def hausdorff_tree_m(a: cKDTree, b: cKDTree) -> float:
+    """:func:`hausdorff_m` of two paths from their k-d trees: each point's nearest neighbour
+    on the other path, O(n log m) instead of O(n·m) (tested equal to it)."""
+    return float(max(np.max(b.query(a.data)[0]), np.max(a.query(b.data)[0])))
 
 
 @dataclass(frozen=True, eq=False)
@@ -48,6 +56,20 @@ class CandidateGroup:
     representative: SweepPath
     members: tuple[SweepPath, ...]
     point_indices: tuple[int, ...]
+
+
+class GridXY:
+    """The DEM-frame x, y of cell centres, indexed like a ``(rows, cols, 2)`` array
+    (``grid[rows_idx, cols_idx]`` → ``(n, 2)``) without holding one: 16 bytes a cell saved."""
+
+    def __init__(self, rows: int, resolution_m: float) -> None:
+        self.rows = rows
+        self.resolution_m = resolution_m
+
+    def __getitem__(self, key: tuple[NDArray[np.int_], NDArray[np.int_]]) -> NDArray[np.float64]:
+        row, col = (np.asarray(k, dtype=np.float64) for k in key)
+        d = self.resolution_m
+        return np.stack([col * d, (self.rows - 1 - row) * d], axis=-1)
 
 
 def label_for(index: int) -> str:
@@ -63,18 +85,19 @@ def label_for(index: int) -> str:
 
 def group_candidates(
     sweep: SweepResult,
-    node_xy_m: NDArray[np.float64],
+    node_xy_m: NDArray[np.float64] | GridXY,
     *,
     similarity_m: float,
     max_candidates: int,
 ) -> list[CandidateGroup]:
     """Group the sweep's distinct paths into at most ``max_candidates`` candidates.
 
-    ``node_xy_m`` is ``(rows, cols, 2)``: the DEM-frame x, y of every cell centre.
+    ``node_xy_m`` is ``(rows, cols, 2)``: the DEM-frame x, y of every cell centre (or a
+    :class:`GridXY`, which computes them).
     """
     # paths in order of decreasing W_L (their point indices are contiguous and disjoint)
     paths = sorted(sweep.paths, key=lambda p: -max(p.point_indices))
-    xy = [node_xy_m[p.nodes[:, 0], p.nodes[:, 1]] for p in paths]
+    trees = [cKDTree(node_xy_m[p.nodes[:, 0], p.nodes[:, 1]]) for p in paths]
     n = len(paths)
     memo: dict[tuple[int, int], float] = {}
 
@@ -84,7 +107,7 @@ def group_candidates(
             return 0.0
         key = (min(i, j), max(i, j))
         if key not in memo:
-            memo[key] = hausdorff_m(xy[i], xy[j])
+            memo[key] = hausdorff_tree_m(trees[i], trees[j])
         return memo[key]
 
     groups: list[list[int]] = [[i] for i in range(n)]
