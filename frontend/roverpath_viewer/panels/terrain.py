@@ -48,7 +48,12 @@ class TerrainPanel:
             self.demo_button = gui.add_button("Demo terrain", icon=viser.Icon.MOUNTAIN)
             self.demo_button.on_click(lambda _: self._load_demo())
             self.resolution = gui.add_number(
-                "cell size m", 0.0, min=0.0, step=0.01, hint="for .npy/.csv/.png (0: from file)"
+                "cell size m (0 = from the file)",
+                0.0,
+                min=0.0,
+                step=0.01,
+                hint="for .npy/.csv/.png, which carry no cell size; 0 takes the file's own "
+                "(GeoTIFF, PDS, ISIS, .asc)",
             )
             self.upload = gui.add_upload_button(
                 "Upload DEM",
