@@ -159,10 +159,63 @@ def quality(seeds: tuple[int, ...] = QUALITY_SEEDS, cells: int = 2048) -> list[d
     return rows
 
 
+def _peak_mib(pid: int) -> float:
+    """A live process's peak resident set (VmHWM), MiB."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) / 1024
+    return float("nan")
+
+
+def _tree_peak_mib(pid: int) -> float:
+    """The largest peak resident set of a process and its children (a worker's pool), MiB."""
+    import psutil
+
+    procs = [psutil.Process(pid), *psutil.Process(pid).children(recursive=True)]
+    return max(_peak_mib(p.pid) for p in procs)
+
+
 def service_cases(dems: dict[int, Path]) -> None:
-    """Hook for the service path at these sizes (upload, plan through API and worker, their
-    peak memory): to be filled in beside the stack benchmarks (bench/bench_service.py)."""
-    return None
+    """The service path at each size: the DEM uploaded to the API (streamed to disk, parsed in
+    the isolated child, stored as tiles), then one plan through a worker (the planning job on
+    the whole map in ``auto`` mode, one short candidate simulated), and the peak resident set of
+    the API process and of the worker's processes (VmHWM; each size on a fresh stack)."""
+    import httpx
+
+    from bench.bench_service import Service
+    from roverpath.client import RoverpathClient
+
+    print(f"\nservice path ({'cells':>5}: upload s, plan s, ran, API peak MiB, worker peak MiB)")
+    for cells, dem in sorted(dems.items()):
+        with tempfile.TemporaryDirectory(prefix="roverpath-scale-svc-") as tmp:
+            service = Service(Path(tmp), {"ROVERPATH_STORAGE_QUOTA_BYTES": "0"})
+            try:
+                service.set_workers(1, concurrency=1)
+                with RoverpathClient(service.base_url, timeout_s=600) as api:
+                    t0 = time.perf_counter()
+                    terrain = api.upload_terrain(dem, resolution_m=CELL_M)
+                    upload_s = time.perf_counter() - t0
+                    t0 = time.perf_counter()
+                    plan = api.submit_plan(
+                        terrain["id"],
+                        (5.0, 5.0),
+                        (25.0, 25.0),
+                        planner={"max_candidates": 1},
+                        simulation={"max_drive_s": 60.0},
+                    )
+                    done = api.wait(plan["id"], timeout_s=1200)
+                    plan_s = time.perf_counter() - t0
+                api_peak = _peak_mib(service.api.pid)
+                worker_peak = _tree_peak_mib(service.workers[0].pid)
+                ran = ((done.get("result") or {}).get("planner") or {}).get("mode", "?")
+                print(
+                    f"  {cells:>5}²: {upload_s:6.1f}  {plan_s:6.1f}  {done['status']} ({ran})  "
+                    f"{api_peak:7.0f}  {worker_peak:7.0f}"
+                )
+            except (httpx.HTTPError, RuntimeError) as exc:
+                print(f"  {cells:>5}²: failed: {exc}")
+            finally:
+                service.close()
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -127,8 +127,9 @@ def test_reference_with_the_direct_wheel_model_stays_close_to_the_compiled_run()
         # firm LETE sand (1.7 mm) beside the loose simulant: a wheel in a 17 mm rut reaching
         # the firm stripe meets twenty times its load and hops, and the contact switching on
         # and off amplifies the two steps' round-off (different summation orders) to ~3e-9
-        # before it decays again; the same model, not a different one, as the loose pair shows
-        ("lete-sand", 1e-8),
+        # before it decays again (1.2e-8 with numpy 2.4 / numba 0.68, whose summation orders
+        # differ again); the same model, not a different one, as the loose pair shows
+        ("lete-sand", 3e-8),
     ],
 )
 def test_compiled_step_follows_the_reference_step_on_a_two_soil_map(

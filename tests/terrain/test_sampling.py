@@ -66,7 +66,7 @@ def test_the_compiled_kernel_equals_the_readable_sampler(x_m: float, y_m: float)
 def test_the_planners_stencil_equals_the_readable_sampler(d_row: float, d_col: float) -> None:
     """The stencil samples every cell at one offset (NaN off the map); inside the map it is the
     same bilinear surface."""
-    sampler = _ShiftedSampler(DEM, pad=3)
+    sampler = _ShiftedSampler.of_map(DEM, pad=3)
     stencil = sampler.sample(d_row, d_col)
     rows, cols = DEM.shape
     row, col = np.meshgrid(np.arange(rows), np.arange(cols), indexing="ij")

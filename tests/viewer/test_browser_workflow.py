@@ -176,7 +176,7 @@ def test_a_file_over_the_limit_is_refused_before_it_reaches_the_api(
     log_dir = tmp_path_factory.mktemp("small-limit-api")
     with (
         running_api({**stack.env, "ROVERPATH_MAX_UPLOAD_BYTES": str(limit)}, log_dir) as api,
-        running_viewer(api.url, stack.env, log_dir) as v,
+        running_viewer(api.url, stack.env, log_dir, "--no-open-newest") as v,
     ):
         open_page(browser, v.url)
         browser.wait_for(
