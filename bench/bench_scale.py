@@ -179,7 +179,10 @@ def service_cases(dems: dict[int, Path]) -> None:
     """The service path at each size: the DEM uploaded to the API (streamed to disk, parsed in
     the isolated child, stored as tiles), then one plan through a worker (the planning job on
     the whole map in ``auto`` mode, one short candidate simulated), and the peak resident set of
-    the API process and of the worker's processes (VmHWM; each size on a fresh stack)."""
+    the API process and of the worker's processes (VmHWM; each size on a fresh stack). The plan
+    crosses the map corner to corner as the CLI cases do (the planning job is the whole-map
+    work); its one candidate is driven for 30 simulated seconds only, which is enough to show
+    the simulation job reading its corridor and keeps the case short."""
     import httpx
 
     from bench.bench_service import Service
@@ -196,12 +199,13 @@ def service_cases(dems: dict[int, Path]) -> None:
                     terrain = api.upload_terrain(dem, resolution_m=CELL_M)
                     upload_s = time.perf_counter() - t0
                     t0 = time.perf_counter()
+                    goal_m = next(goal for c, _, goal in CASES if c == cells)
                     plan = api.submit_plan(
                         terrain["id"],
                         (5.0, 5.0),
-                        (25.0, 25.0),
+                        (goal_m, goal_m),
                         planner={"max_candidates": 1},
-                        simulation={"max_drive_s": 60.0},
+                        simulation={"max_drive_s": 30.0},
                     )
                     done = api.wait(plan["id"], timeout_s=1200)
                     plan_s = time.perf_counter() - t0
