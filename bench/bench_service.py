@@ -181,16 +181,26 @@ def demo_plan_times(http: httpx.Client, terrain_id: str) -> tuple[float, float]:
     return statistics.median(singles), time.perf_counter() - t0
 
 
-async def load(base_url: str, plan_id: str, clients: int, seconds: float) -> list[float]:
-    """Latencies of GET /api/v1/plans/{id} from ``clients`` keep-alive connections at once.
+async def load(
+    base_url: str,
+    plan_id: str,
+    clients: int,
+    seconds: float,
+    *,
+    query: str = "",
+    headers: str = "",
+    expect: int = 200,
+) -> list[float]:
+    """Latencies of GET /api/v1/plans/{id}``query`` (with the extra ``headers`` lines) from
+    ``clients`` keep-alive connections at once; every answer must be ``expect``.
 
     A minimal HTTP/1.1 client on asyncio streams: a full client library costs more CPU per
     request than the server does, and on a small machine it would measure itself.
     """
     url = httpx.URL(base_url)
     request = (
-        f"GET /api/v1/plans/{plan_id} HTTP/1.1\r\nHost: {url.host}:{url.port}\r\n"
-        "Accept: application/json\r\n\r\n"
+        f"GET /api/v1/plans/{plan_id}{query} HTTP/1.1\r\nHost: {url.host}:{url.port}\r\n"
+        f"Accept: application/json\r\n{headers}\r\n"
     ).encode()
     latencies: list[float] = []
     stop_at = time.perf_counter() + seconds
@@ -204,14 +214,17 @@ async def load(base_url: str, plan_id: str, clients: int, seconds: float) -> lis
                 head = await reader.readuntil(b"\r\n\r\n")
                 status = int(head.split(b" ", 2)[1])
                 length = next(
-                    int(line.split(b":", 1)[1])
-                    for line in head.split(b"\r\n")
-                    if line.lower().startswith(b"content-length:")
+                    (
+                        int(line.split(b":", 1)[1])
+                        for line in head.split(b"\r\n")
+                        if line.lower().startswith(b"content-length:")
+                    ),
+                    0,  # a 304 has no body
                 )
                 await reader.readexactly(length)
                 latencies.append(time.perf_counter() - t0)
-                if status != 200:
-                    raise SystemExit(f"bench_service: GET answered {status}")
+                if status != expect:
+                    raise SystemExit(f"bench_service: GET answered {status}, not {expect}")
         finally:
             writer.close()
 
@@ -436,16 +449,42 @@ def main(argv: list[str] | None = None) -> None:
                     f"p50 {percentile(idle, 0.5) * 1e3:.1f} ms, "
                     f"p99 {percentile(idle, 0.99) * 1e3:.1f} ms)"
                 )
-                busy = [
-                    submit(http, t["id"], (1.0, 1.0), (size - 2.0, size - 2.0))
-                    for t in busy_terrains
-                ]
-                time.sleep(0.5)
-                statuses = [http.get(f"/api/v1/plans/{p}").json()["status"] for p in busy]
-                latencies = asyncio.run(load(service.base_url, target, CLIENTS, LOAD_SECONDS))
-                still = [http.get(f"/api/v1/plans/{p}").json()["status"] for p in busy]
-                for pid in busy:
-                    http.delete(f"/api/v1/plans/{pid}")
+                etag = http.get(f"/api/v1/plans/{target}").headers["ETag"]
+                variants = {
+                    "full": {},
+                    "summary (?result=false)": {"query": "?result=false"},
+                    "conditional (If-None-Match → 304)": {
+                        "headers": f"If-None-Match: {etag}\r\n",
+                        "expect": 304,
+                    },
+                }
+                by_variant: dict[str, list[float]] = {}
+                busy_states: dict[str, tuple[list[str], list[str]]] = {}
+                for name, options in variants.items():  # each with busy workers of its own
+                    busy = [
+                        submit(http, t["id"], (1.0, 1.0), (size - 2.0, size - 2.0))
+                        for t in busy_terrains
+                    ]
+                    time.sleep(0.5)
+                    statuses = [http.get(f"/api/v1/plans/{p}").json()["status"] for p in busy]
+                    by_variant[name] = asyncio.run(
+                        load(service.base_url, target, CLIENTS, LOAD_SECONDS, **options)
+                    )
+                    still = [http.get(f"/api/v1/plans/{p}").json()["status"] for p in busy]
+                    for pid in busy:
+                        http.delete(f"/api/v1/plans/{pid}")
+                    busy_states[name] = (statuses, still)
+                    if name != "full":
+                        lat = by_variant[name]
+                        print(
+                            f"  {name}: {len(lat) / LOAD_SECONDS:.0f}/s, p50 "
+                            f"{percentile(lat, 0.5) * 1e3:.1f} ms, p99 "
+                            f"{percentile(lat, 0.99) * 1e3:.1f} ms (plans {', '.join(statuses)} "
+                            f"→ {', '.join(still)})",
+                            flush=True,
+                        )
+                latencies = by_variant["full"]
+                statuses, still = busy_states["full"]
             print(
                 f"GET /api/v1/plans/{{id}} under {CLIENTS} concurrent clients for "
                 f"{LOAD_SECONDS:g} s, 2 workers busy (plans {', '.join(statuses)} → "
