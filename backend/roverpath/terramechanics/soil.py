@@ -30,6 +30,7 @@ References:
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
@@ -227,6 +228,123 @@ class SoilParams:
             "source": self.source,
         }
 
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any], *, field_prefix: str = "soil") -> SoilParams:
+        """The soil an object describes: the fields of :meth:`to_dict` (``source`` optional).
+
+        The inverse of :meth:`to_dict`, for a request's ``soil`` object and a soil file
+        (``--soil-file``). Every field is required except ``name`` (``"user soil"``),
+        ``source``, the per-radian shear moduli (0), ``theta_m_a0``/``theta_m_a1`` (Ishigami
+        2007's 0.40, 0.15) and ``rebound_ratio`` (:data:`DEFAULT_REBOUND_RATIO`). An unknown,
+        missing or out-of-range field is an :class:`InputError` naming it.
+        """
+        if not isinstance(d, Mapping):
+            raise InputError(
+                f"{field_prefix} must be a preset name or an object, got {type(d).__name__}.",
+                field=field_prefix,
+            )
+        known = {
+            "name",
+            "cohesion_pa",
+            "friction_angle_deg",
+            "sinkage_exponent_n",
+            "pressure_sinkage",
+            "bulk_density_kg_m3",
+            "shear_modulus_x_m",
+            "shear_modulus_x_per_rad_m",
+            "shear_modulus_y_m",
+            "shear_modulus_y_per_rad_m",
+            "theta_m_a0",
+            "theta_m_a1",
+            "rebound_ratio",
+            "source",
+        }
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise InputError(
+                f"unknown {field_prefix} field(s) {', '.join(unknown)}; known: "
+                f"{', '.join(sorted(known))}.",
+                field=f"{field_prefix}.{unknown[0]}",
+            )
+        required = (
+            "cohesion_pa",
+            "friction_angle_deg",
+            "sinkage_exponent_n",
+            "pressure_sinkage",
+            "bulk_density_kg_m3",
+            "shear_modulus_x_m",
+            "shear_modulus_y_m",
+        )
+        missing = [k for k in required if k not in d]
+        if missing:
+            raise InputError(
+                f"{field_prefix} needs {', '.join(missing)} (see GET /api/v1/presets for "
+                "complete soils).",
+                field=f"{field_prefix}.{missing[0]}",
+            )
+        law = d["pressure_sinkage"]
+        if not isinstance(law, Mapping) or law.get("form") not in ("bekker", "reece"):
+            raise InputError(
+                f"{field_prefix}.pressure_sinkage must be an object with form 'bekker' "
+                "(kc_n_per_m_np1, kphi_n_per_m_np2) or 'reece' (kc_prime, kphi_prime).",
+                field=f"{field_prefix}.pressure_sinkage",
+            )
+        keys = (
+            ("kc_n_per_m_np1", "kphi_n_per_m_np2")
+            if law["form"] == "bekker"
+            else (
+                "kc_prime",
+                "kphi_prime",
+            )
+        )
+        extra = sorted(set(law) - {"form", *keys})
+        absent = [k for k in keys if k not in law]
+        if extra or absent:
+            raise InputError(
+                f"{field_prefix}.pressure_sinkage of form {law['form']!r} takes exactly "
+                f"{', '.join(keys)}"
+                + (f"; unknown: {', '.join(extra)}" if extra else "")
+                + (f"; missing: {', '.join(absent)}" if absent else "")
+                + ".",
+                field=f"{field_prefix}.pressure_sinkage",
+            )
+        for k in keys:
+            _require_finite(f"pressure_sinkage.{k}", law[k], low=0.0)
+        ps: PressureSinkage = (
+            BekkerPressureSinkage(float(law[keys[0]]), float(law[keys[1]]))
+            if law["form"] == "bekker"
+            else ReecePressureSinkage(float(law[keys[0]]), float(law[keys[1]]))
+        )
+        numbers = {k: v for k, v in d.items() if k not in ("name", "source", "pressure_sinkage")}
+        for k, v in numbers.items():
+            if isinstance(v, bool) or not isinstance(v, int | float):
+                raise InputError(
+                    f"{field_prefix}.{k} must be a number, got {v!r}.", field=f"{field_prefix}.{k}"
+                )
+        name = d.get("name", "user soil")
+        if not isinstance(name, str) or not 0 < len(name) <= 200:
+            raise InputError(
+                f"{field_prefix}.name must be a string of 1..200 characters.",
+                field=f"{field_prefix}.name",
+            )
+        source = d.get("source", "user supplied")
+        if not isinstance(source, str) or len(source) > 4000:
+            raise InputError(
+                f"{field_prefix}.source must be a string of at most 4000 characters.",
+                field=f"{field_prefix}.source",
+            )
+        try:
+            return cls(
+                name=name,
+                pressure_sinkage=ps,
+                source=source,
+                rebound_ratio=float(d.get("rebound_ratio", DEFAULT_REBOUND_RATIO)),
+                **{k: float(v) for k, v in numbers.items() if k != "rebound_ratio"},
+            )
+        except InputError as exc:
+            where = f"{field_prefix}.{exc.field}" if exc.field else field_prefix
+            raise InputError(str(exc), field=where) from None
+
 
 # --- Presets -------------------------------------------------------------------------------
 # Rebound ratio λ: none of the sources gives one. λ = 0 (no rebound, contact ending at the bottom
@@ -335,6 +453,18 @@ DEFAULT_SOIL_NAME = ISHIGAMI_2007_SIMULANT.name
 SOIL_PRESETS: dict[str, SoilParams] = {
     s.name: s for s in (ISHIGAMI_2007_SIMULANT, APOLLO_LUNAR_SOIL, DRY_SAND, LETE_SAND)
 }
+
+
+def resolve_soil(value: str | Mapping[str, Any] | SoilParams | None) -> SoilParams:
+    """A request's ``soil``: a preset name, a soil object (:meth:`SoilParams.from_dict`), a
+    :class:`SoilParams`, or None for the default preset."""
+    if value is None:
+        return SOIL_PRESETS[DEFAULT_SOIL_NAME]
+    if isinstance(value, SoilParams):
+        return value
+    if isinstance(value, str):
+        return soil_preset(value)
+    return SoilParams.from_dict(value)
 
 
 def soil_preset(name: str) -> SoilParams:
