@@ -1,7 +1,8 @@
 """``roverpath wheel``: one wheel in steady state on a soil preset.
 
 Solves the sinkage at which the soil carries the load (Fz = W) for the given slip ratio and slip
-angle, with the direct model of :mod:`roverpath.terramechanics.contact`, and prints the contact
+angle on a soil preset (``--soil``) or a soil file (``--soil-file``, e.g. ``roverpath calibrate``'s
+output), with the direct model of :mod:`roverpath.terramechanics.contact`, and prints the contact
 angles and forces (docs/terramechanics.md).
 """
 
@@ -12,6 +13,7 @@ import json
 import math
 from typing import Any
 
+from roverpath.cli.calibrate import load_soil_file
 from roverpath.errors import InputError
 from roverpath.rover import STANDARD_GRAVITY_M_S2
 from roverpath.terramechanics import (
@@ -46,10 +48,16 @@ def add_parser(subparsers: Any) -> None:
             "Frame: x forward, y left, z up; Fy opposes the side slip."
         ),
     )
-    parser.add_argument(
+    soil = parser.add_mutually_exclusive_group()
+    soil.add_argument(
         "--soil",
-        default=DEFAULT_SOIL_NAME,
+        default=None,
         help=f"soil preset, one of {', '.join(sorted(SOIL_PRESETS))} (default {DEFAULT_SOIL_NAME})",
+    )
+    soil.add_argument(
+        "--soil-file",
+        help="soil from a JSON file in the SoilParams.to_dict format (e.g. roverpath calibrate's "
+        "output)",
     )
     parser.add_argument("--load-n", type=float, default=64.68, help="wheel load W in N (64.68)")
     parser.add_argument(
@@ -90,8 +98,13 @@ def solve(args: argparse.Namespace) -> dict[str, Any]:
             f"--slip-angle-deg must lie in [-90, 90], got {args.slip_angle_deg}.",
             field="slip_angle_deg",
         )
+    soil = (
+        load_soil_file(args.soil_file)
+        if getattr(args, "soil_file", None)
+        else soil_preset(args.soil or DEFAULT_SOIL_NAME)
+    )
     model = ContactModel(
-        soil=soil_preset(args.soil),
+        soil=soil,
         wheel=WheelParams(wheel_radius_m=args.radius_m, wheel_width_m=args.width_m),
         gravity_m_s2=args.gravity_m_s2,
     )
@@ -102,6 +115,7 @@ def solve(args: argparse.Namespace) -> dict[str, Any]:
     out: dict[str, Any] = {key: getattr(state, key) for key, _ in _OUTPUT_KEYS}
     out["input"] = {
         "soil": model.soil.name,
+        **({"soil_file": str(args.soil_file)} if getattr(args, "soil_file", None) else {}),
         "load_n": args.load_n,
         "slip_ratio": args.slip,
         "slip_angle_deg": args.slip_angle_deg,

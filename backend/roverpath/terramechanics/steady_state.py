@@ -85,3 +85,63 @@ def solve_sinkage(
         "before sinking to its axle at this slip; lower the load or use a larger or wider wheel.",
         field="load_n",
     )
+
+
+def climbing_slip(
+    model: ContactModel,
+    weight_n: float,
+    slope_rad: float,
+    *,
+    slip_angle_rad: float = 0.0,
+    slip_grid_points: int = 41,
+    forces: Callable[..., WheelForces] = wheel_forces,
+) -> float:
+    """The steady slip ratio s at which a wheel climbs a uniform slope at constant speed.
+
+    A wheel carrying the weight share ``weight_n`` (N; its share of m g on level ground, in the
+    gravity of ``model``) on a slope α rests on the soil with W cos α and must pull W sin α up
+    the slope: the slip solves Fx(s; h(s)) = W sin α with the sinkage h(s) from
+    Fz = W cos α (:func:`solve_sinkage`). Every wheel is assumed equally loaded and the
+    rolling resistance of the other wheels is their own Fx, so the rover's slip is the single
+    wheel's (the even-load estimate of docs/dynamics.md). The drawbar pull is evaluated on a
+    grid of ``slip_grid_points`` slips in [0, 0.99] to bracket the first crossing, then Brent's
+    method refines it.
+
+    Returns:
+        s in [0, 0.99]; 0.0 when the wheel already pulls enough at s = 0 (downhill or level
+        with a positive free-rolling pull).
+
+    Raises:
+        InputError: a non-positive weight, |α| ≥ 90°, or a slope steeper than the soil can
+            carry (the drawbar pull never reaches W sin α before s = 0.99).
+    """
+    w = float(weight_n)
+    a = float(slope_rad)
+    if not (math.isfinite(w) and w > 0):
+        raise InputError(
+            f"the wheel's weight must be a positive number of newtons, got {weight_n!r}."
+        )
+    if not (math.isfinite(a) and abs(a) < 0.5 * math.pi):
+        raise InputError(
+            f"the slope must lie strictly between -90° and 90°, got {slope_rad!r} rad."
+        )
+    normal, along = w * math.cos(a), w * math.sin(a)
+
+    def excess(s: float) -> float:
+        state = solve_sinkage(model, normal, s, slip_angle_rad, forces=forces)
+        return state.fx_n - along
+
+    grid = np.linspace(0.0, 0.99, max(int(slip_grid_points), 3))
+    lo, f_lo = float(grid[0]), excess(float(grid[0]))
+    if f_lo >= 0.0:
+        return 0.0
+    for s in grid[1:]:
+        f_s = excess(float(s))
+        if f_s >= 0.0:
+            return float(brentq(excess, lo, float(s), xtol=1e-9, rtol=1e-12))
+        lo, f_lo = float(s), f_s
+    raise InputError(
+        f"a {math.degrees(a):.3g}° climb is beyond this wheel on soil {model.soil.name!r}: its "
+        f"drawbar pull stays {-f_lo:.3g} N short of W sin α = {along:.4g} N at slip 0.99.",
+        field="slope_rad",
+    )
