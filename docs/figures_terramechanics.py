@@ -6,6 +6,9 @@ docs.figures_terramechanics``).
   default soil in bold.
 * ``terramechanics_side_force.png``: side force against slip angle at three slip ratios.
 * ``terramechanics_stress.png``: σ(θ), τx(θ), τy(θ) under the wheel at one state.
+* ``terramechanics_calibration.png``: the worked calibration example of docs/terramechanics.md
+  (synthetic single-wheel test-bed data, the fitted curves, the residuals); ``calibration_example``
+  also returns the fit, whose table the doc quotes.
 """
 
 from __future__ import annotations
@@ -27,7 +30,15 @@ from roverpath.terramechanics import (
     contact_angles,
     solve_sinkage,
 )
+from roverpath.terramechanics.calibrate import (
+    FIT_PARAMETERS,
+    CalibrationResult,
+    fit_soil,
+    predict_wheel_tests,
+    wheel_test_data,
+)
 from roverpath.terramechanics.contact import normal_stress_pa, shear_stress_pa
+from roverpath.terramechanics.soil import BekkerPressureSinkage, soil_preset
 
 FIGURES = Path(__file__).resolve().parent / "figures"
 WHEEL = WheelParams(0.09, 0.11)
@@ -124,9 +135,120 @@ def stress(out: Path) -> Path:
     return path
 
 
+#: The worked example's "unknown" soil: the default preset with six parameters moved.
+CALIBRATION_TRUTH = soil_preset(DEFAULT_SOIL_NAME).with_overrides(
+    cohesion_pa=500.0,
+    friction_angle_deg=33.0,
+    sinkage_exponent_n=1.1,
+    pressure_sinkage=BekkerPressureSinkage(kc_n_per_m_np1=1.37e3, kphi_n_per_m_np2=6.0e5),
+    shear_modulus_x_m=0.025,
+    rebound_ratio=0.2,
+)
+#: Its test bed's noise per channel (σ, in the channel's unit) and seed.
+CALIBRATION_NOISE = {"drawbar_pull_n": 0.3, "torque_nm": 0.02, "sinkage_m": 2e-4}
+CALIBRATION_LOADS_N = (40.0, 64.68, 90.0)
+
+
+def calibration_example() -> CalibrationResult:
+    """The worked example: 27 synthetic rows (9 slips × 3 loads, β = 0) on
+    :data:`CALIBRATION_TRUTH` plus seeded noise, fitted from the default preset with every
+    parameter free."""
+    s, w = (g.ravel() for g in np.meshgrid(np.linspace(0.0, 0.8, 9), CALIBRATION_LOADS_N))
+    pred = predict_wheel_tests(CALIBRATION_TRUTH, WHEEL, wheel_test_data(s, w, np.zeros_like(s)))
+    rng = np.random.default_rng(1)
+    noisy = {
+        c: pred.channel(c) + rng.normal(0.0, sd, s.size) for c, sd in CALIBRATION_NOISE.items()
+    }
+    data = wheel_test_data(
+        s,
+        w,
+        noisy["drawbar_pull_n"],
+        torque_nm=noisy["torque_nm"],
+        sinkage_m=noisy["sinkage_m"],
+        source="synthetic test bed",
+    )
+    return fit_soil(data, WHEEL, soil_preset(DEFAULT_SOIL_NAME))
+
+
+def calibration(out: Path, result: CalibrationResult | None = None) -> Path:
+    result = result or calibration_example()
+    s, w = (g.ravel() for g in np.meshgrid(np.linspace(0.0, 0.8, 9), CALIBRATION_LOADS_N))
+    truth = predict_wheel_tests(CALIBRATION_TRUTH, WHEEL, wheel_test_data(s, w, np.zeros_like(s)))
+    rng = np.random.default_rng(1)
+    measured = {
+        c: truth.channel(c) + rng.normal(0.0, sd, s.size) for c, sd in CALIBRATION_NOISE.items()
+    }
+    fine = np.linspace(0.0, 0.85, 60)
+    fig, axes = plt.subplots(2, 3, figsize=(12, 6.4), constrained_layout=True)
+    units = {
+        "drawbar_pull_n": ("drawbar pull Fx [N]", 1.0),
+        "torque_nm": ("torque T [N·m]", 1.0),
+        "sinkage_m": ("sinkage h [mm]", 1e3),
+    }
+    fitted_at_rows = predict_wheel_tests(
+        result.soil, WHEEL, wheel_test_data(s, w, np.zeros_like(s))
+    )
+    for load, colour in zip(CALIBRATION_LOADS_N, ("C0", "C1", "C2"), strict=True):
+        grid = wheel_test_data(fine, np.full(fine.size, load), np.zeros(fine.size))
+        fitted = predict_wheel_tests(result.soil, WHEEL, grid)
+        start = predict_wheel_tests(result.start_soil, WHEEL, grid)
+        rows = w == load
+        for col, (channel, (label, k)) in enumerate(units.items()):
+            ax = axes[0, col]
+            ax.plot(
+                s[rows],
+                k * measured[channel][rows],
+                "o",
+                ms=4,
+                color=colour,
+                label=f"data, W = {load:g} N",
+            )
+            ax.plot(fine, k * fitted.channel(channel), "-", color=colour, lw=1.4)
+            ax.plot(fine, k * start.channel(channel), ":", color=colour, lw=1.0)
+            ax.set_ylabel(label)
+            ax.set_xlabel("slip ratio s")
+            ax.grid(alpha=0.3)
+            res = axes[1, col]
+            res.plot(
+                s[rows],
+                k * (measured[channel][rows] - fitted_at_rows.channel(channel)[rows]),
+                "o",
+                ms=4,
+                color=colour,
+            )
+            res.axhline(0.0, color="0.5", lw=0.6)
+            for sign in (-1, 1):
+                res.axhline(sign * k * CALIBRATION_NOISE[channel], color="0.6", lw=0.6, ls="--")
+            res.set_ylabel("residual, data − fit [" + label.split("[")[1])
+            res.set_xlabel("slip ratio s")
+            res.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=7, title="solid: fit; dotted: start soil", title_fontsize=7)
+    axes[1, 0].set_title("dashed: ± the noise σ of the test bed", fontsize=8)
+    fig.suptitle(
+        f"Calibration from {result.rows} synthetic single-wheel tests "
+        f"(r = {WHEEL.wheel_radius_m} m, b = {WHEEL.wheel_width_m} m); held: "
+        + (", ".join(result.held) or "none"),
+        fontsize=10,
+    )
+    path = out / "terramechanics_calibration.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def calibration_table(result: CalibrationResult) -> str:
+    """The Markdown table of docs/terramechanics.md's worked example."""
+    lines = ["| parameter | truth | start | fitted | ± 1 SE |", "|---|---|---|---|---|"]
+    for e in result.estimates:
+        truth = FIT_PARAMETERS[e.name].get(CALIBRATION_TRUTH)
+        se = f"{e.std_error:.3g}" if e.std_error is not None else "held"
+        lines.append(f"| `{e.name}` | {truth:.4g} | {e.start:.4g} | {e.value:.4g} | {se} |")
+    return "\n".join(lines)
+
+
 def main() -> list[Path]:
     FIGURES.mkdir(parents=True, exist_ok=True)
-    paths = [slip_curves(FIGURES), side_force(FIGURES), stress(FIGURES)]
+    paths = [slip_curves(FIGURES), side_force(FIGURES), stress(FIGURES), calibration(FIGURES)]
     for p in paths:
         print(f"wrote {p}")
     return paths

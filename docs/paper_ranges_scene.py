@@ -6,7 +6,7 @@ The default demo terrain (docs/paper-reproduction.md) was chosen for other prope
 climbs are steeper. This scene was found by a planning-only scan (the static terrain index of
 each candidate, docs/paper-reproduction.md says how) and then simulated:
 
-    roverpath terrain fractal --size-m 10 --nodes 62 --sigma-m 0.06 --seed 16 --out scene.tif
+    roverpath terrain fractal --size-m 10 --nodes 62 --sigma-m 0.07 --seed 31 --out scene.tif
     roverpath plan --dem scene.tif --start 1,1 --goal 9,9
 
 ``python -m docs.paper_ranges_scene`` runs the pipeline on it twice, with the default idle power
@@ -25,8 +25,8 @@ from roverpath.terrain.fractal import FractalSpec, fractal_terrain
 from roverpath.terrain.model import Terrain
 
 #: The scene: 10 m × 10 m, 62 × 62 nodes (0.16 m cells, the paper's spacing), fBm H = 0.8,
-#: RMS 0.06 m, seed 16, no hill; start (1, 1) m, goal (9, 9) m.
-SCENE_SPEC = FractalSpec(size_m=10.0, nodes=62, hurst=0.8, sigma_m=0.06, seed=16)
+#: RMS 0.07 m, seed 31, no hill; start (1, 1) m, goal (9, 9) m.
+SCENE_SPEC = FractalSpec(size_m=10.0, nodes=62, hurst=0.8, sigma_m=0.07, seed=31)
 SCENE_START_M = (1.0, 1.0)
 SCENE_GOAL_M = (9.0, 9.0)
 
