@@ -8,11 +8,13 @@ docs.figures_terramechanics``).
 * ``terramechanics_stress.png``: σ(θ), τx(θ), τy(θ) under the wheel at one state.
 * ``terramechanics_calibration.png``: the worked calibration example of docs/terramechanics.md
   (synthetic single-wheel test-bed data, the fitted curves, the residuals); ``calibration_example``
-  also returns the fit, whose table the doc quotes.
+  also returns the fit, whose table the doc quotes; ``data/wheel_tests_example.csv``, the
+  example's test rows as a CSV for ``roverpath calibrate``.
 """
 
 from __future__ import annotations
 
+import csv
 import math
 from pathlib import Path
 
@@ -33,6 +35,7 @@ from roverpath.terramechanics import (
 from roverpath.terramechanics.calibrate import (
     FIT_PARAMETERS,
     CalibrationResult,
+    WheelTestData,
     fit_soil,
     predict_wheel_tests,
     wheel_test_data,
@@ -149,25 +152,50 @@ CALIBRATION_NOISE = {"drawbar_pull_n": 0.3, "torque_nm": 0.02, "sinkage_m": 2e-4
 CALIBRATION_LOADS_N = (40.0, 64.68, 90.0)
 
 
-def calibration_example() -> CalibrationResult:
-    """The worked example: 27 synthetic rows (9 slips × 3 loads, β = 0) on
-    :data:`CALIBRATION_TRUTH` plus seeded noise, fitted from the default preset with every
-    parameter free."""
+def calibration_data() -> WheelTestData:
+    """The worked example's 27 synthetic rows (9 slips × 3 loads, β = 0) on
+    :data:`CALIBRATION_TRUTH` plus seeded noise: docs/data/wheel_tests_example.csv."""
     s, w = (g.ravel() for g in np.meshgrid(np.linspace(0.0, 0.8, 9), CALIBRATION_LOADS_N))
     pred = predict_wheel_tests(CALIBRATION_TRUTH, WHEEL, wheel_test_data(s, w, np.zeros_like(s)))
     rng = np.random.default_rng(1)
     noisy = {
         c: pred.channel(c) + rng.normal(0.0, sd, s.size) for c, sd in CALIBRATION_NOISE.items()
     }
-    data = wheel_test_data(
+    return wheel_test_data(
         s,
         w,
         noisy["drawbar_pull_n"],
         torque_nm=noisy["torque_nm"],
         sinkage_m=noisy["sinkage_m"],
-        source="synthetic test bed",
+        source="wheel_tests_example.csv",
     )
-    return fit_soil(data, WHEEL, soil_preset(DEFAULT_SOIL_NAME))
+
+
+def write_calibration_csv(path: Path) -> Path:
+    """The worked example's rows as the CSV ``roverpath calibrate --wheel-data`` reads."""
+    data = calibration_data()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="", encoding="utf-8") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(["slip", "load_n", "drawbar_pull_n", "torque_nm", "sinkage_m"])
+        for i in range(data.rows):
+            writer.writerow(
+                [
+                    f"{data.slip[i]:.3f}",
+                    f"{data.load_n[i]:.2f}",
+                    f"{data.drawbar_pull_n[i]:.4f}",
+                    f"{data.torque_nm[i]:.5f}",
+                    f"{data.sinkage_m[i]:.6f}",
+                ]
+            )
+    return path
+
+
+def calibration_example() -> CalibrationResult:
+    """The worked example, fitted from the default preset with every parameter free (what
+    ``roverpath calibrate --wheel-data docs/data/wheel_tests_example.csv --radius-m 0.09
+    --width-m 0.11 --out soil.json`` does with the CSV's rounded values)."""
+    return fit_soil(calibration_data(), WHEEL, soil_preset(DEFAULT_SOIL_NAME))
 
 
 def calibration(out: Path, result: CalibrationResult | None = None) -> Path:
@@ -249,6 +277,7 @@ def calibration_table(result: CalibrationResult) -> str:
 def main() -> list[Path]:
     FIGURES.mkdir(parents=True, exist_ok=True)
     paths = [slip_curves(FIGURES), side_force(FIGURES), stress(FIGURES), calibration(FIGURES)]
+    paths.append(write_calibration_csv(FIGURES.parent / "data" / "wheel_tests_example.csv"))
     for p in paths:
         print(f"wrote {p}")
     return paths

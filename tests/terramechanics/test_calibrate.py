@@ -168,8 +168,10 @@ def test_single_load_and_no_slip_angle_cannot_identify_ky_nor_kc() -> None:
     assert "shear_modulus_y_m" in result.held
     assert result.estimate("shear_modulus_y_m").value == START.shear_modulus_y_m
     assert result.estimate("shear_modulus_y_m").std_error is None
-    # one of the two moduli is held (they are not separable), and the other fitted
-    assert ("kc_n_per_m_np1" in result.held) != ("kphi_n_per_m_np2" in result.held)
+    assert "zero Jacobian column" in result.held["shear_modulus_y_m"]
+    # kc, the smaller term of kc/b + kφ (12 % of it), is the one held; kφ is fitted
+    assert "kphi_n_per_m_np2" in result.held["kc_n_per_m_np1"]
+    assert "kphi_n_per_m_np2" not in result.held
     assert "friction_angle_deg" not in result.held
     assert "not identified" in result.soil.source
 

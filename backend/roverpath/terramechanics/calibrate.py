@@ -35,13 +35,19 @@ computed through the singular value decomposition; transformed to the parameters
 method (SE = value · SE_u for a logarithm, SE = scale · SE_u for a linear parameter).
 
 Identifiability. After a fit, a free parameter is declared not identified by the data, in this
-order: (1) the Jacobian is rank deficient (a singular value below 1e-8 of the largest), and the
-parameter dominates the weakest singular vector; (2) its correlation with another free parameter
-exceeds ``max_correlation`` (0.99) in magnitude and its relative standard error is the larger of
-the pair's; (3) its relative standard error exceeds ``max_relative_se`` (0.5: the data do not pin
-it to better than ±50 %; for a linear parameter relative to max(|value|, scale)). The worst such
-parameter is held at the start soil's value and the fit repeated, until every free parameter is
-identified. Held parameters are reported with the reason.
+order: (1) the Jacobian is rank deficient (a singular value below 1e-8 of the largest): a
+parameter no prediction depends on (a zero Jacobian column, e.g. ky when every row has β = 0),
+else the one that dominates the weakest singular vector (e.g. kc, which at a single wheel width
+enters only through kc/b + kφ); (2) its correlation with another free parameter exceeds
+``max_correlation`` (0.999, a variance inflation 1/(1 − ρ²) of 500) in magnitude and its relative
+standard error is the larger of the pair's; (3) its relative standard error exceeds
+``max_relative_se`` (0.5: the data do not pin it to better than ±50 %; for a linear parameter
+relative to max(|value|, scale)). The worst such parameter is held at the start soil's value and
+the fit repeated, until every free parameter is identified. Held parameters are reported with
+the reason. The correlation bound is 0.999 rather than 0.99 because ln kφ and n correlate at
+≈ 0.996 even in a good test series (the sinkages span a factor of two at most, so ln z varies
+little) while both are still recovered within about one standard error (docs/terramechanics.md);
+holding one of them at a wrong start value would bias the other.
 
 References:
     G. Ishigami, A. Miwa, K. Nagatani, K. Yoshida, "Terramechanics-Based Model for Steering
@@ -712,8 +718,24 @@ def fit_soil(
         )
         worst: tuple[int, str] | None = None
         if np.any(weakest):
-            k = int(np.argmax(np.abs(weakest)))
-            worst = (k, "the data do not constrain it (rank-deficient Jacobian)")
+            colnorm = np.linalg.norm(sol.jac, axis=0)
+            dead = colnorm <= RANK_RCOND * max(float(colnorm.max()), 1e-300)
+            if dead.any():
+                k = int(np.argmax(dead))
+                worst = (k, "no prediction depends on it for these rows (zero Jacobian column)")
+            else:
+                k = int(np.argmax(np.abs(weakest)))
+                partners = [
+                    active[j].name
+                    for j in np.argsort(-np.abs(weakest))
+                    if j != k and abs(weakest[j]) > 0.1
+                ]
+                worst = (
+                    k,
+                    "the data fix only its combination with "
+                    + ", ".join(partners)
+                    + " (rank-deficient Jacobian)",
+                )
         else:
             pairs = [
                 (i, j)
