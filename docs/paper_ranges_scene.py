@@ -4,7 +4,8 @@ The paper's Table 2 (Ishigami, *Mobility-based Path Planning and Evaluation Stra
 Exploration Rover*) has max pitch 4.6–9.4°, max roll 3.9–13.3° and elapsed times 181–218 s.
 The default demo terrain (docs/paper-reproduction.md) was chosen for other properties and its
 climbs are steeper. This scene was found by a planning-only scan (the static terrain index of
-each candidate, docs/paper-reproduction.md says how) and then simulated:
+each candidate) and then simulated; it is ``roverpath.terrain.fractal.PAPER_RANGES_SPEC``
+(``paper_ranges_terrain()``), from the command line:
 
     roverpath terrain fractal --size-m 10 --nodes 62 --sigma-m 0.07 --seed 31 --out scene.tif
     roverpath plan --dem scene.tif --start 1,1 --goal 9,9
@@ -21,23 +22,16 @@ from dataclasses import replace
 from roverpath.dynamics import DynamicsParams
 from roverpath.pipeline import run_pipeline
 from roverpath.pipeline.run import PipelineResult
-from roverpath.terrain.fractal import FractalSpec, fractal_terrain
-from roverpath.terrain.model import Terrain
-
-#: The scene: 10 m × 10 m, 62 × 62 nodes (0.16 m cells, the paper's spacing), fBm H = 0.8,
-#: RMS 0.07 m, seed 31, no hill; start (1, 1) m, goal (9, 9) m.
-SCENE_SPEC = FractalSpec(size_m=10.0, nodes=62, hurst=0.8, sigma_m=0.07, seed=31)
-SCENE_START_M = (1.0, 1.0)
-SCENE_GOAL_M = (9.0, 9.0)
+from roverpath.terrain.fractal import (
+    PAPER_RANGES_GOAL_M,
+    PAPER_RANGES_START_M,
+    paper_ranges_terrain,
+)
 
 #: Table 2 of the paper: the ranges the scene's candidates are meant to fall in.
 PAPER_PITCH_DEG = (4.64, 9.40)
 PAPER_ROLL_DEG = (3.89, 13.29)
 PAPER_ELAPSED_S = (180.7, 217.5)
-
-
-def scene_terrain() -> Terrain:
-    return fractal_terrain(SCENE_SPEC)
 
 
 def without_idle_power(params: DynamicsParams) -> DynamicsParams:
@@ -51,7 +45,9 @@ def without_idle_power(params: DynamicsParams) -> DynamicsParams:
 
 def run_scene(*, idle: bool = True) -> PipelineResult:
     params = DynamicsParams() if idle else without_idle_power(DynamicsParams())
-    return run_pipeline(scene_terrain(), SCENE_START_M, SCENE_GOAL_M, params=params)
+    return run_pipeline(
+        paper_ranges_terrain(), PAPER_RANGES_START_M, PAPER_RANGES_GOAL_M, params=params
+    )
 
 
 ROWS = (

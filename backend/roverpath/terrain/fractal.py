@@ -132,3 +132,20 @@ DEFAULT_DEMO_GOAL_M = (7.0, 7.0)
 def default_demo_terrain() -> Terrain:
     """The default 8 m × 8 m, 50×50 demo terrain (see :data:`DEFAULT_DEMO_SPEC`)."""
     return fractal_terrain(DEFAULT_DEMO_SPEC)
+
+
+# A second, gentler scene whose candidates' dynamic mobility indices fall inside the ranges of
+# the paper's Table 2 (max pitch 4.6–9.4°, max roll 3.9–13.3°, 181–218 s), which the default
+# demo's steeper climbs do not (docs/paper-reproduction.md, "A second scene"). Chosen by a
+# planning-only scan (RMS 0.05–0.08 m, seeds 0–119, no hill, 10 m map, start (1, 1) m, goal
+# (9, 9) m) for ≥ 3 candidates of 11.2–13.9 m whose static max pitch stays ≤ 10° and static
+# max roll spans 5.5° to ≥ 9°, then simulated; docs/paper_ranges_scene.py reruns it.
+# The CLI: roverpath terrain fractal --size-m 10 --nodes 62 --sigma-m 0.07 --seed 31 ...
+PAPER_RANGES_SPEC = FractalSpec(size_m=10.0, nodes=62, hurst=0.8, sigma_m=0.07, seed=31)
+PAPER_RANGES_START_M = (1.0, 1.0)
+PAPER_RANGES_GOAL_M = (9.0, 9.0)
+
+
+def paper_ranges_terrain() -> Terrain:
+    """The 10 m × 10 m, 62×62 scene of :data:`PAPER_RANGES_SPEC` (0.16 m cells, as the demo)."""
+    return fractal_terrain(PAPER_RANGES_SPEC)

@@ -728,12 +728,15 @@ def fit_soil(
                 partners = [
                     active[j].name
                     for j in np.argsort(-np.abs(weakest))
-                    if j != k and abs(weakest[j]) > 0.1
+                    if j != k and abs(weakest[j]) > 1e-3
                 ]
                 worst = (
                     k,
-                    "the data fix only its combination with "
-                    + ", ".join(partners)
+                    (
+                        "the data fix only its combination with " + ", ".join(partners)
+                        if partners
+                        else "the data do not constrain it"
+                    )
                     + " (rank-deficient Jacobian)",
                 )
         else:
