@@ -159,3 +159,49 @@ def test_wheel_soil_file_errors_are_exit_2(
     assert "is not JSON" in capsys.readouterr().err
     assert main(["wheel", "--soil-file", str(tmp_path / "none.json")]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_empty_optional_cells_are_not_measured_and_a_start_soil_file_works(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rows: list[list[object]] = [[*r] for r in _rows()]
+    for r in rows[::3]:
+        r[3] = ""  # torque not measured in every third row
+    data = _write(tmp_path / "tests.csv", HEADER, rows)
+    start = tmp_path / "start.json"
+    start.write_text(json.dumps(soil_preset("apollo-lunar-soil").to_dict()))
+    out = tmp_path / "soil.json"
+    code = main(
+        [
+            "calibrate",
+            "--wheel-data",
+            str(data),
+            "--radius-m",
+            "0.09",
+            "--width-m",
+            "0.11",
+            "--soil-file",
+            str(start),
+            "--free",
+            "friction_angle_deg,cohesion_pa",
+            "--name",
+            "bed-7",
+            "--json",
+            "--out",
+            str(out),
+        ]
+    )
+    assert code == 0
+    doc = json.loads(capsys.readouterr().out)
+    torque = next(r for r in doc["residuals"] if r["channel"] == "torque_nm")
+    assert torque["rows"] == 10
+    soil = SoilParams.from_dict(json.loads(out.read_text()))
+    assert soil.name == "bed-7"
+    # the parameters not fitted are the start file's
+    assert soil.shear_modulus_x_m == soil_preset("apollo-lunar-soil").shear_modulus_x_m
+
+
+def test_preset_and_soil_file_together_are_a_usage_error(tmp_path: Path) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["wheel", "--soil", "dry-sand", "--soil-file", str(tmp_path / "x.json")])
+    assert exc.value.code == 2

@@ -58,3 +58,13 @@ def test_climbing_slip_rises_with_the_slope_and_refuses_what_the_soil_cannot_car
     assert climbing_slip(model, PAPER_LOAD_N, math.radians(-10.0)) == 0.0  # downhill
     with pytest.raises(InputError, match="beyond this wheel"):
         climbing_slip(model, PAPER_LOAD_N, math.radians(25.0))
+
+
+@pytest.mark.parametrize(("weight_n", "slope_deg"), [(0.0, 5.0), (-3.0, 5.0), (64.68, 90.0)])
+def test_climbing_slip_refuses_non_physical_input(
+    model: ContactModel, weight_n: float, slope_deg: float
+) -> None:
+    from roverpath.errors import InputError
+
+    with pytest.raises(InputError):
+        climbing_slip(model, weight_n, math.radians(slope_deg))
