@@ -112,7 +112,9 @@ def test_noise_free_data_recover_the_parameters_closely() -> None:
     assert result.held == {}
     for name in FREE:
         truth = FIT_PARAMETERS[name].get(TRUE)
-        assert result.estimate(name).value == pytest.approx(truth, rel=2e-3), name
+        # measured 1.5e-14: the fit ends at the truth to rounding; 1e-6 leaves the optimiser
+        # its tolerances (ftol, xtol 1e-8)
+        assert result.estimate(name).value == pytest.approx(truth, rel=1e-6), name
     for r in result.residuals:
         assert r.rms < 1e-6 * max(abs(data.channel(r.channel)).max(), 1e-3)
 
