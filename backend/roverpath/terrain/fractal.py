@@ -135,8 +135,8 @@ def default_demo_terrain() -> Terrain:
 
 
 # A second, gentler scene whose candidates' dynamic mobility indices fall inside the ranges of
-# the paper's Table 2 (max pitch 4.6–9.4°, max roll 3.9–13.3°, 181–218 s), which the default
-# demo's steeper climbs do not (docs/paper-reproduction.md, "A second scene"). Chosen by a
+# the paper's Table 2 rounded outwards (max pitch 4–10°, max roll 4–13°, 180–220 s), which the
+# default demo's steeper climbs do not (docs/paper-reproduction.md, "A second scene"). Chosen by a
 # planning-only scan (RMS 0.05–0.08 m, seeds 0–119, no hill, 10 m map, start (1, 1) m, goal
 # (9, 9) m) for ≥ 3 candidates of 11.2–13.9 m whose static max pitch stays ≤ 10° and static
 # max roll spans 5.5° to ≥ 9°, then simulated; docs/paper_ranges_scene.py reruns it.
