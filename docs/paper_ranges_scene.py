@@ -1,7 +1,8 @@
-"""A second demonstration scene whose candidates' indices span the paper's Table 2 ranges.
+"""A second demonstration scene whose candidates' indices fall in the paper's Table 2 ranges.
 
 The paper's Table 2 (Ishigami, *Mobility-based Path Planning and Evaluation Strategy for
-Exploration Rover*) has max pitch 4.6–9.4°, max roll 3.9–13.3° and elapsed times 181–218 s.
+Exploration Rover*) has max pitch 4.6–9.4°, max roll 3.9–13.3° and elapsed times 181–218 s;
+the scene is held to those rounded outwards (4–10°, 4–13°, 180–220 s).
 The default demo terrain (docs/paper-reproduction.md) was chosen for other properties and its
 climbs are steeper. This scene was found by a planning-only scan (the static terrain index of
 each candidate) and then simulated; it is ``roverpath.terrain.fractal.PAPER_RANGES_SPEC``
