@@ -41,6 +41,7 @@ from roverpath.services.terrains import UploadParser
 from roverpath.settings import Settings, get_settings
 from roverpath.store import RateLimiter, Store
 from roverpath.store.events import PlanEvents
+from roverpath.store.plan_reads import PlanReads
 
 API_PREFIX = "/api/v1"
 
@@ -96,6 +97,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             window_s=settings.rate_limit_window_s,
             client_name=name,
         )
+        app.state.plan_reads = PlanReads.from_url(
+            settings.redis_url,
+            key_prefix=settings.key_prefix,
+            connect_timeout_s=settings.redis_connect_timeout_s,
+            socket_timeout_s=settings.redis_socket_timeout_s,
+            client_name=f"{name}:reads",
+        )
         app.state.plan_events = PlanEvents(
             settings.redis_url,
             key_prefix=settings.key_prefix,
@@ -115,6 +123,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         finally:
             reaper.stop()
             await app.state.plan_events.aclose()
+            await app.state.plan_reads.aclose()
             await app.state.limiter.aclose()
             app.state.store.close()
 

@@ -38,6 +38,7 @@ from roverpath.services.terrains import TerrainService
 from roverpath.settings import Settings
 from roverpath.store import RateLimiter, Store
 from roverpath.store.events import PlanEvents
+from roverpath.store.plan_reads import PlanReads
 
 #: the header a client sends to make a creating POST safe to repeat
 IDEMPOTENCY_HEADER = "Idempotency-Key"
@@ -152,6 +153,14 @@ async def _plan_events(request: Request) -> PlanEvents:
 
 
 PlanEventsDep = Annotated[PlanEvents, Depends(_plan_events)]
+
+
+async def _plan_reads(request: Request) -> PlanReads:
+    reads: PlanReads = request.app.state.plan_reads
+    return reads
+
+
+PlanReadsDep = Annotated[PlanReads, Depends(_plan_reads)]
 
 
 async def _terrain_service(

@@ -8,8 +8,9 @@ problem document, stored with a plan it created, and set again around each of th
 
 from __future__ import annotations
 
+import itertools
+import os
 import re
-import uuid
 from collections.abc import Iterator
 from contextlib import contextmanager
 from contextvars import ContextVar
@@ -21,8 +22,25 @@ request_id_var: ContextVar[str | None] = ContextVar("roverpath_request_id", defa
 plan_id_var: ContextVar[str | None] = ContextVar("roverpath_plan_id", default=None)
 
 
-def new_request_id() -> str:
-    return uuid.uuid4().hex
+class _RequestIds:
+    """32 hex digits: 16 random ones drawn once per process (again in a forked child) and a
+    16-digit counter. Unique across processes like a uuid4, but with no system call per
+    request (under concurrent requests, the GIL hand-over around ``os.urandom`` was the single
+    largest cost of a status read)."""
+
+    def __init__(self) -> None:
+        self.reset()
+        os.register_at_fork(after_in_child=self.reset)
+
+    def reset(self) -> None:
+        self.prefix = os.urandom(8).hex()
+        self.counter = itertools.count(1)
+
+    def __call__(self) -> str:
+        return f"{self.prefix}{next(self.counter) & 0xFFFFFFFFFFFFFFFF:016x}"
+
+
+new_request_id = _RequestIds()
 
 
 def accepted_request_id(value: str | None) -> str:

@@ -41,6 +41,7 @@ from roverpath.services.storage import estimate_result_bytes
 from roverpath.services.terrains import unknown_terrain
 from roverpath.store import PlanRecord, Store, watch_plan
 from roverpath.store.keys import ID_PATTERN, LABEL_PATTERN
+from roverpath.store.plan_reads import PlanReads
 from roverpath.store.records import CANCELLED, SUCCEEDED
 from roverpath.store.work import ActivePlans
 from roverpath.terrain import Terrain
@@ -264,36 +265,7 @@ class PlanService:
 
     def view(self, record: PlanRecord, *, with_result: bool = True) -> dict[str, Any]:
         """The plan as GET /api/v1/plans/{id} shows it."""
-        out: dict[str, Any] = {
-            "id": record.id,
-            "status": record.status,
-            "terrain_id": record.terrain_id,
-            "created_at": record.created_at,
-            "updated_at": record.updated_at,
-            "version": record.version,
-            "progress": {
-                "stage": record.stage,
-                "fraction": record.fraction,
-                "message": record.message,
-                "candidates": record.candidates,
-                **(
-                    {"samples": {"done": record.samples_done, "total": record.samples_total}}
-                    if record.samples_total
-                    else {}
-                ),
-            },
-            "request": record.request,
-            "request_id": record.request_id or None,
-            "error": record.error,
-            "result": None,
-            "links": {
-                "self": f"{API_PREFIX}/plans/{record.id}",
-                "events": f"{API_PREFIX}/plans/{record.id}/events",
-                "terrain": f"{API_PREFIX}/terrains/{record.terrain_id}",
-                "paths": f"{API_PREFIX}/plans/{record.id}/paths",
-                "geojson": f"{API_PREFIX}/plans/{record.id}/paths.geojson",
-            },
-        }
+        out = plan_view(record)
         if with_result and record.status == SUCCEEDED:
             out["result"] = self.store.plans.get_result(record.id)
         return out
@@ -302,11 +274,8 @@ class PlanService:
         """:meth:`view` as JSON bytes, the stored result spliced in as stored (GET is the
         endpoint clients poll: parsing and re-serialising the result each time is the cost
         this avoids)."""
-        view = self.view(record, with_result=False)
         raw = self.store.plans.get_result_json(record.id) if record.status == SUCCEEDED else None
-        del view["result"]
-        head = json.dumps(view, separators=(",", ":"), allow_nan=False).encode()
-        return head[:-1] + b',"result":' + (raw if raw is not None else b"null") + b"}"
+        return plan_view_json(record, raw)
 
     def trajectory(self, plan_id: str, label: str) -> dict[str, list[Any]]:
         """One candidate's time series as columns (name → values)."""
@@ -418,6 +387,103 @@ def not_queued_problem() -> dict[str, Any]:
         "detail": "the plan was stored but its job could not be queued (Redis did not answer), "
         "so it was not accepted; submit it again.",
     }
+
+
+def plan_view(record: PlanRecord) -> dict[str, Any]:
+    """The plan as GET /api/v1/plans/{id} shows it, with ``result`` None."""
+    return {
+        "id": record.id,
+        "status": record.status,
+        "terrain_id": record.terrain_id,
+        "created_at": record.created_at,
+        "updated_at": record.updated_at,
+        "version": record.version,
+        "progress": {
+            "stage": record.stage,
+            "fraction": record.fraction,
+            "message": record.message,
+            "candidates": record.candidates,
+            **(
+                {"samples": {"done": record.samples_done, "total": record.samples_total}}
+                if record.samples_total
+                else {}
+            ),
+        },
+        "request": record.request,
+        "request_id": record.request_id or None,
+        "error": record.error,
+        "result": None,
+        "links": {
+            "self": f"{API_PREFIX}/plans/{record.id}",
+            "events": f"{API_PREFIX}/plans/{record.id}/events",
+            "terrain": f"{API_PREFIX}/terrains/{record.terrain_id}",
+            "paths": f"{API_PREFIX}/plans/{record.id}/paths",
+            "geojson": f"{API_PREFIX}/plans/{record.id}/paths.geojson",
+        },
+    }
+
+
+def plan_view_json(record: PlanRecord, result_json: bytes | None) -> bytes:
+    """:func:`plan_view` as JSON bytes with ``result_json`` (the stored result's JSON text, or
+    None) spliced in as it is."""
+    view = plan_view(record)
+    del view["result"]
+    head = json.dumps(view, separators=(",", ":"), allow_nan=False).encode()
+    return head[:-1] + b',"result":' + (result_json if result_json is not None else b"null") + b"}"
+
+
+@dataclass(frozen=True)
+class StatusAnswer:
+    """What GET /api/v1/plans/{id} answers: its ETag, and the body (None: 304 Not Modified)."""
+
+    etag: str
+    body: bytes | None
+
+
+def plan_etag(plan_id: str, version: int, *, with_result: bool) -> str:
+    """The strong ETag of a plan's view: its id and version (``.s``: the view without result)."""
+    return f'"{plan_id}.{version}{"" if with_result else ".s"}"'
+
+
+def etag_matches(if_none_match: str, etag: str) -> bool:
+    """RFC 9110 §13.1.2: ``*`` or any listed tag equal to ours (weak comparison: ``W/`` off)."""
+    tags = {t.strip().removeprefix("W/") for t in if_none_match.split(",")}
+    return "*" in tags or etag in tags
+
+
+async def read_status(
+    reads: PlanReads,
+    access: Access,
+    plan_id: str,
+    *,
+    with_result: bool = True,
+    if_none_match: str | None = None,
+) -> StatusAnswer:
+    """The status read, awaited on the event loop (:mod:`roverpath.store.plan_reads`).
+
+    With ``If-None-Match`` the plan's version is read first (one small round trip) and a match
+    answers 304 without reading the record; otherwise the record and the stored result come in
+    one round trip and the result is spliced in as stored. A plan that does not exist or is
+    another key's is a :class:`NotFoundError`, the same for both.
+    """
+    if not ID_PATTERN.match(plan_id):
+        raise NotFoundError(unknown_plan(plan_id))
+    if if_none_match is not None:
+        version = await reads.version(plan_id)
+        if version is None or not access.can_see(version.owner):
+            raise NotFoundError(unknown_plan(plan_id))
+        etag = plan_etag(plan_id, version.version, with_result=with_result)
+        if etag_matches(if_none_match, etag):
+            return StatusAnswer(etag, None)
+    record, raw = await reads.record_and_result(plan_id, with_result=with_result)
+    if record is None or not access.can_see(record.owner):
+        raise NotFoundError(unknown_plan(plan_id))
+    etag = plan_etag(plan_id, record.version, with_result=with_result)
+    if if_none_match is not None and etag_matches(if_none_match, etag):
+        return StatusAnswer(etag, None)  # it changed back between the two reads: still a match
+    if with_result:
+        return StatusAnswer(etag, plan_view_json(record, raw))
+    return StatusAnswer(etag, json.dumps(plan_view(record), separators=(",", ":")).encode())
 
 
 def unknown_plan(plan_id: str) -> str:

@@ -9,11 +9,13 @@ from fastapi import APIRouter, File, Form, Header, Query, Response, UploadFile
 from starlette.concurrency import run_in_threadpool
 
 from roverpath.api.deps import (
+    AccessDep,
     CallerBucketDep,
     ExportServiceDep,
     IdempotencyKey,
     OperatorPathServiceDep,
     PlanEventsDep,
+    PlanReadsDep,
     PlanServiceDep,
     SettingsDep,
 )
@@ -30,6 +32,7 @@ from roverpath.api.schemas import (
 )
 from roverpath.api.streams import EventStreamResponse, plan_event_stream
 from roverpath.exports import trajectory_csv, waypoints_csv
+from roverpath.services.plans import read_status
 
 router = APIRouter(prefix="/plans", tags=["plans"])
 
@@ -89,29 +92,21 @@ def list_plans(service: PlanServiceDep, limit: ListLimit = 50) -> dict[str, Any]
         304: {"description": "unchanged since the ETag given in If-None-Match"},
     },
 )
-def get_plan(
-    service: PlanServiceDep,
+async def get_plan(
+    access: AccessDep,
+    reads: PlanReadsDep,
     plan_id: str,
     if_none_match: Annotated[str | None, Header()] = None,
     result: Annotated[bool, Query(description="include the result (default true)")] = True,
 ) -> Response:
-    record = service.get(plan_id)
-    etag = f'"{record.id}.{record.version}{"" if result else ".s"}"'
-    headers = {"ETag": etag, "Cache-Control": "no-cache"}
-    if if_none_match is not None and _matches(if_none_match, etag):
-        return Response(status_code=304, headers=headers)
-    body = (
-        service.view_json(record)
-        if result
-        else json.dumps(service.view(record, with_result=False), separators=(",", ":")).encode()
+    # awaited on the event loop, not in the thread pool: the endpoint every client polls
+    answer = await read_status(
+        reads, access, plan_id, with_result=result, if_none_match=if_none_match
     )
-    return Response(body, media_type="application/json", headers=headers)
-
-
-def _matches(if_none_match: str, etag: str) -> bool:
-    """RFC 9110 §13.1.2: ``*`` or any listed tag equal to ours (weak comparison: ``W/`` off)."""
-    tags = {t.strip().removeprefix("W/") for t in if_none_match.split(",")}
-    return "*" in tags or etag in tags
+    headers = {"ETag": answer.etag, "Cache-Control": "no-cache"}
+    if answer.body is None:
+        return Response(status_code=304, headers=headers)
+    return Response(answer.body, media_type="application/json", headers=headers)
 
 
 @router.delete(

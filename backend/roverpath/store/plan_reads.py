@@ -1,0 +1,90 @@
+"""The plan reads the status endpoint answers from, on the asyncio Redis client.
+
+``GET /api/v1/plans/{id}`` is what every client polls. Served through the blocking store it ran
+in FastAPI's thread pool: one thread hop per request and, under many concurrent readers, the
+event loop and the pool's threads taking the GIL from each other on every blocking call. These
+reads are the same commands as :meth:`roverpath.store.plans.PlanRepository.get` and
+:meth:`~roverpath.store.plans.PlanRepository.get_result_json`, decoded by the same
+:meth:`PlanRecord.from_hashes` and :func:`roverpath.store.codec.unpack_json_text`, but awaited on
+the event loop, and the record and the result come back in one round trip.
+
+``version(plan_id)`` reads only the plan's owner and version: all that an ``If-None-Match``
+revalidation needs to answer 304.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import redis.asyncio as aioredis
+
+from roverpath.store import codec
+from roverpath.store.context import as_bytes, as_str
+from roverpath.store.keys import KeyLayout
+from roverpath.store.records import SUCCEEDED, PlanRecord
+
+
+@dataclass(frozen=True)
+class PlanVersion:
+    """What a conditional read compares: the plan's owner (who may see it) and its version."""
+
+    owner: str
+    version: int
+
+
+class PlanReads:
+    def __init__(self, redis: aioredis.Redis, keys: KeyLayout) -> None:
+        self.redis = redis
+        self.keys = keys
+
+    @classmethod
+    def from_url(
+        cls,
+        url: str,
+        *,
+        key_prefix: str,
+        connect_timeout_s: float,
+        socket_timeout_s: float,
+        client_name: str | None = None,
+        max_connections: int = 32,
+    ) -> PlanReads:
+        # bounded like the rate limiter's: a burst waits for a connection instead of opening one
+        pool = aioredis.BlockingConnectionPool.from_url(
+            url,
+            max_connections=max_connections,
+            timeout=connect_timeout_s,
+            socket_connect_timeout=connect_timeout_s,
+            socket_timeout=socket_timeout_s,
+            client_name=client_name,
+        )
+        return cls(aioredis.Redis(connection_pool=pool), KeyLayout(key_prefix))
+
+    async def aclose(self) -> None:
+        await self.redis.aclose()
+
+    async def version(self, plan_id: str) -> PlanVersion | None:
+        """The plan's owner and version; None when there is no such plan."""
+        owner, version = await self.redis.hmget(self.keys.plan(plan_id), ["owner", "version"])
+        if version is None:
+            return None
+        return PlanVersion(as_str(owner) if owner is not None else "", int(version))
+
+    async def record_and_result(
+        self, plan_id: str, *, with_result: bool
+    ) -> tuple[PlanRecord | None, bytes | None]:
+        """The plan's record and, with ``with_result`` and a succeeded plan, its result as the
+        stored JSON text (not parsed)."""
+        async with self.redis.pipeline(transaction=True) as pipe:
+            pipe.hgetall(self.keys.plan(plan_id))
+            pipe.hgetall(self.keys.candidates(plan_id))
+            if with_result:
+                pipe.get(self.keys.result(plan_id))
+            replies = await pipe.execute()
+        plan, candidates = replies[0], replies[1]
+        if not plan:
+            return None, None
+        record = PlanRecord.from_hashes(plan_id, plan, candidates)
+        raw = replies[2] if with_result else None
+        if raw is None or record.status != SUCCEEDED:
+            return record, None
+        return record, codec.unpack_json_text(as_bytes(raw))
