@@ -345,6 +345,7 @@ def _run(args: argparse.Namespace, data_dir: Path, logs: Path, stack: Stack) -> 
         ]
         if viewer_url:
             lines.append(f"  the viewer opens on the demo plan: {viewer_url}")
+            lines.append(f"  a link to it: {viewer_url}/plan/{plan['id']}")
     lines += ["", "Ctrl-C stops everything started here."]
     print("\n".join(lines), flush=True)
     while True:

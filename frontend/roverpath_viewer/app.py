@@ -17,6 +17,7 @@ import viser
 
 from roverpath_viewer.api_calls import DEFAULT_TIMEOUT_S, ApiRunner
 from roverpath_viewer.origin_guard import allowed_origins, origin_checked_serve
+from roverpath_viewer.plan_links import plan_of_client
 from roverpath_viewer.session import Session
 from roverpath_viewer.state import SharedState
 from roverpath_viewer.uploads import UploadLimits
@@ -60,7 +61,7 @@ class ViewerApp:
         self.server.on_client_disconnect(self._disconnect)
 
     def _connect(self, client: viser.ClientHandle) -> None:
-        session = Session(client, self.shared)
+        session = Session(client, self.shared, plan_of_client(self.server, client.client_id))
         with self._lock:
             self.sessions[client.client_id] = session
 

@@ -30,6 +30,8 @@ import websockets.asyncio.server
 from websockets.datastructures import Headers
 from websockets.http11 import Request, Response
 
+from roverpath_viewer import plan_links
+
 #: the viser release whose start-up this module was written against
 PINNED_VISER = "1.1.1"
 
@@ -110,6 +112,10 @@ class OriginCheck:
             refused = self.refuse(request)
             if refused is not None:
                 return refused
+            routed = plan_links.route(request)  # /plan/ID links (plan_links.py)
+            if isinstance(routed, Response):
+                return routed
+            request = routed
             if process_request is None:
                 return None
             result = process_request(connection, request)

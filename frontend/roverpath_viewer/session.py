@@ -34,7 +34,9 @@ __all__ = ["Session", "SharedState"]
 class Session:
     """The page of one tab."""
 
-    def __init__(self, client: viser.ClientHandle, shared: SharedState) -> None:
+    def __init__(
+        self, client: viser.ClientHandle, shared: SharedState, linked_plan: str | None = None
+    ) -> None:
         self.client = client
         self.shared = shared
         self.state = TabState(client, shared)
@@ -47,8 +49,11 @@ class Session:
             lambda api: api.presets(), self.plans_panel.show_presets, "reading the presets"
         )
         self.terrain_panel.read_upload_limit()
-        # the page opens on the caller's newest plan (the demo's, after make run)
-        self.plans_panel.load_plan_list(open_newest=shared.open_newest)
+        # a plan link (/plan/ID, plan_links.py) opens that plan; otherwise the page opens on
+        # the caller's newest plan (the demo's, after make run)
+        self.plans_panel.load_plan_list(open_newest=shared.open_newest and linked_plan is None)
+        if linked_plan is not None:
+            self.plans_panel.open_plan(linked_plan)
 
     def _build_page(self) -> None:
         """The panels, in the order they appear on the page."""

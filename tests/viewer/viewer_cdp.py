@@ -146,12 +146,14 @@ class Browser:
                     raise RuntimeError(f"CDP {method}: {message['error']}")
                 return message.get("result", {})
 
-    def navigate(self, url: str, timeout_s: float = 60.0) -> None:
-        """Go to ``url`` and wait until its document has loaded (Page.navigate answers before
-        that, and a script run meanwhile would still see the previous page)."""
+    def navigate(self, url: str, timeout_s: float = 60.0, *, lands_on: str | None = None) -> None:
+        """Go to ``url`` and wait until its document (or, when ``url`` redirects, the document
+        of ``lands_on``) has loaded (Page.navigate answers before that, and a script run
+        meanwhile would still see the previous page)."""
         self.send("Page.navigate", {"url": url})
+        landing = lands_on or url
         self.wait_for(
-            f"location.href.startsWith({url!r}) && document.readyState === 'complete'",
+            f"location.href.startsWith({landing!r}) && document.readyState === 'complete'",
             timeout_s,
             f"{url} to load",
         )

@@ -14,6 +14,7 @@ from roverpath.client import TERMINAL, RoverpathClient
 from roverpath_viewer import comparison as cmp
 from roverpath_viewer.frames import scene_point
 from roverpath_viewer.panels.picking import CLICK_MODES
+from roverpath_viewer.plan_links import plan_link
 from roverpath_viewer.playback import RoverShape
 from roverpath_viewer.state import PATH_LIFT_M, PLAN_WAIT_S, POLL_S, TabState
 from roverpath_viewer.terrain_view import TerrainGrid, drape
@@ -230,6 +231,8 @@ class PlansPanel:
             f"{100 * fraction:.0f}%  \n{progress.get('message', '')}"
             + (f"  \n{per}" if per else "")
             + sampled
+            # a link that opens this plan in a new tab (plan_links.py); copy it to share
+            + f"  \n[Link to this plan]({plan_link(str(plan['id']))})"
         )
 
     # --- earlier plans ----------------------------------------------------------------------
