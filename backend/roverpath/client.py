@@ -110,6 +110,10 @@ def _rewind(files: Any) -> None:
             handle.seek(0)
 
 
+class WaitStoppedError(Exception):
+    """:meth:`RoverpathClient.wait` ended because its ``stop`` said so."""
+
+
 class PlanTimeoutError(TimeoutError):
     """:meth:`RoverpathClient.wait` gave up before the plan finished."""
 
@@ -398,11 +402,16 @@ class RoverpathClient:
         poll_s: float = 0.25,
         on_progress: Callable[[PlanRecord], None] | None = None,
         stream: bool = True,
+        stop: Callable[[], bool] | None = None,
     ) -> PlanRecord:
         """Until the plan has finished (succeeded, failed or cancelled); returns it with its
         result. Follows the plan's event stream (``on_progress`` gets each change, without the
         result), re-opening it if the connection drops; polls every ``poll_s`` instead when
-        ``stream`` is False or the server refuses a stream (429/503 past the retries)."""
+        ``stream`` is False or the server refuses a stream (429/503 past the retries).
+
+        ``stop`` is asked after every event, every keep-alive of the stream (the API sends one
+        every ``ROVERPATH_STREAM_KEEPALIVE_S``) and every poll; when it answers True the wait
+        ends with :class:`WaitStoppedError` (the plan goes on on the server)."""
         deadline = time.monotonic() + timeout_s
         last_version = -1
 
@@ -412,9 +421,16 @@ class RoverpathClient:
                 on_progress(plan)
             last_version = plan["version"]
 
+        def check_stop() -> None:
+            if stop is not None and stop():
+                raise WaitStoppedError(
+                    f"stopped waiting for plan {plan_id}; it goes on on the server."
+                )
+
         while stream:
             try:
-                for event, data in self._events(plan_id, deadline):
+                for event, data in self._events(plan_id, deadline, keepalives=stop is not None):
+                    check_stop()
                     if event == "progress":
                         seen(cast(PlanRecord, data))
                     elif event == "end":
@@ -448,6 +464,7 @@ class RoverpathClient:
                 seen(plan)
             if time.monotonic() > deadline:
                 raise self._still_running(plan_id, timeout_s)
+            check_stop()
             time.sleep(poll_s)
 
     def _still_running(self, plan_id: str, timeout_s: float) -> PlanTimeoutError:
@@ -456,11 +473,14 @@ class RoverpathClient:
             "wait again, or cancel it."
         )
 
-    def _events(self, plan_id: str, deadline: float) -> Iterator[tuple[str, dict[str, Any]]]:
+    def _events(
+        self, plan_id: str, deadline: float, *, keepalives: bool = False
+    ) -> Iterator[tuple[str, dict[str, Any]]]:
         """:meth:`events`, ending (TransportError) at ``deadline``: the stream's keep-alive
-        comments arrive every few seconds, so a read timeout bounds the wait."""
+        comments arrive every few seconds, so a read timeout bounds the wait. With
+        ``keepalives`` each keep-alive comes as ``("", {})``."""
         read_s = max(1.0, min(30.0, deadline - time.monotonic()))
-        for item in self.events(plan_id, read_timeout_s=read_s):
+        for item in self._stream(plan_id, read_s, keepalives=keepalives):
             yield item
             if time.monotonic() > deadline:
                 return
@@ -470,6 +490,11 @@ class RoverpathClient:
     ) -> Iterator[tuple[str, dict[str, Any]]]:
         """The plan's server-sent events as (event, data) pairs until it has finished
         (``read_timeout_s``: the longest silence before httpx.ReadTimeout; None: no limit)."""
+        yield from self._stream(plan_id, read_timeout_s)
+
+    def _stream(
+        self, plan_id: str, read_timeout_s: float | None, *, keepalives: bool = False
+    ) -> Iterator[tuple[str, dict[str, Any]]]:
         with self._http.stream(
             "GET",
             f"/api/v1/plans/{plan_id}/events",
@@ -492,6 +517,8 @@ class RoverpathClient:
                     event = line[6:].strip()
                 elif line.startswith("data:"):
                     data.append(line[5:].strip())
+                elif line.startswith(":") and keepalives:
+                    yield "", {}
 
     def trajectory(self, plan_id: str, label: str) -> dict[str, list[Any]]:
         """A candidate's time series as columns (404 until it was simulated)."""

@@ -19,7 +19,13 @@ from prometheus_client.parser import text_string_to_metric_families
 from service_helpers import SMALL_GOAL_M, SMALL_START_M, dem_file, small_terrain
 
 from roverpath.api.app import create_app
-from roverpath.client import BACKOFF_S, ApiError, RoverpathClient, retry_delay_s
+from roverpath.client import (
+    BACKOFF_S,
+    ApiError,
+    RoverpathClient,
+    WaitStoppedError,
+    retry_delay_s,
+)
 from roverpath.settings import Settings
 
 with warnings.catch_warnings():
@@ -138,6 +144,14 @@ def test_wait_follows_the_event_stream(stack: Any, tmp_path: Any) -> None:
         assert after.get(get, 0) - before.get(get, 0) == 1  # one read of the result, no polling
         # polling, on request, gives the same plan
         assert api.wait(plan["id"], stream=False)["result"] == done["result"]
+        # a wait told to stop ends at the first thing it hears, and the plan goes on
+        again = api.submit_plan(
+            terrain["id"], SMALL_START_M, SMALL_GOAL_M, planner={"max_candidates": 2}
+        )
+        for streaming in (True, False):
+            with pytest.raises(WaitStoppedError, match="goes on on the server"):
+                api.wait(again["id"], stream=streaming, stop=lambda: True)
+        assert api.wait(again["id"])["status"] == "succeeded"
         # the elevation, binary, equals the JSON grid
         grid = api.elevation_array(terrain["id"])
         rows = api.elevation(terrain["id"])["elevation_m"]

@@ -4,13 +4,12 @@
 from __future__ import annotations
 
 import math
-import time
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import viser
 
-from roverpath.client import TERMINAL, RoverpathClient
+from roverpath.client import TERMINAL, RoverpathClient, WaitStoppedError
 from roverpath_viewer import comparison as cmp
 from roverpath_viewer.frames import scene_point
 from roverpath_viewer.panels.picking import CLICK_MODES
@@ -189,19 +188,25 @@ class PlansPanel:
             return token == self._follow_token and not state.closed.is_set()
 
         def wait(api: RoverpathClient) -> dict[str, Any] | None:
-            """Short GETs until the plan ends, or until this tab closed or follows another
-            plan (the plan goes on on the server either way)."""
-            deadline = time.monotonic() + PLAN_WAIT_S
-            version = -1
-            while following() and time.monotonic() < deadline:
-                current: dict[str, Any] = dict(api.get_plan(plan_id))
-                if current["version"] != version and following():
-                    self._show_progress(current)
-                version = current["version"]
-                if current["status"] in TERMINAL:
-                    return current
-                state.closed.wait(POLL_S)
-            return None
+            """The plan's event stream until it ends (GET /plans/{id}/events; the client polls
+            only if the API refuses a stream), or until this tab closed or follows another plan
+            (the plan goes on on the server either way)."""
+
+            def progressed(current: Any) -> None:
+                if following():
+                    self._show_progress(dict(current))
+
+            try:
+                final = api.wait(
+                    plan_id,
+                    timeout_s=PLAN_WAIT_S,
+                    poll_s=POLL_S,
+                    on_progress=progressed,
+                    stop=lambda: not following(),
+                )
+            except WaitStoppedError:
+                return None
+            return dict(final)
 
         def done(final: dict[str, Any] | None) -> None:
             if final is None:
