@@ -11,6 +11,19 @@ distribution (:mod:`roverpath.terramechanics.uncertainty`). Per candidate
   stalled half-way has used the energy of half a path, and mixing it in would make a path that
   often fails look cheap. ``None`` when no run reached.
 
+Across candidates (:func:`compare_draws`), since draw ``i`` is the same soil and model for every
+path (common random numbers):
+
+* ``p_least_energy`` of a path — the share of the ``N`` draws in which it is the least-energy
+  path among those that reached the goal on that draw. A draw in which no path reached counts
+  for none, so the shares add up to the share of draws in which any path reached. Ties (equal
+  recorded energies, e.g. an operator path drawn along a candidate) go to the path listed
+  first: the candidates in the plan's order, then the operator paths;
+* ``recommendation_stability`` — the share of draws in which the deterministic recommendation
+  (the least-energy candidate that reached on the nominal soil and model) is the least-energy
+  *candidate*; None, with why, when there is no deterministic recommendation. Operator paths
+  compete in ``p_least_energy`` but not here: the stability is the planner's own.
+
 The risk-aware recommendation (:func:`recommend_risk_aware`): among the candidates whose
 success probability is at least ``min_success_probability``, the one with the lowest energy at
 the ``energy_percentile``-th percentile (default: 90 % success, the 90th percentile — "the
@@ -117,9 +130,18 @@ class UncertaintySpec:
 MAX_SAMPLES = 500
 
 
-def sample_record(index: int, sim: Mapping[str, Any], soil: Mapping[str, float]) -> dict[str, Any]:
-    """One sample as stored: its index, the soil it drew and its run's index values."""
-    return {"index": index, **{k: sim.get(k) for k in SAMPLE_FIELDS}, "soil": dict(soil)}
+def sample_record(
+    index: int,
+    sim: Mapping[str, Any],
+    soil: Mapping[str, float],
+    model: Mapping[str, float] | None = None,
+) -> dict[str, Any]:
+    """One sample as stored: its index, its run's index values, the soil it drew and (when
+    given) the model parameters' values it ran with."""
+    out = {"index": index, **{k: sim.get(k) for k in SAMPLE_FIELDS}, "soil": dict(soil)}
+    if model is not None:
+        out["model"] = dict(model)
+    return out
 
 
 def _stats(values: Sequence[float]) -> dict[str, float] | None:
@@ -183,6 +205,73 @@ def summarise_samples(
             float(np.percentile(energies, energy_percentile)), 6
         )
     return out
+
+
+def _reached_energy(sample: Mapping[str, Any] | None) -> float | None:
+    if sample is None or sample.get("status") != "reached" or not _finite(sample.get("energy_wh")):
+        return None
+    return float(sample["energy_wh"])
+
+
+def _winner(
+    by_label: Mapping[str, Mapping[int, Mapping[str, Any]]], labels: Sequence[str], i: int
+) -> str | None:
+    """The least-energy label among ``labels`` that reached on draw ``i`` (first on ties)."""
+    best: tuple[float, str] | None = None
+    for label in labels:  # strict <: an equal energy later in the order does not win
+        e = _reached_energy(by_label.get(label, {}).get(i))
+        if e is not None and (best is None or e < best[0]):
+            best = (e, label)
+    return None if best is None else best[1]
+
+
+@dataclass(frozen=True)
+class DrawComparison:
+    """Which path used the least energy on each draw, over ``draws`` draws."""
+
+    draws: int
+    least_energy_draws: dict[str, int]  # label → draws in which it was the least-energy path
+    any_reached_draws: int  # draws in which at least one path reached
+    recommendation_stability: float | None
+    stability_explanation: str
+
+    def p_least_energy(self, label: str) -> float:
+        return round(self.least_energy_draws.get(label, 0) / self.draws, 6) if self.draws else 0.0
+
+
+def compare_draws(
+    samples: Mapping[str, Sequence[Mapping[str, Any]]],
+    labels: Sequence[str],
+    draws: int,
+    recommended: str | None,
+    candidates: Sequence[str] | None = None,
+) -> DrawComparison:
+    """Per path of ``labels`` (in tie-breaking order), the draws ``0..draws-1`` in which it
+    used the least energy among the paths that reached; and the share of draws in which
+    ``recommended`` is the least-energy of ``candidates`` (default: all ``labels``). A path
+    without a record for a draw counts as not having reached on it."""
+    by_label = {lb: {int(s["index"]): s for s in samples.get(lb, [])} for lb in labels}
+    pool = list(candidates) if candidates is not None else list(labels)
+    counts = dict.fromkeys(labels, 0)
+    any_reached = stable = 0
+    for i in range(draws):
+        w = _winner(by_label, labels, i)
+        if w is not None:
+            counts[w] += 1
+            any_reached += 1
+        if recommended is not None and _winner(by_label, pool, i) == recommended:
+            stable += 1
+    if recommended is None:
+        stability, why = None, "no deterministic recommendation: no candidate reached the goal"
+    elif draws == 0:
+        stability, why = None, "no draws"
+    else:
+        stability = round(stable / draws, 6)
+        why = (
+            f"{recommended}, the deterministic recommendation, is the least-energy candidate "
+            f"in {stable} of {draws} draws"
+        )
+    return DrawComparison(draws, counts, any_reached, stability, why)
 
 
 def recommend_risk_aware(

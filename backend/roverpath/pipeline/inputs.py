@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 
 from roverpath.dynamics import DynamicsParams
 from roverpath.errors import InputError, PlacementError
+from roverpath.evaluation.draws import run_distribution_from_dict
 from roverpath.evaluation.uncertainty import UncertaintySpec
 from roverpath.planning import PlannerSpec, SweepSpec
 from roverpath.planning.planner import DEFAULT_MAX_CANDIDATES, MAX_CANDIDATES_LIMIT, cell_of_point
@@ -35,7 +36,6 @@ from roverpath.rover import Rover, rover_preset
 from roverpath.terrain import Terrain
 from roverpath.terrain.frames import dem_xy_of_lonlat, dem_xy_of_map, require_crs
 from roverpath.terramechanics.soil import DEFAULT_SOIL_NAME, soil_preset
-from roverpath.terramechanics.uncertainty import distribution_from_dict
 
 SWEEP_FIELDS = ("w_b", "w_l_min", "w_l_max", "w_l_step", "inclination_total", "roll_share")
 
@@ -145,7 +145,7 @@ def planning_inputs(request: dict[str, Any]) -> PlanningInputs:
     uncertainty = None
     if request.get("uncertainty") is not None:
         uncertainty = UncertaintySpec.from_dict(dict(request["uncertainty"]))
-        distribution_from_dict(soil_name, uncertainty.spreads)  # refuse bad spreads up front
+        run_distribution_from_dict(soil_name, uncertainty.spreads)  # refuse bad spreads now
     if endpoint_frame(request) != "dem":
         raise InputError(
             "the start and goal are not in the DEM frame; convert the request with "

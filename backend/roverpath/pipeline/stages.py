@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 from roverpath.dynamics import DynamicsParams, RunResult, simulate_path
 from roverpath.errors import InputError
 from roverpath.evaluation import MobilityIndex, Recommendation, mobility_index, recommend
+from roverpath.evaluation.draws import run_distribution_from_dict, sample_run
 from roverpath.evaluation.uncertainty import UncertaintySpec, sample_record
 from roverpath.pipeline.inputs import candidate_path, simulation_params
 from roverpath.pipeline.result import operator_path_document, simulation_block
@@ -36,11 +37,7 @@ from roverpath.rover import Rover, rover_preset
 from roverpath.terrain.model import Terrain
 from roverpath.terrain.soil_map import SoilMap
 from roverpath.terramechanics import DEFAULT_SOIL_NAME, SoilParams, soil_preset
-from roverpath.terramechanics.uncertainty import (
-    distribution_from_dict,
-    sample_soil,
-    varied_values,
-)
+from roverpath.terramechanics.uncertainty import varied_values
 
 StopCheck = Callable[[], bool]
 
@@ -98,38 +95,49 @@ def monte_carlo_samples(
     soil_map: SoilMap | None = None,
     should_stop: StopCheck | None = None,
 ) -> list[dict[str, Any]]:
-    """Drive ``path_xyz_m`` once on each soil sample ``indices`` of ``uncertainty.seed``.
+    """Drive ``path_xyz_m`` once on each draw ``indices`` of ``uncertainty.seed``.
 
-    Returns a :func:`roverpath.evaluation.uncertainty.sample_record` per sample. Sample ``i``
-    is the same soil whichever worker draws it and whichever path it drives. With a soil map,
-    draw ``i`` of every class's soil uses the same standard normals around its own preset: the
-    whole site is firmer or weaker together (the record holds the drawn values of the soil
-    under the start). ``should_stop`` is handed to every run (:func:`simulate_path`).
+    A draw is a soil and a set of model parameters (:func:`roverpath.evaluation.draws.
+    sample_run`). Returns a :func:`roverpath.evaluation.uncertainty.sample_record` per draw,
+    holding the drawn soil and model values. Draw ``i`` is the same whichever worker draws it
+    and whichever path it drives. With a soil map, draw ``i`` of every class's soil uses the
+    same standard normals around its own preset: the whole site is firmer or weaker together
+    (the record holds the drawn values of the soil under the start); the model values are
+    the draw's, one set for the whole site. ``should_stop`` is handed to every run
+    (:func:`simulate_path`).
     """
-    out = []
     names = soil_map.soils_in_use if soil_map is not None else ()
-    dists = {n: distribution_from_dict(n, uncertainty.spreads) for n in names}
-    dist = distribution_from_dict(soil, uncertainty.spreads)
+    dists = {n: run_distribution_from_dict(n, uncertainty.spreads) for n in names}
+    dist = run_distribution_from_dict(soil, uncertainty.spreads)
+    # the draws first: (soil, the soils by class or None, dynamics, the record's values)
+    draws = []
     for i in indices:
         if not 0 <= i < uncertainty.samples:
             raise InputError(f"sample index {i} is outside 0..{uncertainty.samples - 1}.")
-        if soil_map is None:
-            drawn = sample_soil(dist, uncertainty.seed, i)
-            run = simulate_path(terrain, path_xyz_m, params, drawn, should_stop=should_stop)
+        draw = sample_run(dist, params, uncertainty.seed, i)
+        soils = None
+        recorded = draw.soil
+        if soil_map is not None:
+            soils = {n: sample_run(d, params, uncertainty.seed, i).soil for n, d in dists.items()}
+            start_xy = (float(path_xyz_m[0, 0]), float(path_xyz_m[0, 1]))
+            recorded = soils[soil_map.soil_name_at_xy(*start_xy)]
+        draws.append((i, draw.soil, soils, draw.params, recorded, draw.model_values))
+    # then the runs
+    out = []
+    for i, drawn, soils, drawn_params, recorded, model in draws:
+        if soils is None:
+            run = simulate_path(terrain, path_xyz_m, drawn_params, drawn, should_stop=should_stop)
         else:
-            soils = {n: sample_soil(d, uncertainty.seed, i) for n, d in dists.items()}
             run = simulate_path(
                 terrain,
                 path_xyz_m,
-                params,
+                drawn_params,
                 soil_map=soil_map,
                 soils=soils,
                 should_stop=should_stop,
             )
-            drawn = soils[
-                soil_map.soil_name_at_xy(float(path_xyz_m[0, 0]), float(path_xyz_m[0, 1]))
-            ]
-        out.append(sample_record(i, mobility_index(run).to_dict(), varied_values(drawn)))
+        index = mobility_index(run).to_dict()
+        out.append(sample_record(i, index, varied_values(recorded), model))
     return out
 
 

@@ -24,7 +24,12 @@ candidates are not blurred by different soil draws).
 The default spreads (:data:`DEFAULT_SPREADS`) are roverpath's assumptions, not measurements:
 they are of the size of the scatter reported for Bekker parameters in repeated bevameter tests
 (tens of per cent on kc and kφ; Wong 2008, §2.4) and of a ±2° uncertainty on φ for a
-characterised simulant. docs/uncertainty.md lists them; every one can be changed per request.
+characterised simulant. The soil also carries three of the model's own coefficients, which
+are drawn here too: the θm coefficients a0, a1 (one published fit for one simulant: normal,
+σ = 0.05 each) and the rebound ratio λ (a curve-shape calibration with no source: normal,
+σ = 0.15). The rover model's parameters (gear efficiency, idle power, centre-of-mass height)
+are drawn with the soil by :mod:`roverpath.evaluation.draws`. docs/uncertainty.md lists every
+default; each can be changed per request.
 """
 
 from __future__ import annotations
@@ -101,6 +106,10 @@ DEFAULT_SPREADS: dict[str, Spread] = {
     "bulk_density_kg_m3": Spread("lognormal", 0.03),
     "shear_modulus_x_m": Spread("lognormal", 0.25),
     "shear_modulus_y_m": Spread("lognormal", 0.25),
+    # the model's own coefficients that live on the soil (roverpath.evaluation.draws says why)
+    "theta_m_a0": Spread("normal", 0.05),
+    "theta_m_a1": Spread("normal", 0.05),
+    "rebound_ratio": Spread("normal", 0.15),
 }
 
 
