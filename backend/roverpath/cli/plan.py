@@ -40,7 +40,13 @@ from roverpath.exports import (
     waypoints_csv,
     with_map_columns,
 )
-from roverpath.pipeline import PipelineResult, evaluate_operator_path, run_pipeline
+from roverpath.evaluation.result import add_comparisons
+from roverpath.pipeline import (
+    PipelineResult,
+    evaluate_operator_path,
+    monte_carlo_candidate,
+    run_pipeline,
+)
 from roverpath.pipeline.inputs import PLANNER_OPTIONS, dem_frame_request, endpoint_fields
 from roverpath.pipeline.result import planning_document
 from roverpath.planning import PlannerSpec, PlanningResult, SweepSpec, plan_candidates
@@ -284,20 +290,39 @@ def _run_full(
     payload = result.to_dict()
     operator_paths = []
     operator_trajectories: dict[str, dict[str, list[float]]] = {}
+    operator_samples: dict[str, list[dict[str, Any]]] = {}
+    options = {"dt_s": params.sim.dt_s, "speed_m_s": params.follower.speed_m_s}
+    taken = {str(c["label"]) for c in payload["candidates"]}
     for name, pts in operator:
+        if name in taken:
+            raise InputError(
+                f"the operator path {name!r} (its file's name) is already a candidate's or "
+                "another path's label; rename the file.",
+                field="path",
+            )
+        taken.add(name)
         evaluated = evaluate_operator_path(
-            terrain,
-            pts,
-            rover,
-            args.soil,
-            {"dt_s": params.sim.dt_s, "speed_m_s": params.follower.speed_m_s},
-            soil_map=soil_map,
+            terrain, pts, rover, args.soil, options, soil_map=soil_map
         )
         trajectory = evaluated["simulation"].pop("trajectory")
         operator_paths.append({"label": name, "source": "operator", **evaluated})
         operator_trajectories[name] = trajectory
+        if uncertainty is not None:  # the candidates' draws, so the samples compare
+            operator_samples[name] = monte_carlo_candidate(
+                terrain,
+                evaluated,
+                rover,
+                args.soil,
+                options,
+                uncertainty.to_dict(),
+                range(uncertainty.samples),
+                soil_map=soil_map,
+            )
     if operator_paths:
         payload["operator_paths"] = operator_paths
+        # they join the Pareto view and, with samples, compete for the least energy per draw
+        samples = {**(result.samples or {}), **operator_samples} if uncertainty else None
+        add_comparisons(payload, samples, uncertainty, soil=result.soil_name)
     if args.export:
         written = export_result(payload, result, operator_trajectories, terrain, Path(args.export))
         print(f"roverpath: wrote {len(written)} files to {args.export}", file=sys.stderr)
@@ -376,23 +401,34 @@ def format_uncertainty(payload: dict[str, Any]) -> str:
     q = f"p{u['energy_percentile']}"
     stats = ["mean", "std", "p10", "p50", "p90"] + ([q] if q not in ("p10", "p50", "p90") else [])
     rows = []
-    for c in payload["candidates"]:
+    paths = [(f"Path {c['label']}", c) for c in payload["candidates"]]
+    paths += [(f"operator {p['label']}", p) for p in payload.get("operator_paths", [])]
+    for name, c in paths:
         b = c.get("uncertainty") or {}
         e, t = b.get("energy_wh") or {}, b.get("elapsed_s") or {}
         rows.append(
             [
-                f"Path {c['label']}",
+                name,
                 f"{b.get('success_probability', 0):.0%}",
+                f"{b['p_least_energy']:.0%}" if "p_least_energy" in b else "–",
                 *(f"{e[k]:.3f}" if k in e else "–" for k in stats),
                 f"{t['p50']:.1f}" if "p50" in t else "–",
             ]
         )
-    head = ["path", "P(reach)", *(f"E {k}" for k in stats), "t p50 s"]
+    head = ["path", "P(reach)", "P(least E)", *(f"E {k}" for k in stats), "t p50 s"]
+    stability = u.get("recommendation_stability")
+    stability_line = (
+        f"recommendation stability: {stability:.0%} — {u['recommendation_stability_explanation']}"
+        if stability is not None
+        else f"recommendation stability: none — {u.get('recommendation_stability_explanation')}"
+    )
     return "\n".join(
         [
-            f"Soil uncertainty: {u['samples']} samples of {u['distribution']['soil']}, seed "
-            f"{u['seed']} (energies in Wh over the runs that reached)",
+            f"Uncertainty: {u['samples']} draws of the soil ({u['distribution']['soil']}) and "
+            f"the model parameters, seed {u['seed']} (energies in Wh over the runs that "
+            "reached; P(least E): share of draws in which the path used the least energy)",
             table(head, rows),
+            stability_line,
             f"risk-aware: {u['recommended'] or 'none'} — {u['recommendation']}",
         ]
     )
@@ -400,7 +436,8 @@ def format_uncertainty(payload: dict[str, Any]) -> str:
 
 def format_pareto(payload: dict[str, Any]) -> str:
     p = payload.get("pareto") or {}
-    front = ", ".join(p.get("front", [])) or "none"
+    ops = set(p.get("operator_paths") or [])
+    front = ", ".join(f"{k} (operator)" if k in ops else k for k in p.get("front", [])) or "none"
     dominated = "; ".join(
         f"{k} by {', '.join(v)}" for k, v in (p.get("dominated_by") or {}).items() if v
     )
