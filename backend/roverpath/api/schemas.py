@@ -250,7 +250,7 @@ class PlannerOptions(BaseModel):
 
 
 class SpreadOptions(BaseModel):
-    """How one soil parameter varies (docs/uncertainty.md)."""
+    """How one soil or model parameter varies (docs/uncertainty.md)."""
 
     model_config = ConfigDict(extra="forbid")
 
@@ -297,8 +297,11 @@ class UncertaintyOptions(BaseModel):
     )
     spreads: dict[str, SpreadOptions] | None = Field(
         default=None,
-        description="per soil parameter, its spread replacing roverpath's default "
-        '({"std": 0} holds it at the preset); GET /api/v1/presets lists the defaults',
+        description="per soil or model parameter (roverpath.evaluation.model_parameters."
+        "PARAMETER_NAMES: the soil's, theta_m_a0, theta_m_a1, rebound_ratio, "
+        "drive_gear_efficiency, idle_power_w, com_height_m), its spread replacing roverpath's "
+        'default ({"std": 0} holds it at the nominal value); GET /api/v1/presets lists the '
+        "defaults",
     )
 
 
@@ -456,7 +459,16 @@ class Plan(BaseModel):
     result: dict[str, Any] | None = Field(
         default=None,
         description="the finished plan: terrain, sweep, candidates (each with its simulation), "
-        "recommended and recommendation (a sentence saying why)",
+        "recommended and recommendation (a sentence saying why), the Pareto view (pareto; "
+        "pareto.operator_paths names the operator paths in it) and, once operator paths were "
+        "driven, operator_paths (each with its simulation, pareto_optimal and, with "
+        "uncertainty, its uncertainty block). With uncertainty, every candidate's and operator "
+        "path's uncertainty block has p_least_energy: the share of the draws in which it used "
+        "the least energy of the paths that reached (ties to the first listed: candidates in "
+        "order, then operator paths), least_energy_draws (the count); the top-level "
+        "uncertainty block has recommendation_stability: the share of draws in which the "
+        "deterministic recommendation is the least-energy candidate (None without one, "
+        "recommendation_stability_explanation says why), and any_reached_draws",
     )
     links: dict[str, str]
 
@@ -493,6 +505,13 @@ class OperatorPath(BaseModel):
     smoothed_xyz: list[list[float]] | None = None
     length_m: float | None = None
     simulation: dict[str, Any] | None = None
+    uncertainty: dict[str, Any] | None = Field(
+        default=None,
+        description="when the plan asked for uncertainty: this path driven on the plan's "
+        "draws (same seed and indices as the candidates'), summarised as a candidate's "
+        "uncertainty block; its p_least_energy against the candidates and the other paths is "
+        "in the plan's result, under result.operator_paths",
+    )
     message: str | None = None
     links: dict[str, str]
 

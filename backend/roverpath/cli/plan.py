@@ -28,6 +28,7 @@ from roverpath.cli.common import (
 )
 from roverpath.dynamics import DynamicsParams
 from roverpath.errors import InputError
+from roverpath.evaluation.result import add_comparisons
 from roverpath.evaluation.uncertainty import (
     DEFAULT_ENERGY_PERCENTILE,
     DEFAULT_MIN_SUCCESS_PROBABILITY,
@@ -40,7 +41,6 @@ from roverpath.exports import (
     waypoints_csv,
     with_map_columns,
 )
-from roverpath.evaluation.result import add_comparisons
 from roverpath.pipeline import (
     PipelineResult,
     evaluate_operator_path,

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from roverpath.errors import InputError
+from roverpath.evaluation.uncertainty import summarise_samples
 from roverpath.jobs.failures import (
     CRASHED,
     TIMED_OUT,
@@ -474,8 +475,14 @@ def run_operator_path(
     path_id: str,
     *,
     runner: OperatorPathRunner = stages.evaluate_operator_path,
+    mc_runner: MonteCarloRunner = stages.monte_carlo_candidate,
 ) -> str | None:
-    """Drive an operator path of a plan; its status, or None when there was nothing to do."""
+    """Drive an operator path of a plan; its status, or None when there was nothing to do.
+
+    When the plan asks for uncertainty, the path is also driven on the plan's draws (same
+    seed, same indices as the candidates', in the chunks of
+    :func:`~roverpath.jobs.names.monte_carlo_chunks`), and its record keeps the ``samples``
+    and their ``uncertainty`` summary; a chunk that fails records its samples as failed."""
     # load
     job = load_plan(store, plan_id, finished_too=True)  # paths are added to finished plans
     path = store.operator_paths.get(plan_id, path_id)
@@ -514,12 +521,35 @@ def run_operator_path(
     simulation = dict(out["simulation"])
     trajectory = simulation.pop("trajectory", None)
     status = str(simulation.get("status", CANDIDATE_FAILED))
-    changes = {
+    changes: dict[str, Any] = {
         "status": status,
         "smoothed_xyz": out["smoothed_xyz"],
         "length_m": out["length_m"],
         "simulation": simulation,
     }
+    spec = inputs.uncertainty
+    if spec is not None:
+        records: list[dict[str, Any]] = []
+        extra = _soil_map_extra(store, record, inputs, None)
+        for a, b in monte_carlo_chunks(spec.samples):
+            indices = range(a, b)
+            with guarded(f"plan {plan_id}: Monte Carlo of operator path {path_id}") as mc:
+                chunk = mc_runner(
+                    terrain,
+                    {"smoothed_xyz": out["smoothed_xyz"]},
+                    inputs.rover_name,
+                    inputs.soil_name,
+                    inputs.simulation_options,
+                    spec.to_dict(),
+                    indices,
+                    **extra,
+                )
+            if not mc.ok:
+                why = _samples_failure(mc.failure) if mc.failure else "stopped"
+                chunk = _failed_samples(indices, why)
+            records += chunk
+        changes["samples"] = records
+        changes["uncertainty"] = summarise_samples(records, spec.energy_percentile)
     store.operator_paths.update(plan_id, path_id, changes, trajectory)
     return status
 

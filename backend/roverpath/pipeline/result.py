@@ -126,6 +126,39 @@ def result_document(
     return add_comparisons(out, samples, uncertainty, soil=soil_name)
 
 
+def with_operator_paths(
+    result: dict[str, Any],
+    paths: Sequence[Mapping[str, Any]],
+    *,
+    soil_name: str,
+    uncertainty: UncertaintySpec | None = None,
+    samples: Mapping[str, Sequence[Mapping[str, Any]]] | None = None,
+) -> dict[str, Any]:
+    """``result`` with the driven operator ``paths`` (stored records: ``id``, ``simulation``
+    and, when the plan sampled, their own ``samples``) as ``operator_paths``, and the
+    comparisons built again with them (:func:`roverpath.evaluation.result.add_comparisons`):
+    they join the Pareto view and compete in ``p_least_energy``; ``samples`` are the
+    candidates'. Paths not driven yet (no simulation) are left out. In place."""
+    driven = [p for p in paths if isinstance(p.get("simulation"), Mapping)]
+    if not driven:
+        return result
+    result["operator_paths"] = [
+        {
+            "label": str(p["id"]),
+            "name": p.get("name"),
+            "source": "operator",
+            "status": p.get("status"),
+            "length_m": p.get("length_m"),
+            "simulation": dict(p["simulation"]),
+        }
+        for p in driven
+    ]
+    merged = None
+    if uncertainty is not None:
+        merged = {**(samples or {}), **{str(p["id"]): list(p.get("samples") or []) for p in driven}}
+    return add_comparisons(result, merged, uncertainty, soil=soil_name)
+
+
 def operator_path_document(
     path_xyz_m: NDArray[np.float64], simulation: dict[str, Any], terrain: Terrain | None = None
 ) -> dict[str, Any]:

@@ -112,7 +112,7 @@ class OperatorPathService:
     def view(path: dict[str, Any]) -> dict[str, Any]:
         base = f"{API_PREFIX}/plans/{path['plan_id']}/paths/{path['id']}"
         return {
-            **path,
+            **{k: v for k, v in path.items() if k != "samples"},  # the summary, not each run
             "label": path["id"],
             "links": {
                 "self": base,

@@ -32,6 +32,7 @@ from roverpath.pipeline.inputs import (
     endpoint_frame,
     planning_inputs,
 )
+from roverpath.pipeline.result import with_operator_paths
 from roverpath.planning.planner import cell_of_point
 from roverpath.planning.sweep import MAX_SWEEP_POINTS
 from roverpath.services.access import SHARED, Access
@@ -295,13 +296,34 @@ class PlanService:
             },
         }
         if with_result and record.status == SUCCEEDED:
-            out["result"] = self.store.plans.get_result(record.id)
+            out["result"] = self.result(record)
         return out
+
+    def result(self, record: PlanRecord) -> dict[str, Any] | None:
+        """The stored result with the plan's driven operator paths merged in
+        (:func:`roverpath.pipeline.result.with_operator_paths`: they join the Pareto view and,
+        driven on the same draws, compete in ``p_least_energy``)."""
+        result = self.store.plans.get_result(record.id)
+        if result is None or not self.store.operator_paths.any(record.id):
+            return result
+        paths = self.store.operator_paths.of_plan(record.id)
+        inputs = self.inputs(record)
+        samples = self.store.plans.get_samples(record.id) if inputs.uncertainty else None
+        return with_operator_paths(
+            result,
+            paths,
+            soil_name=inputs.soil_name,
+            uncertainty=inputs.uncertainty,
+            samples=samples,
+        )
 
     def view_json(self, record: PlanRecord) -> bytes:
         """:meth:`view` as JSON bytes, the stored result spliced in as stored (GET is the
         endpoint clients poll: parsing and re-serialising the result each time is the cost
-        this avoids)."""
+        this avoids). A plan with operator paths is answered by :meth:`view` (its result is
+        merged with them)."""
+        if record.status == SUCCEEDED and self.store.operator_paths.any(record.id):
+            return json.dumps(self.view(record), separators=(",", ":"), allow_nan=False).encode()
         view = self.view(record, with_result=False)
         raw = self.store.plans.get_result_json(record.id) if record.status == SUCCEEDED else None
         del view["result"]

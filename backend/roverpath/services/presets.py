@@ -5,9 +5,10 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
+from roverpath.evaluation.draws import DEFAULT_RUN_SPREADS
+from roverpath.evaluation.model_parameters import PARAMETER_NAMES
 from roverpath.rover import ROVER_PRESETS
 from roverpath.terramechanics.soil import DEFAULT_SOIL_NAME, SOIL_PRESETS
-from roverpath.terramechanics.uncertainty import DEFAULT_SPREADS, PARAMETER_RANGES
 
 
 def presets() -> dict[str, Any]:
@@ -25,9 +26,11 @@ def presets() -> dict[str, Any]:
         "rovers": rovers,
         "soils": [soil.to_dict() for _, soil in sorted(SOIL_PRESETS.items())],
         "soil_uncertainty": {
-            "default_spreads": {k: v.to_dict() for k, v in DEFAULT_SPREADS.items()},
-            "parameters": list(PARAMETER_RANGES),
+            "default_spreads": {k: v.to_dict() for k, v in DEFAULT_RUN_SPREADS.items()},
+            "parameters": list(PARAMETER_NAMES),
             "note": "lognormal std is of ln(value); normal std is in the parameter's unit; "
-            "kc and kphi are the moduli of the soil's pressure-sinkage law; docs/uncertainty.md",
+            "kc and kphi are the moduli of the soil's pressure-sinkage law; the last three are "
+            "the rover model's (drive_gear_efficiency, idle_power_w, com_height_m); "
+            "docs/uncertainty.md",
         },
     }

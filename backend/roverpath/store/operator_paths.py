@@ -73,6 +73,10 @@ class OperatorPathRepository:
                 except redis.WatchError:
                     continue
 
+    def any(self, plan_id: str) -> bool:
+        """Whether the plan has had an operator path (one round trip)."""
+        return bool(self.ctx.redis.exists(self.ctx.keys.operator_paths(plan_id)))
+
     def get(self, plan_id: str, path_id: str) -> dict[str, Any] | None:
         raw = self.ctx.redis.hget(self.ctx.keys.operator_paths(plan_id), path_id)
         return None if raw is None else dict(codec.unpack_json(as_bytes(raw)))
