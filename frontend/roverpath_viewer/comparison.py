@@ -7,10 +7,12 @@ operator paths (``GET /plans/{id}/paths``) follow the candidates with the same c
 charts are its Figs. 7 (roll and pitch against time) and 8 (power against time).
 
 Past the paper (docs/uncertainty.md, docs/comparison.md): a second, transposed table with a
-column per path and the rows "Pareto-optimal" and, when the plan ran the soil Monte Carlo,
-"P(reach goal)" (with Wilson's 95 % interval), "energy p50 Wh" and "energy p90 Wh"; the
-risk-aware recommendation beside the deterministic one; a box per candidate of its energy over
-the soil samples; and the Pareto scatter (energy against max tilt).
+column per path (operator paths too, from the result's ``operator_paths``) and the rows
+"Pareto-optimal" and, when the plan ran the Monte Carlo, "P(reach goal)" (with Wilson's 95 %
+interval), "P(least energy)", "energy p50 Wh" and "energy p90 Wh"; the risk-aware
+recommendation and the deterministic recommendation's stability beside the deterministic one;
+a box per candidate of its energy over the soil samples; and the Pareto scatter (energy
+against max tilt).
 
 Everything here reads the plan result of ``GET /api/v1/plans/{id}`` as the API sends it; a
 candidate without a ``simulation`` block, or whose status is ``not-simulated``, shows
@@ -215,7 +217,13 @@ def risk_aware_markdown(result: dict[str, Any]) -> str:
         else f"**Risk-aware ({samples} soil samples): no path is reliable enough**"
     )
     sentence = block.get("recommendation") or ""
-    return f"\n\n{head}  \n{sentence}"
+    out = f"\n\n{head}  \n{sentence}"
+    if "recommendation_stability" in block:
+        stability = block.get("recommendation_stability")
+        why = block.get("recommendation_stability_explanation") or ""
+        value = _fmt(stability, 2) if stability is not None else "none"
+        out += f"  \n**Recommendation stability: {value}** ({why})"
+    return out
 
 
 def uncertainty_of(candidate: dict[str, Any]) -> dict[str, Any] | None:
@@ -242,36 +250,58 @@ def _stat(block: dict[str, Any] | None, key: str, decimals: int) -> str:
     return _fmt(energy.get(key), decimals) if isinstance(energy, dict) else "–"
 
 
+def _merged_operator_paths(result: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """The operator paths the API merged into the result (label → entry): their Pareto
+    standing and, with uncertainty, their block over the plan's draws."""
+    return {
+        str(p.get("label")): p
+        for p in result.get("operator_paths") or []
+        if isinstance(p, dict) and p.get("label")
+    }
+
+
 def risk_rows(
     result: dict[str, Any], operator_paths: list[dict[str, Any]] | None = None
 ) -> dict[str, dict[str, str]]:
     """The transposed table: row name → {path label → cell}. Rows: "Pareto-optimal" always;
-    "P(reach goal)", "energy p50 Wh", "energy p90 Wh" when the plan sampled the soil.
-    Operator paths are in no Pareto set and were not sampled: their cells read "–"."""
+    "P(reach goal)", "P(least energy)", "energy p50 Wh", "energy p90 Wh" when the plan
+    sampled the draws. Operator paths take their cells from the result's ``operator_paths``
+    (the API merges the driven ones in); one the result does not hold yet reads "–"."""
     candidates = result.get("candidates", [])
     labels = [str(c["label"]) for c in candidates]
     ops = [str(p.get("id") or p.get("label")) for p in operator_paths or []]
+    merged = _merged_operator_paths(result)
     rows: dict[str, dict[str, str]] = {
         "Pareto-optimal": {lb: _pareto_cell(result, lb) for lb in labels}
-        | {op: "– (operator)" for op in ops}
+        | {
+            op: (_pareto_cell(result, op) + " (operator)" if op in merged else "– (operator)")
+            for op in ops
+        }
     }
     blocks = {str(c["label"]): uncertainty_of(c) for c in candidates}
+    blocks |= {op: uncertainty_of(merged[op]) if op in merged else None for op in ops}
     if any(blocks.values()):
-        reach, p50, p90 = {}, {}, {}
-        for lb in labels:
+        reach, least, p50, p90 = {}, {}, {}, {}
+        for lb in [*labels, *ops]:
             b = blocks[lb]
             if b is None:
-                reach[lb] = p50[lb] = p90[lb] = "–"
+                reach[lb] = least[lb] = p50[lb] = p90[lb] = "–"
                 continue
             lo, hi = (b.get("success_probability_95") or [None, None])[:2]
             reach[lb] = (
                 f"{_fmt(b.get('success_probability'), 2)} ({_fmt(lo, 2)}–{_fmt(hi, 2)}) "
                 f"{b.get('reached')}/{b.get('samples')}"
             )
+            least[lb] = (
+                f"{_fmt(b.get('p_least_energy'), 2)} {b.get('least_energy_draws')}/"
+                f"{b.get('samples')}"
+                if b.get("p_least_energy") is not None
+                else "–"
+            )
             p50[lb], p90[lb] = _stat(b, "p50", 3), _stat(b, "p90", 3)
-        for op in ops:
-            reach[op] = p50[op] = p90[op] = "–"
         rows["P(reach goal)"] = reach
+        if any(b is not None and "p_least_energy" in b for b in blocks.values()):
+            rows["P(least energy)"] = least  # results stored before it was computed lack it
         rows["energy p50 Wh"] = p50
         rows["energy p90 Wh"] = p90
     return rows
@@ -423,8 +453,9 @@ def energy_figure(result: dict[str, Any]) -> go.Figure | None:
 
 def pareto_figure(result: dict[str, Any]) -> go.Figure | None:
     """Energy against max tilt (max of max roll and max pitch) of the runs in the Pareto view:
-    the front in full colour with a black rim, dominated runs faded; marker size grows with the
-    elapsed time, hover gives time and slip. None when no run is eligible."""
+    the front in full colour with a black rim, dominated runs faded; operator paths (listed in
+    ``pareto.operator_paths``) as grey diamonds; marker size grows with the elapsed time,
+    hover gives time and slip. None when no run is eligible."""
     pareto = result.get("pareto")
     if not isinstance(pareto, dict) or not pareto.get("values"):
         return None
@@ -434,6 +465,7 @@ def pareto_figure(result: dict[str, Any]) -> go.Figure | None:
     times = [float(v.get("elapsed_s", 0.0)) for v in values.values()]
     t_lo, t_hi = min(times), max(times)
     dominated_by = pareto.get("dominated_by") or {}
+    operators = set(pareto.get("operator_paths") or [])
     fig = go.Figure()
     for on_front, name in ((True, "Pareto front"), (False, "dominated")):
         labels = [lb for lb in values if (lb in front) == on_front]
@@ -443,9 +475,13 @@ def pareto_figure(result: dict[str, Any]) -> go.Figure | None:
         sizes = [
             14 + 14 * ((x["elapsed_s"] - t_lo) / (t_hi - t_lo) if t_hi > t_lo else 0.5) for x in v
         ]
-        colours = [hex_of(colour_of(index.get(lb, 0))) for lb in labels]
+        colours = [
+            hex_of(OPERATOR_CHART_RGB if lb in operators else colour_of(index.get(lb, 0)))
+            for lb in labels
+        ]
+        symbols = ["diamond" if lb in operators else "circle" for lb in labels]
         dominators = [", ".join(dominated_by.get(lb) or []) or "none" for lb in labels]
-        fig.add_trace(_pareto_trace(name, on_front, labels, v, sizes, colours, dominators))
+        fig.add_trace(_pareto_trace(name, on_front, labels, v, sizes, colours, dominators, symbols))
     left_out = pareto.get("not_eligible") or {}
     note = "; ".join(f"{k}: {v}" for k, v in left_out.items())
     fig.update_layout(
@@ -478,6 +514,7 @@ def _pareto_trace(
     sizes: list[float],
     colours: list[str],
     dominators: list[str],
+    symbols: list[str] | None = None,
 ) -> go.Scatter:
     """One group of the Pareto view (the front, or the dominated runs, faded)."""
     return go.Scatter(
@@ -499,6 +536,7 @@ def _pareto_trace(
         marker={
             "size": sizes,
             "color": colours,
+            "symbol": symbols or "circle",
             "opacity": 1.0 if on_front else 0.3,
             "line": {"color": "#000000" if on_front else "#999999", "width": 2},
         },
