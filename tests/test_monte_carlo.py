@@ -6,11 +6,11 @@ import json
 
 import pytest
 
+from roverpath.evaluation.draws import DEFAULT_RUN_SPREADS
 from roverpath.evaluation.uncertainty import UncertaintySpec
 from roverpath.pipeline import monte_carlo_candidate, monte_carlo_samples, run_pipeline
 from roverpath.planning.operator_path import prepare_operator_path
 from roverpath.terrain.fractal import FractalSpec, fractal_terrain
-from roverpath.terramechanics.uncertainty import DEFAULT_SPREADS
 
 TERRAIN = fractal_terrain(FractalSpec(size_m=4.0, nodes=26, sigma_m=0.05, seed=3))
 START, GOAL = (0.8, 0.8), (3.2, 3.0)
@@ -22,7 +22,7 @@ def deterministic():
 
 
 def test_with_zero_variance_every_sample_is_the_deterministic_run(deterministic) -> None:
-    zero = {k: {"std": 0} for k in DEFAULT_SPREADS}
+    zero = {k: {"std": 0} for k in DEFAULT_RUN_SPREADS}
     spec = UncertaintySpec(samples=3, seed=5, spreads=zero)
     for cand in deterministic.planning.candidates:
         runs = monte_carlo_samples(
@@ -100,7 +100,7 @@ def test_with_a_soil_map_zero_variance_is_the_deterministic_map_run() -> None:
     )
     det = run_pipeline(TERRAIN, START, GOAL, soil_map=soil_map)
     cand = det.planning.candidates[0]
-    zero = UncertaintySpec(2, seed=1, spreads={k: {"std": 0} for k in DEFAULT_SPREADS})
+    zero = UncertaintySpec(2, seed=1, spreads={k: {"std": 0} for k in DEFAULT_RUN_SPREADS})
     runs = monte_carlo_samples(
         TERRAIN,
         cand.smoothed_xyz_m,
@@ -125,3 +125,103 @@ def test_with_a_soil_map_zero_variance_is_the_deterministic_map_run() -> None:
     lete = soil_map.soil_at_xy(*START)
     assert lete.name == "lete-sand"
     assert varied[0]["soil"]["kphi"] != pytest.approx(lete.pressure_sinkage.kphi_n_per_m_np2)
+
+
+# --- the model's own parameters in the draws, and the comparison over common draws ----------
+def test_the_draws_vary_the_model_too_and_leave_the_soil_draws_as_they_were(deterministic) -> None:
+    from roverpath.terramechanics.uncertainty import (
+        distribution_from_dict,
+        sample_soil,
+        varied_values,
+    )
+
+    spec = UncertaintySpec(samples=3, seed=11)
+    cand = deterministic.planning.candidates[0]
+    runs = monte_carlo_samples(
+        TERRAIN, cand.smoothed_xyz_m, deterministic.params, "dry-sand", spec, range(3)
+    )
+    soil_dist = distribution_from_dict("dry-sand", None)
+    for r in runs:
+        # the soil of draw i is what the soil-only draw gave before the model joined
+        assert r["soil"] == varied_values(sample_soil(soil_dist, 11, r["index"]))
+        assert set(r["model"]) == {"drive_gear_efficiency", "idle_power_w", "com_height_m"}
+    assert len({json.dumps(r["model"], sort_keys=True) for r in runs}) == 3
+
+
+def test_energy_rises_with_the_drawn_idle_power_by_idle_power_times_time(deterministic) -> None:
+    # only the idle power varies: it adds its power over the run's time and nothing else
+    spreads = {k: {"std": 0} for k in DEFAULT_RUN_SPREADS}
+    spreads["idle_power_w"] = {"distribution": "lognormal", "std": 1.0}
+    spec = UncertaintySpec(samples=5, seed=2, spreads=spreads)
+    cand = deterministic.planning.candidates[0]
+    nominal = deterministic.indices[cand.label]
+    idle_w = 4 * (deterministic.params.drive.motor.idle_power_w)
+    idle_w += 4 * deterministic.params.steering.motor.idle_power_w
+    runs = monte_carlo_samples(
+        TERRAIN,
+        cand.smoothed_xyz_m,
+        deterministic.params,
+        "lunar-regolith-simulant",
+        spec,
+        range(5),
+    )
+    by_idle = sorted(runs, key=lambda r: r["model"]["idle_power_w"])
+    energies = [r["energy_wh"] for r in by_idle]
+    assert energies == sorted(energies) and len(set(energies)) == 5  # strictly rising
+    for r in runs:
+        assert r["elapsed_s"] == nominal.elapsed_s  # the motion is the nominal run's
+        extra_wh = (r["model"]["idle_power_w"] - idle_w) * r["elapsed_s"] / 3600.0
+        assert r["energy_wh"] == pytest.approx(nominal.energy_wh + extra_wh, abs=2e-4)
+
+
+def _with_operator_path(result, spec):
+    """``result`` (a run_pipeline result) as a document with an operator path driven on the
+    same draws; returns the document and the samples by label."""
+    from roverpath.evaluation.result import add_comparisons
+    from roverpath.pipeline import evaluate_operator_path
+
+    doc = result.to_dict()
+    op = evaluate_operator_path(TERRAIN, [[0.8, 0.8], [2.5, 1.0], [3.2, 3.0]])
+    op["simulation"].pop("trajectory")
+    doc["operator_paths"] = [{"label": "op-1", "source": "operator", **op}]
+    samples = dict(result.samples)
+    samples["op-1"] = monte_carlo_candidate(
+        TERRAIN, op, "default", None, None, spec.to_dict(), range(spec.samples)
+    )
+    return add_comparisons(doc, samples, spec, soil=result.soil_name), samples
+
+
+def test_least_energy_shares_add_up_to_the_share_of_draws_in_which_any_path_reached() -> None:
+    spec = UncertaintySpec(samples=8, seed=21)
+    doc, samples = _with_operator_path(run_pipeline(TERRAIN, START, GOAL, uncertainty=spec), spec)
+    paths = [*doc["candidates"], *doc["operator_paths"]]
+    reached = [
+        any(s["status"] == "reached" for lb in samples for s in samples[lb] if s["index"] == i)
+        for i in range(spec.samples)
+    ]
+    counts = [p["uncertainty"]["least_energy_draws"] for p in paths]
+    assert sum(counts) == sum(reached) == doc["uncertainty"]["any_reached_draws"]
+    shares = [p["uncertainty"]["p_least_energy"] for p in paths]
+    assert sum(shares) == pytest.approx(sum(reached) / spec.samples, abs=1e-5)
+    # the operator path is in the Pareto view, marked, and has its own uncertainty block
+    assert doc["pareto"]["operator_paths"] == ["op-1"]
+    assert "op-1" in {**doc["pareto"]["values"], **doc["pareto"]["not_eligible"]}
+    op = doc["operator_paths"][0]
+    assert op["uncertainty"]["samples"] == spec.samples
+    assert op["pareto_optimal"] == ("op-1" in doc["pareto"]["front"])
+    # the stability is the candidates' own: the recommended candidate's share among them
+    recommended = doc["recommended"]
+    if recommended is not None:
+        alone = run_pipeline(TERRAIN, START, GOAL, uncertainty=spec).to_dict()["uncertainty"]
+        assert doc["uncertainty"]["recommendation_stability"] == alone["recommendation_stability"]
+
+
+def test_with_every_spread_zero_the_recommendation_is_stable() -> None:
+    zero = {k: {"std": 0} for k in DEFAULT_RUN_SPREADS}
+    spec = UncertaintySpec(samples=3, seed=5, spreads=zero)
+    doc = run_pipeline(TERRAIN, START, GOAL, uncertainty=spec).to_dict()
+    recommended = doc["recommended"]
+    assert recommended is not None  # the deterministic run reached
+    assert doc["uncertainty"]["recommendation_stability"] == 1.0
+    for c in doc["candidates"]:
+        assert c["uncertainty"]["p_least_energy"] == (1.0 if c["label"] == recommended else 0.0)
