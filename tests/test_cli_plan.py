@@ -222,6 +222,17 @@ def test_plan_with_samples_an_operator_path_and_exports(
     (op,) = payload["operator_paths"]
     assert op["label"] == "route" and op["source"] == "operator"
     assert op["simulation"]["status"] in ("reached", "stuck", "rollover", "deviated", "timeout")
+    # the route was driven on the candidates' draws and competes for the least energy
+    assert op["uncertainty"]["samples"] == 2
+    assert payload["pareto"]["operator_paths"] == ["route"]
+    paths = [*payload["candidates"], op]
+    draws = sum(p["uncertainty"]["least_energy_draws"] for p in paths)
+    assert draws == payload["uncertainty"]["any_reached_draws"]
+    from roverpath.cli.plan import format_uncertainty
+
+    text = format_uncertainty(payload)
+    assert "P(least E)" in text and "operator route" in text
+    assert "recommendation stability:" in text
     labels = [c["label"] for c in payload["candidates"]] + ["route"]
     written = sorted(p.name for p in out.iterdir())
     assert written == sorted(

@@ -93,7 +93,8 @@ def test_monte_carlo_through_the_workers_equals_the_in_process_run(
     ("uncertainty", "mentions"),
     [
         ({"samples": 0}, "samples"),
-        ({"samples": 5, "spreads": {"cohesion": {"std": 0.1}}}, "unknown soil parameter"),
+        ({"samples": 5, "spreads": {"cohesion": {"std": 0.1}}}, "unknown soil or model parameter"),
+        ({"samples": 5, "spreads": {"gear_efficiency": {"std": 0.1}}}, "gear_efficiency"),
         ({"samples": 5, "spreads": {"cohesion_pa": {"distribution": "beta", "std": 1}}}, ""),
         ({"samples": 5, "energy_percentile": 0}, "energy_percentile"),
         ({"seed": 1}, "samples"),
@@ -133,6 +134,44 @@ def test_an_operator_path_equal_to_a_candidate_gets_its_index(
     traj = http.get(f"/api/v1/plans/{pid}/paths/{path['id']}/trajectory").json()
     own = http.get(f"/api/v1/plans/{pid}/candidates/{cand['label']}/trajectory").json()
     assert traj["columns"] == own["columns"]
+
+
+def test_an_operator_path_is_driven_on_the_plans_draws_and_joins_the_comparisons(
+    http: httpx.Client, georeferenced_plan: dict[str, Any]
+) -> None:
+    pid = georeferenced_plan["id"]
+    before = georeferenced_plan["result"]
+    cand = before["candidates"][0]
+    r = http.post(
+        f"/api/v1/plans/{pid}/paths",
+        json={"name": "A again", "waypoints_m": [p[:2] for p in cand["smoothed_xyz"]]},
+    )
+    assert r.status_code == 202, r.text
+    done = wait_for_path(http, pid, r.json()["id"])
+    op = done["id"]
+    # the same path on the same draws: the candidate's distribution, summarised the same way
+    own = {
+        k: v
+        for k, v in cand["uncertainty"].items()
+        if k not in ("p_least_energy", "least_energy_draws")
+    }
+    assert done["uncertainty"] == own
+    assert "samples" not in done  # the summary, not every run
+    result = http.get(f"/api/v1/plans/{pid}").json()["result"]
+    merged = {p["label"]: p for p in result["operator_paths"]}
+    assert merged[op]["source"] == "operator"
+    assert op in result["pareto"]["operator_paths"]
+    # equal runs do not dominate each other: the copy stands where its candidate stands
+    assert merged[op]["pareto_optimal"] == cand["pareto_optimal"]
+    # ties go to the candidate: the copy never wins a draw, and the candidates keep theirs
+    assert merged[op]["uncertainty"]["least_energy_draws"] == 0
+    for old, new in zip(before["candidates"], result["candidates"], strict=True):
+        assert new["uncertainty"]["p_least_energy"] == old["uncertainty"]["p_least_energy"]
+    counts = [p["uncertainty"]["least_energy_draws"] for p in result["candidates"]]
+    counts += [p["uncertainty"]["least_energy_draws"] for p in result["operator_paths"]]
+    assert sum(counts) == result["uncertainty"]["any_reached_draws"]
+    stability = before["uncertainty"]["recommendation_stability"]
+    assert result["uncertainty"]["recommendation_stability"] == stability
 
 
 def wait_for_path(http: httpx.Client, pid: str, path_id: str) -> dict[str, Any]:

@@ -262,3 +262,79 @@ def test_operator_paths_are_dashed_grey_in_the_charts() -> None:
     assert [t.name for t in power.data] == ["A", "op-1"]
     assert power.data[1].line.dash == "dash"
     assert power.data[1].line.color == cmp.hex_of(cmp.OPERATOR_CHART_RGB)
+
+
+def with_operator_path() -> dict[str, Any]:
+    """beyond_result with the shares of the draws and an operator path the API merged in."""
+    result = beyond_result()
+    shares = ((0.0, 0), (1 / 3, 1), (1 / 3, 1))
+    for c, (share, draws) in zip(result["candidates"], shares, strict=True):
+        c["uncertainty"] |= {"p_least_energy": round(share, 6), "least_energy_draws": draws}
+    op_block = sampled(1 / 3, (0.06, 0.79), 1, {**ENERGY, "p50": 1.2, "p90": 1.25})
+    op_block |= {"p_least_energy": 0.333333, "least_energy_draws": 1}
+    result["operator_paths"] = [
+        {
+            "label": "op-1",
+            "source": "operator",
+            "simulation": {**RUN, "energy_wh": 1.45},
+            "pareto_optimal": True,
+            "uncertainty": op_block,
+        }
+    ]
+    result["pareto"]["front"] = ["B", "op-1"]
+    result["pareto"]["dominated_by"]["op-1"] = []
+    result["pareto"]["operator_paths"] = ["op-1"]
+    result["pareto"]["values"]["op-1"] = {
+        "energy_wh": 1.45,
+        "elapsed_s": 230.0,
+        "max_tilt_deg": 11.0,
+        "max_slip_ratio": 0.6,
+    }
+    result["uncertainty"] |= {
+        "recommendation_stability": 0.333333,
+        "recommendation_stability_explanation": "B, the deterministic recommendation, is "
+        "the least-energy candidate in 1 of 3 draws",
+    }
+    return result
+
+
+def test_the_risk_table_shows_the_least_energy_shares_and_the_merged_operator_path() -> None:
+    rows = cmp.risk_rows(with_operator_path(), [{"id": "op-1", "status": "reached"}])
+    assert list(rows) == [
+        "Pareto-optimal",
+        "P(reach goal)",
+        "P(least energy)",
+        "energy p50 Wh",
+        "energy p90 Wh",
+    ]
+    assert rows["P(least energy)"] == {
+        "A": "0.00 0/3",
+        "B": "0.33 1/3",
+        "C": "0.33 1/3",
+        "op-1": "0.33 1/3",
+    }
+    assert rows["Pareto-optimal"]["op-1"] == "yes (operator)"
+    assert rows["energy p50 Wh"]["op-1"] == "1.200"
+    # a path the result does not hold yet (still driving) reads "–"
+    later = cmp.risk_rows(with_operator_path(), [{"id": "op-2", "status": "running"}])
+    assert later["P(least energy)"]["op-2"] == "–"
+    assert later["Pareto-optimal"]["op-2"] == "– (operator)"
+
+
+def test_the_recommendation_stability_stands_beside_the_risk_aware_verdict() -> None:
+    text = cmp.recommendation_markdown(with_operator_path())
+    assert "Recommendation stability: 0.33" in text
+    assert "1 of 3 draws" in text
+    result = with_operator_path()
+    result["uncertainty"]["recommendation_stability"] = None
+    assert "Recommendation stability: none" in cmp.recommendation_markdown(result)
+
+
+def test_operator_paths_in_the_pareto_chart_are_grey_diamonds() -> None:
+    fig = cmp.pareto_figure(with_operator_path())
+    assert fig is not None
+    front = next(t for t in fig.data if t.name == "Pareto front")
+    at = list(front.text).index("op-1")
+    assert front.marker.symbol[at] == "diamond"
+    assert front.marker.color[at] == cmp.hex_of(cmp.OPERATOR_CHART_RGB)
+    assert front.marker.symbol[list(front.text).index("B")] == "circle"
