@@ -192,8 +192,12 @@ def test_uncertainty_rows_and_chart_show_the_api_numbers(
                 assert table[row][label] == "–"
             else:
                 assert _close(table[row][label], u["energy_wh"][key], 3), (label, row, u)
+        share, draws = table["P(least energy)"][label].split(" ")
+        assert _close(share, u["p_least_energy"], 2), (label, share, u)
+        assert draws == f"{u['least_energy_draws']}/{SAMPLES}"
     text = page_text(browser)
     verdict = result["uncertainty"]
+    assert "Recommendation stability:" in text
     head = (
         f"Risk-aware ({SAMPLES} soil samples): path {verdict['recommended']}"
         if verdict["recommended"]

@@ -37,7 +37,7 @@ from roverpath.rover import Rover, rover_preset
 from roverpath.terrain.model import Terrain
 from roverpath.terrain.soil_map import SoilMap
 from roverpath.terramechanics import DEFAULT_SOIL_NAME, SoilParams, soil_preset
-from roverpath.terramechanics.uncertainty import varied_values
+from roverpath.terramechanics.uncertainty import sample_soil, varied_values
 
 StopCheck = Callable[[], bool]
 
@@ -118,7 +118,7 @@ def monte_carlo_samples(
         soils = None
         recorded = draw.soil
         if soil_map is not None:
-            soils = {n: sample_run(d, params, uncertainty.seed, i).soil for n, d in dists.items()}
+            soils = {n: sample_soil(d.soil, uncertainty.seed, i) for n, d in dists.items()}
             start_xy = (float(path_xyz_m[0, 0]), float(path_xyz_m[0, 1]))
             recorded = soils[soil_map.soil_name_at_xy(*start_xy)]
         draws.append((i, draw.soil, soils, draw.params, recorded, draw.model_values))
