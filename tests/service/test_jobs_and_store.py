@@ -193,3 +193,59 @@ def test_progress_events_are_published_on_every_change(stack: Any) -> None:
     pubsub.close()
     assert len(messages) >= 2  # planning started, planning stored
     assert store.plans.get(plan.id).version >= 3
+
+
+def test_an_operator_path_is_driven_on_the_draws_and_stops_them_at_the_time_limit(
+    stack: Any,
+) -> None:
+    from celery.exceptions import SoftTimeLimitExceeded
+
+    store = stack.store
+    record = store.terrains.save(small_terrain(), name="operator path draws")
+    plan = store.plans.create(
+        record.id,
+        {
+            "terrain_id": record.id,
+            "start_m": list(SMALL_START_M),
+            "goal_m": list(SMALL_GOAL_M),
+            "uncertainty": {"samples": 25, "seed": 4},
+        },
+    )
+    path = store.operator_paths.create(
+        plan.id,
+        {
+            "plan_id": plan.id,
+            "source": "operator",
+            "status": "queued",
+            "waypoints_m": [list(SMALL_START_M), list(SMALL_GOAL_M)],
+            "waypoint_count": 2,
+        },
+        max_paths=5,
+    )
+    assert path is not None
+    xyz = [[*SMALL_START_M, 0.0], [*SMALL_GOAL_M, 0.0]]
+
+    def runner(terrain: Any, waypoints: Any, *args: Any, **kwargs: Any) -> dict[str, Any]:
+        sim = {"status": "reached", "energy_wh": 1.0, "trajectory": {"t_s": [0.0, 1.0]}}
+        return {"smoothed_xyz": xyz, "length_m": 1.0, "simulation": sim}
+
+    chunks: list[list[int]] = []
+
+    def mc_runner(terrain: Any, candidate: dict[str, Any], *args: Any, **kwargs: Any) -> Any:
+        uncertainty, indices = args[3], args[4]
+        assert candidate["smoothed_xyz"] == xyz  # the driven path, on the plan's draws
+        assert uncertainty["seed"] == 4 and uncertainty["samples"] == 25
+        chunks.append(list(indices))
+        if len(chunks) == 2:
+            raise SoftTimeLimitExceeded()
+        reached = {"status": "reached", "energy_wh": 1.0, "elapsed_s": 1.0}
+        return [{"index": i, **reached} for i in indices]
+
+    status = steps.run_operator_path(store, plan.id, path["id"], runner=runner, mc_runner=mc_runner)
+    assert status == "reached"
+    assert chunks == [list(range(10)), list(range(10, 20))]  # the last chunk is not begun
+    stored = store.operator_paths.get(plan.id, path["id"])
+    assert [s["index"] for s in stored["samples"]] == list(range(25))
+    assert stored["uncertainty"]["samples"] == 25
+    assert stored["uncertainty"]["outcomes"] == {"failed": 15, "reached": 10}
+    assert "time limit" in stored["samples"][-1]["message"]

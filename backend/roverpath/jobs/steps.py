@@ -531,8 +531,12 @@ def run_operator_path(
     if spec is not None:
         records: list[dict[str, Any]] = []
         extra = _soil_map_extra(store, record, inputs, None)
+        timed_out: str | None = None  # past the soft limit: the rest fail, the path is stored
         for a, b in monte_carlo_chunks(spec.samples):
             indices = range(a, b)
+            if timed_out is not None:
+                records += _failed_samples(indices, timed_out)
+                continue
             with guarded(f"plan {plan_id}: Monte Carlo of operator path {path_id}") as mc:
                 chunk = mc_runner(
                     terrain,
@@ -547,6 +551,8 @@ def run_operator_path(
             if not mc.ok:
                 why = _samples_failure(mc.failure) if mc.failure else "stopped"
                 chunk = _failed_samples(indices, why)
+                if mc.failure is not None and mc.failure.kind == TIMED_OUT:
+                    timed_out = why
             records += chunk
         changes["samples"] = records
         changes["uncertainty"] = summarise_samples(records, spec.energy_percentile)
