@@ -336,6 +336,22 @@ def test_an_operator_path_drawn_by_clicks_is_driven_and_listed(
     )
     traces = [t["name"] for p in plot_traces(browser) for t in p]
     assert "op-1" in traces
+    # driven on the plan's draws: its share of the least energy and its Pareto standing, as
+    # the API's result (which merges the driven paths in) gives them
+    merged = api_get(viewer, f"/plans/{plan_id}")["result"]["operator_paths"]
+    op = next(p for p in merged if p["label"] == "op-1")
+    risk = poll(
+        lambda: risk_table(browser),
+        lambda t: t.get("P(least energy)", {}).get("op-1", "–") != "–",
+        60,
+        "op-1's draws in the risk table",
+    )
+    share, draws = risk["P(least energy)"]["op-1"].split(" ")
+    assert _close(share, op["uncertainty"]["p_least_energy"], 2), (risk, op)
+    assert draws == f"{op['uncertainty']['least_energy_draws']}/{SAMPLES}"
+    pareto_cell = risk["Pareto-optimal"]["op-1"]
+    assert pareto_cell.endswith("(operator)") and not pareto_cell.startswith("–"), pareto_cell
+    assert pareto_cell.startswith("yes") == op["pareto_optimal"]
     scroll_panel_to_top(browser)
     time.sleep(2.0)
     dismiss_notifications(browser)

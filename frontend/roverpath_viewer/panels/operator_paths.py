@@ -22,7 +22,9 @@ if TYPE_CHECKING:
     from roverpath_viewer.session import Session
 
 PATH_DONE = ("queued", "running")  # an operator path in these is still on its way
-Driven = tuple[dict[str, Any], dict[str, list[Any]] | None]  # the path record, its trajectory
+# the path record, its trajectory, and the plan's result read again once it was driven (the
+# API merges driven operator paths into the Pareto view and the least-energy shares)
+Driven = tuple[dict[str, Any], dict[str, list[Any]] | None, dict[str, Any] | None]
 
 
 class OperatorPathsPanel:
@@ -194,9 +196,13 @@ class OperatorPathsPanel:
                 state.closed.wait(POLL_S)
                 record = api.get_path(plan_id, path_id)
             columns = None
+            result = None
             if cmp.simulation_of(record):
                 columns = api.operator_trajectory(plan_id, path_id)
-            return record, columns
+                plan = api.get_plan(plan_id)
+                if plan.get("status") == "succeeded" and isinstance(plan.get("result"), dict):
+                    result = plan["result"]
+            return record, columns, result
 
         def done(answer: Driven) -> None:
             if current():
@@ -204,9 +210,16 @@ class OperatorPathsPanel:
 
         state.call(wait, done, f"driving operator path {path_id}")
 
-    def _driven(self, path_id: str, record: dict[str, Any], columns: Any) -> None:
+    def _driven(
+        self, path_id: str, record: dict[str, Any], columns: Any, result: Any = None
+    ) -> None:
         with self.state.runs_lock:
             self._upsert(record)
+            if result is not None:  # the result with this path in its comparisons
+                self.state.result = result
+        if result is not None:
+            self.page.comparison_panel.show_result(result)
+            self.page.comparison_panel.show_figures(result)
         if record["status"] == "failed":
             self.state.notify(
                 f"Operator path {path_id} failed",
