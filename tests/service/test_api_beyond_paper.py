@@ -142,12 +142,18 @@ def test_an_operator_path_is_driven_on_the_plans_draws_and_joins_the_comparisons
     pid = georeferenced_plan["id"]
     before = georeferenced_plan["result"]
     cand = before["candidates"][0]
+    etag = http.get(f"/api/v1/plans/{pid}").headers["ETag"]
     r = http.post(
         f"/api/v1/plans/{pid}/paths",
         json={"name": "A again", "waypoints_m": [p[:2] for p in cand["smoothed_xyz"]]},
     )
     assert r.status_code == 202, r.text
     done = wait_for_path(http, pid, r.json()["id"])
+    # the result merges the driven path: a client holding the old ETag is answered anew
+    fresh = http.get(f"/api/v1/plans/{pid}", headers={"If-None-Match": etag})
+    assert fresh.status_code == 200 and fresh.headers["ETag"] != etag
+    again = http.get(f"/api/v1/plans/{pid}", headers={"If-None-Match": fresh.headers["ETag"]})
+    assert again.status_code == 304
     op = done["id"]
     # the same path on the same draws: the candidate's distribution, summarised the same way
     own = {

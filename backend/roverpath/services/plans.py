@@ -304,7 +304,7 @@ class PlanService:
         (:func:`roverpath.pipeline.result.with_operator_paths`: they join the Pareto view and,
         driven on the same draws, compete in ``p_least_energy``)."""
         result = self.store.plans.get_result(record.id)
-        if result is None or not self.store.operator_paths.any(record.id):
+        if result is None or self.store.operator_paths.version(record.id) is None:
             return result
         paths = self.store.operator_paths.of_plan(record.id)
         inputs = self.inputs(record)
@@ -317,12 +317,19 @@ class PlanService:
             samples=samples,
         )
 
-    def view_json(self, record: PlanRecord) -> bytes:
+    def paths_version(self, record: PlanRecord) -> int | None:
+        """For a succeeded plan, the version of its operator paths (None without any, or
+        before success): its result is merged with them, so its ETag follows it too."""
+        if record.status != SUCCEEDED:
+            return None
+        return self.store.operator_paths.version(record.id)
+
+    def view_json(self, record: PlanRecord, paths_version: int | None = None) -> bytes:
         """:meth:`view` as JSON bytes, the stored result spliced in as stored (GET is the
         endpoint clients poll: parsing and re-serialising the result each time is the cost
-        this avoids). A plan with operator paths is answered by :meth:`view` (its result is
-        merged with them)."""
-        if record.status == SUCCEEDED and self.store.operator_paths.any(record.id):
+        this avoids). A plan with operator paths (``paths_version`` not None) is answered by
+        :meth:`view`: its result is merged with them."""
+        if record.status == SUCCEEDED and paths_version is not None:
             return json.dumps(self.view(record), separators=(",", ":"), allow_nan=False).encode()
         view = self.view(record, with_result=False)
         raw = self.store.plans.get_result_json(record.id) if record.status == SUCCEEDED else None

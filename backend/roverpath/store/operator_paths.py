@@ -1,10 +1,10 @@
 """Operator paths: routes an operator drew on a plan, each evaluated by a worker.
 
 Keys (:mod:`roverpath.store.keys`): the hash ``P:plan:{pid}:paths`` (path id ``op-N`` → its
-compressed JSON record; field ``next`` counts the ids given out) and each path's time series at
-``P:plan:{pid}:trajectory:{path id}``. They are written whatever the plan's status (a finished
-plan takes them), charged to the plan's owner, and every write renews the plan's ``plan_ttl_s``
-and publishes on its events channel.
+compressed JSON record; field ``next`` counts the ids given out, ``version`` the writes) and
+each path's time series at ``P:plan:{pid}:trajectory:{path id}``. They are written whatever the
+plan's status (a finished plan takes them), charged to the plan's owner, and every write renews
+the plan's ``plan_ttl_s`` and publishes on its events channel.
 """
 
 from __future__ import annotations
@@ -30,6 +30,9 @@ from roverpath.store.quota import QuotaExceededError
 from roverpath.store.records import CANDIDATE_FAILED
 
 log = logging.getLogger(__name__)
+
+#: The field of the paths hash counting its writes (besides ``next``, the ids given out).
+VERSION_FIELD = "version"
 
 
 class OperatorPathRepository:
@@ -65,6 +68,7 @@ class OperatorPathRepository:
                     pipe.multi()
                     pipe.hset(key, mapping=str_mapping({"next": str(count + 1)}))
                     pipe.hset(key, path_id, codec.pack_json(stored))
+                    pipe.hincrby(key, VERSION_FIELD, 1)
                     pipe.expire(key, self.ctx.plan_ttl_s)
                     pipe.expire(self.ctx.keys.plan(plan_id), self.ctx.plan_ttl_s)
                     pipe.publish(self.ctx.keys.events(plan_id), "changed")
@@ -73,9 +77,16 @@ class OperatorPathRepository:
                 except redis.WatchError:
                     continue
 
-    def any(self, plan_id: str) -> bool:
-        """Whether the plan has had an operator path (one round trip)."""
-        return bool(self.ctx.redis.exists(self.ctx.keys.operator_paths(plan_id)))
+    def version(self, plan_id: str) -> int | None:
+        """How many times the plan's operator paths were written (a new path, a driven one);
+        None when the plan has none. One round trip: the plan's ETag and its merged result
+        (:meth:`roverpath.services.plans.PlanService.result`) follow it."""
+        key = self.ctx.keys.operator_paths(plan_id)
+        with self.ctx.redis.pipeline(transaction=False) as pipe:
+            pipe.exists(key)
+            pipe.hget(key, VERSION_FIELD)
+            exists, version = pipe.execute()
+        return int(version or 0) if exists else None
 
     def get(self, plan_id: str, path_id: str) -> dict[str, Any] | None:
         raw = self.ctx.redis.hget(self.ctx.keys.operator_paths(plan_id), path_id)
@@ -83,7 +94,11 @@ class OperatorPathRepository:
 
     def of_plan(self, plan_id: str) -> list[dict[str, Any]]:
         raw = self.ctx.redis.hgetall(self.ctx.keys.operator_paths(plan_id))
-        out = [dict(codec.unpack_json(as_bytes(v))) for k, v in raw.items() if as_str(k) != "next"]
+        out = [
+            dict(codec.unpack_json(as_bytes(v)))
+            for k, v in raw.items()
+            if as_str(k) not in ("next", VERSION_FIELD)
+        ]
         return sorted(out, key=lambda r: int(str(r["id"]).split("-")[1]))
 
     def update(
@@ -108,6 +123,7 @@ class OperatorPathRepository:
                 self.ctx.redis.pipeline(transaction=True) as pipe,
             ):
                 pipe.hset(key, path_id, packed)
+                pipe.hincrby(key, VERSION_FIELD, 1)
                 if packed_trajectory is not None:
                     pipe.set(
                         self.ctx.keys.trajectory(plan_id, path_id),
@@ -127,5 +143,6 @@ class OperatorPathRepository:
             }
             with contextlib.suppress(redis.RedisError):
                 self.ctx.redis.hset(key, path_id, codec.pack_json(failed))
+                self.ctx.redis.hincrby(key, VERSION_FIELD, 1)
                 self.ctx.redis.publish(self.ctx.keys.events(plan_id), "changed")
         return True

@@ -96,12 +96,14 @@ def get_plan(
     result: Annotated[bool, Query(description="include the result (default true)")] = True,
 ) -> Response:
     record = service.get(plan_id)
-    etag = f'"{record.id}.{record.version}{"" if result else ".s"}"'
+    paths = service.paths_version(record) if result else None  # merged into the result
+    tag = (".s" if not result else "") + (f".p{paths}" if paths is not None else "")
+    etag = f'"{record.id}.{record.version}{tag}"'
     headers = {"ETag": etag, "Cache-Control": "no-cache"}
     if if_none_match is not None and _matches(if_none_match, etag):
         return Response(status_code=304, headers=headers)
     body = (
-        service.view_json(record)
+        service.view_json(record, paths)
         if result
         else json.dumps(service.view(record, with_result=False), separators=(",", ":")).encode()
     )
