@@ -1,7 +1,8 @@
-"""Monte Carlo over soil parameters: per-candidate distributions and a risk-aware choice.
+"""Monte Carlo over soil and model parameters: per-path distributions and a risk-aware choice.
 
-Each candidate path is driven ``N`` times, once on each soil drawn from the stated
-distribution (:mod:`roverpath.terramechanics.uncertainty`). Per candidate
+Each candidate path is driven ``N`` times, once on each draw of the soil and the model's
+uncertain parameters from the stated distributions (:mod:`roverpath.terramechanics.
+uncertainty`, :mod:`roverpath.evaluation.draws`). Per candidate
 (:func:`summarise_samples`):
 
 * ``success_probability`` — the fraction of runs that reached the goal (with its Wilson 95 %
