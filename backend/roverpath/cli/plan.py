@@ -124,9 +124,10 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument(
         "--samples",
         type=int,
-        help="soil-uncertainty Monte Carlo: drive each candidate on N soils drawn around --soil",
+        help="Monte Carlo: drive each candidate (and --path) on N draws of the soil around "
+        "--soil and of the model's uncertain parameters; prints P(least E) and the stability",
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of the soil draws (0)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the draws (0)")
     p.add_argument(
         "--min-success",
         type=float,
