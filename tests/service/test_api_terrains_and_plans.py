@@ -284,6 +284,11 @@ def test_presets_list_rovers_and_soils_with_sources(http: httpx.Client) -> None:
     assert soils["lunar-regolith-simulant"]["cohesion_pa"] == 800.0
     assert all(s["source"] for s in body["soils"])
     assert body["rovers"][0]["wheel_radius_m"] == 0.09
+    # the Monte Carlo's default spreads, the model's parameters last (docs/uncertainty.md)
+    spreads = body["soil_uncertainty"]
+    assert spreads["parameters"][-3:] == ["drive_gear_efficiency", "idle_power_w", "com_height_m"]
+    assert spreads["default_spreads"]["idle_power_w"] == {"distribution": "lognormal", "std": 0.3}
+    assert spreads["default_spreads"]["rebound_ratio"] == {"distribution": "normal", "std": 0.15}
 
 
 def test_openapi_lists_every_endpoint_with_examples(http: httpx.Client) -> None:
