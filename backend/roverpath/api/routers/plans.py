@@ -81,7 +81,8 @@ def list_plans(service: PlanServiceDep, limit: ListLimit = 50) -> dict[str, Any]
     response_model=Plan,
     summary="A plan and its progress",
     description="Answers carry an `ETag` (the plan's id and version; every change bumps the "
-    "version): send it back as `If-None-Match` and an unchanged plan answers `304 Not "
+    "version; a succeeded plan with operator paths adds their write count, its result merging "
+    "the driven ones): send it back as `If-None-Match` and an unchanged plan answers `304 Not "
     "Modified` without a body. `result=false` leaves the result out (`null`) for a cheap "
     "status read.",
     responses={
