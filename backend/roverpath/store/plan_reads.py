@@ -15,21 +15,37 @@ revalidation needs to answer 304.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import redis.asyncio as aioredis
 
 from roverpath.store import codec
 from roverpath.store.context import as_bytes, as_str
 from roverpath.store.keys import KeyLayout
+from roverpath.store.operator_paths import VERSION_FIELD
 from roverpath.store.records import SUCCEEDED, PlanRecord
 
 
 @dataclass(frozen=True)
 class PlanVersion:
-    """What a conditional read compares: the plan's owner (who may see it) and its version."""
+    """What a conditional read compares: the plan's owner (who may see it), its version and
+    status, and the version of its operator paths (None: it has none), which a succeeded plan's
+    result is merged with."""
 
     owner: str
     version: int
+    status: str
+    paths_version: int | None
+
+
+@dataclass(frozen=True)
+class PlanRead:
+    """A plan's record (None: no such plan), its stored result as JSON text (when asked for and
+    succeeded) and the version of its operator paths (None: it has none)."""
+
+    record: PlanRecord | None
+    result_json: bytes | None
+    paths_version: int | None
 
 
 class PlanReads:
@@ -64,27 +80,47 @@ class PlanReads:
 
     async def version(self, plan_id: str) -> PlanVersion | None:
         """The plan's owner and version; None when there is no such plan."""
-        owner, version = await self.redis.hmget(self.keys.plan(plan_id), ["owner", "version"])
+        async with self.redis.pipeline(transaction=False) as pipe:
+            pipe.hmget(self.keys.plan(plan_id), ["owner", "version", "status"])
+            self._paths_version(pipe, plan_id)
+            (owner, version, status), *paths = await pipe.execute()
         if version is None:
             return None
-        return PlanVersion(as_str(owner) if owner is not None else "", int(version))
+        return PlanVersion(
+            as_str(owner) if owner is not None else "",
+            int(version),
+            as_str(status) if status is not None else "",
+            self._paths_version_of(paths),
+        )
 
-    async def record_and_result(
-        self, plan_id: str, *, with_result: bool
-    ) -> tuple[PlanRecord | None, bytes | None]:
-        """The plan's record and, with ``with_result`` and a succeeded plan, its result as the
-        stored JSON text (not parsed)."""
+    async def record_and_result(self, plan_id: str, *, with_result: bool) -> PlanRead:
+        """The plan's record, its operator paths' version and, with ``with_result`` and a
+        succeeded plan, its result as the stored JSON text (not parsed)."""
         async with self.redis.pipeline(transaction=True) as pipe:
             pipe.hgetall(self.keys.plan(plan_id))
             pipe.hgetall(self.keys.candidates(plan_id))
+            self._paths_version(pipe, plan_id)
             if with_result:
                 pipe.get(self.keys.result(plan_id))
             replies = await pipe.execute()
         plan, candidates = replies[0], replies[1]
+        raw = replies[4] if with_result else None
         if not plan:
-            return None, None
+            return PlanRead(None, None, None)
         record = PlanRecord.from_hashes(plan_id, plan, candidates)
-        raw = replies[2] if with_result else None
-        if raw is None or record.status != SUCCEEDED:
-            return record, None
-        return record, codec.unpack_json_text(as_bytes(raw))
+        paths_version = self._paths_version_of(replies[2:4])
+        if not with_result or raw is None or record.status != SUCCEEDED:
+            return PlanRead(record, None, paths_version)
+        return PlanRead(record, codec.unpack_json_text(as_bytes(raw)), paths_version)
+
+    def _paths_version(self, pipe: Any, plan_id: str) -> None:
+        """Queue the two replies :meth:`_paths_version_of` reads (as
+        :meth:`roverpath.store.operator_paths.OperatorPathRepository.version` does)."""
+        key = self.keys.operator_paths(plan_id)
+        pipe.exists(key)
+        pipe.hget(key, VERSION_FIELD)
+
+    @staticmethod
+    def _paths_version_of(replies: list[Any]) -> int | None:
+        exists, version = replies
+        return int(version or 0) if exists else None
