@@ -18,7 +18,7 @@ from fastapi.responses import JSONResponse
 from kombu.exceptions import OperationalError as QueueUnavailableError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from roverpath.api.schemas import FIELD_RANGES
+from roverpath.api.schemas import FIELD_RANGES, UNION_TAGS
 from roverpath.errors import InputError, PlacementError, TerrainFormatError, TerrainTooLargeError
 from roverpath.observability.context import current_request_id
 from roverpath.pipeline.work import WorkBudgetError
@@ -213,7 +213,7 @@ _BOUND_ERRORS = frozenset(
 def _where(error: dict[str, Any]) -> str:
     """The dotted location of a validation error without its part (body, query ...)."""
     loc = [str(p) for p in error.get("loc", ())[1:]] if error.get("loc") else []
-    return ".".join(loc) or "body"
+    return ".".join(p for p in loc if p not in UNION_TAGS) or "body"
 
 
 def _validation_detail(errors: list[dict[str, Any]]) -> str:

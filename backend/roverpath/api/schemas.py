@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, FiniteFloat
+from pydantic import BaseModel, ConfigDict, Discriminator, Field, FiniteFloat, Tag
 
 from roverpath.evaluation.uncertainty import (
     DEFAULT_ENERGY_PERCENTILE,
@@ -13,6 +13,9 @@ from roverpath.evaluation.uncertainty import (
     MAX_SAMPLES,
 )
 from roverpath.pipeline.inputs import PLANNER_OPTIONS
+from roverpath.rover import BODY_GRAVITY_M_S2, DEFAULT_INERTIA_KG_M2, RANGES, DriveSpec, Rover
+from roverpath.rover import EXCLUSIVE_LOW as ROVER_EXCLUSIVE_LOW
+from roverpath.rover import SteeringSpec as _SteeringSpec
 
 PlanStatus = Literal["queued", "planning", "simulating", "succeeded", "failed", "cancelled"]
 Point = tuple[FiniteFloat, FiniteFloat]
@@ -242,7 +245,17 @@ class PlannerOptions(BaseModel):
     roll_share: FiniteFloat | None = planner_field("roll_share")
     max_candidates: int | None = planner_field("max_candidates")
     similarity_m: FiniteFloat | None = planner_field("similarity_m")
-    max_inclination_deg: FiniteFloat | None = planner_field("max_inclination_deg")
+    max_inclination_deg: (
+        Annotated[
+            FiniteFloat,
+            Field(
+                gt=PLANNER_OPTIONS["max_inclination_deg"].gt,
+                lt=PLANNER_OPTIONS["max_inclination_deg"].lt,
+            ),
+        ]
+        | Literal["auto"]
+        | None
+    ) = Field(default=None, description=PLANNER_OPTIONS["max_inclination_deg"].described())
     mode: Literal["exact", "hierarchical", "auto"] | None = Field(
         default=None,
         description="exact full-resolution sweep, coarse-to-fine, or auto by map size (auto)",
@@ -329,6 +342,211 @@ class SimulationOptions(BaseModel):
     )
 
 
+#: The tags of the preset-or-object unions; a validation problem's field leaves them out.
+UNION_TAGS = frozenset({"preset", "object", "bekker", "reece"})
+
+_DEFAULT_ROVER = Rover()
+
+
+def rover_field(name: str, default: Any, unit: str = "", what: str = "") -> Any:
+    """An optional rover number with the bounds of :data:`roverpath.rover.RANGES`; the
+    description states the default rover's value, which applies when it is absent."""
+    low, high = RANGES[name]
+    exclusive = name in ROVER_EXCLUSIVE_LOW
+    return Field(
+        default=None,
+        gt=low if exclusive else None,
+        ge=None if exclusive else low,
+        le=high,
+        description=f"{what} (absent: the default rover's {default:g}{unit})".strip(),
+    )
+
+
+class InertiaSpec(BaseModel):
+    """Principal inertias of the chassis about its centre of mass, kg·m² (body frame)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    xx: FiniteFloat = Field(gt=0, le=RANGES["inertia_kg_m2"][1], description="roll axis")
+    yy: FiniteFloat = Field(gt=0, le=RANGES["inertia_kg_m2"][1], description="pitch axis")
+    zz: FiniteFloat = Field(gt=0, le=RANGES["inertia_kg_m2"][1], description="yaw axis")
+
+
+_D = DriveSpec()
+_S = _SteeringSpec()
+
+
+class DriveOptions(BaseModel):
+    """Each wheel's drive motor and gearhead (missing fields: the default rover's)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    torque_constant_nm_a: FiniteFloat | None = rover_field(
+        "drive.torque_constant_nm_a", _D.torque_constant_nm_a, " N·m/A", "motor torque constant"
+    )
+    winding_resistance_ohm: FiniteFloat | None = rover_field(
+        "drive.winding_resistance_ohm", _D.winding_resistance_ohm, " Ω", "winding resistance"
+    )
+    gear_ratio: FiniteFloat | None = rover_field(
+        "drive.gear_ratio", _D.gear_ratio, "", "gear ratio motor : wheel"
+    )
+    gear_efficiency: FiniteFloat | None = rover_field(
+        "drive.gear_efficiency", _D.gear_efficiency, "", "gearhead efficiency"
+    )
+    torque_limit_nm: FiniteFloat | None = rover_field(
+        "drive.torque_limit_nm", _D.torque_limit_nm, " N·m", "wheel joint torque limit"
+    )
+    idle_power_w: FiniteFloat | None = rover_field(
+        "drive.idle_power_w", _D.idle_power_w, " W", "driver electronics power while running"
+    )
+
+
+class SteeringOptions(BaseModel):
+    """Each wheel's steering joint (missing fields: the default rover's)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    rate_limit_deg_s: FiniteFloat | None = rover_field(
+        "steering.rate_limit_deg_s", _S.rate_limit_deg_s, " °/s", "largest steering rate"
+    )
+    angle_limit_deg: FiniteFloat | None = rover_field(
+        "steering.angle_limit_deg", _S.angle_limit_deg, "°", "largest steering angle"
+    )
+
+
+class RoverSpec(BaseModel):
+    """A 4-wheeled rover described in full (docs/dynamics.md, "Describing a rover"); every
+    field is optional and a missing one takes the default rover's value. Give ``gravity_m_s2``
+    or ``body``, not both (both are accepted only when they agree, as in an echoed rover;
+    neither: Earth). The derived fields of an echoed rover (footprint, static wheel load) are
+    accepted and ignored."""
+
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={
+            "examples": [
+                {"body": "moon"},
+                {
+                    "name": "my rover",
+                    "wheel_radius_m": 0.12,
+                    "wheel_width_m": 0.1,
+                    "wheelbase_m": 0.6,
+                    "track_m": 0.55,
+                    "mass_kg": 40,
+                    "com_height_m": 0.25,
+                    "drive": {"torque_limit_nm": 10},
+                    "body": "mars",
+                },
+            ]
+        },
+    )
+
+    name: str | None = Field(default=None, min_length=1, max_length=64)
+    wheel_radius_m: FiniteFloat | None = rover_field(
+        "wheel_radius_m", _DEFAULT_ROVER.wheel_radius_m, " m", "wheel radius"
+    )
+    wheel_width_m: FiniteFloat | None = rover_field(
+        "wheel_width_m", _DEFAULT_ROVER.wheel_width_m, " m", "wheel width"
+    )
+    wheelbase_m: FiniteFloat | None = rover_field(
+        "wheelbase_m", _DEFAULT_ROVER.wheelbase_m, " m", "front to rear axle"
+    )
+    track_m: FiniteFloat | None = rover_field(
+        "track_m", _DEFAULT_ROVER.track_m, " m", "left to right wheel centres"
+    )
+    mass_kg: FiniteFloat | None = rover_field(
+        "mass_kg", _DEFAULT_ROVER.mass_kg, " kg", "total mass"
+    )
+    com_height_m: FiniteFloat | None = rover_field(
+        "com_height_m", _DEFAULT_ROVER.com_height_m, " m", "centre of mass above the ground"
+    )
+    max_inclination_deg: FiniteFloat | None = rover_field(
+        "max_inclination_deg",
+        _DEFAULT_ROVER.max_inclination_deg,
+        "°",
+        "planner roll/pitch threshold (planner.max_inclination_deg overrides it)",
+    )
+    inertia_kg_m2: InertiaSpec | None = Field(
+        default=None,
+        description="principal inertias (absent: the default rover's "
+        f"{', '.join(f'{v:g}' for v in DEFAULT_INERTIA_KG_M2)} kg·m² scaled by mass, "
+        "track² and wheelbase², docs/dynamics.md)",
+    )
+    inertia_given: bool | None = Field(
+        default=None, description="false: read inertia_kg_m2 as scaled (as an echo says)"
+    )
+    drive: DriveOptions | None = None
+    steering: SteeringOptions | None = None
+    gravity_m_s2: FiniteFloat | None = rover_field(
+        "gravity_m_s2", _DEFAULT_ROVER.gravity_m_s2, " m/s²", "surface gravity"
+    )
+    body: Literal["earth", "moon", "mars"] | None = Field(
+        default=None,
+        description="the body driven on, for its gravity: "
+        + ", ".join(f"{k} {v:g} m/s²" for k, v in BODY_GRAVITY_M_S2.items())
+        + " (absent with no gravity_m_s2: earth)",
+    )
+    source: str | None = Field(default=None, max_length=4000)
+    footprint_length_m: FiniteFloat | None = Field(default=None, description="ignored (derived)")
+    footprint_width_m: FiniteFloat | None = Field(default=None, description="ignored (derived)")
+    static_wheel_load_n: FiniteFloat | None = Field(default=None, description="ignored (derived)")
+
+
+class BekkerLaw(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    form: Literal["bekker"]
+    kc_n_per_m_np1: FiniteFloat = Field(ge=0, le=1e9, description="kc in N/m^(n+1)")
+    kphi_n_per_m_np2: FiniteFloat = Field(ge=0, le=1e12, description="kφ in N/m^(n+2)")
+
+
+class ReeceLaw(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    form: Literal["reece"]
+    kc_prime: FiniteFloat = Field(ge=0, le=1e6, description="k′c (dimensionless)")
+    kphi_prime: FiniteFloat = Field(ge=0, le=1e6, description="k′φ (dimensionless)")
+
+
+class SoilSpec(BaseModel):
+    """A soil described in full: the fields of a soil of ``GET /api/v1/presets``
+    (docs/terramechanics.md)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    name: str | None = Field(default=None, min_length=1, max_length=200)
+    cohesion_pa: FiniteFloat = Field(ge=0, le=1e6, description="c in Pa")
+    friction_angle_deg: FiniteFloat = Field(ge=0, le=60, description="φ in degrees")
+    sinkage_exponent_n: FiniteFloat = Field(gt=0, le=3, description="n")
+    pressure_sinkage: Annotated[
+        Annotated[BekkerLaw, Tag("bekker")] | Annotated[ReeceLaw, Tag("reece")],
+        Discriminator(lambda v: v.get("form") if isinstance(v, dict) else getattr(v, "form", None)),
+    ]
+    bulk_density_kg_m3: FiniteFloat = Field(gt=0, le=10_000, description="ρ in kg/m³")
+    shear_modulus_x_m: FiniteFloat = Field(gt=0, le=10, description="kx in m")
+    shear_modulus_y_m: FiniteFloat = Field(gt=0, le=10, description="ky in m")
+    shear_modulus_x_per_rad_m: FiniteFloat | None = Field(default=None, ge=0, le=10)
+    shear_modulus_y_per_rad_m: FiniteFloat | None = Field(default=None, ge=0, le=10)
+    theta_m_a0: FiniteFloat | None = Field(default=None, ge=0, le=1)
+    theta_m_a1: FiniteFloat | None = Field(default=None, ge=-1, le=1)
+    rebound_ratio: FiniteFloat | None = Field(default=None, ge=0, le=1)
+    source: str | None = Field(default=None, max_length=4000)
+
+
+def _preset_or_object(value: Any) -> str:
+    return "preset" if isinstance(value, str) else "object"
+
+
+RoverField = Annotated[
+    Annotated[str, Tag("preset"), Field(max_length=64)] | Annotated[RoverSpec, Tag("object")],
+    Discriminator(_preset_or_object),
+]
+SoilField = Annotated[
+    Annotated[str, Tag("preset"), Field(max_length=64)] | Annotated[SoilSpec, Tag("object")],
+    Discriminator(_preset_or_object),
+]
+
+
 class PlanRequest(BaseModel):
     """Plan candidate paths on a stored terrain from start to goal, both given in one frame:
     ``start_m``/``goal_m`` (metres, DEM frame), ``start_map``/``goal_map`` (the DEM's
@@ -373,8 +591,15 @@ class PlanRequest(BaseModel):
         description="goal (longitude, latitude) in degrees, in the geographic CRS of the "
         "DEM's body",
     )
-    rover: str = Field(default="default", max_length=64, description="rover preset")
-    soil: str | None = Field(default=None, max_length=64, description="soil preset")
+    rover: RoverField = Field(
+        default="default",
+        description="a rover preset (GET /api/v1/presets) or a rover object (docs/dynamics.md)",
+    )
+    soil: SoilField | None = Field(
+        default=None,
+        description="a soil preset (GET /api/v1/presets) or a soil object with the fields of "
+        "one (absent: lunar-regolith-simulant)",
+    )
     planner: PlannerOptions | None = None
     simulation: SimulationOptions | None = Field(
         default=None,
@@ -550,7 +775,14 @@ class Trajectory(BaseModel):
 class Presets(BaseModel):
     default_rover: str
     default_soil: str
-    rovers: list[dict[str, Any]]
+    rovers: list[dict[str, Any]] = Field(
+        description="each preset as a rover object (the request's rover fields, inertias "
+        "resolved, with its footprint, static wheel load and source)"
+    )
+    bodies: dict[str, Any] = Field(description="the bodies a rover may name, their gravity")
+    max_inclination_auto: dict[str, Any] = Field(
+        description="how planner.max_inclination_deg 'auto' is derived"
+    )
     soils: list[dict[str, Any]]
     soil_uncertainty: dict[str, Any]
 
@@ -631,10 +863,16 @@ def field_ranges(model: type[BaseModel], prefix: str = "") -> dict[str, str]:
         text = _bounds_text(list(info.metadata))
         if text:
             out[path] = text
-        for arg in (info.annotation, *getattr(info.annotation, "__args__", ())):
-            if isinstance(arg, type) and issubclass(arg, BaseModel):
-                out.update(field_ranges(arg, f"{path}."))
+        for arg in _models_in(info.annotation):
+            out.update(field_ranges(arg, f"{path}."))
     return out
+
+
+def _models_in(annotation: Any) -> list[type[BaseModel]]:
+    """The models a field's annotation holds, through unions and ``Annotated``."""
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return [annotation]
+    return [m for arg in getattr(annotation, "__args__", ()) for m in _models_in(arg)]
 
 
 #: the allowed ranges of every bounded request field, by dotted path

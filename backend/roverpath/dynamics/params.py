@@ -194,7 +194,38 @@ class DynamicsParams:
 
     @classmethod
     def for_rover(cls, rover: Rover, **changes: Any) -> DynamicsParams:
-        return cls(rover=rover, **changes)
+        """The dynamics of ``rover``: its inertias and gravity (:class:`BodyParams`), its drive
+        motor and torque limit (:class:`DriveParams`), its steering limits
+        (:class:`SteeringParams`); everything else at the default. ``changes`` replace whole
+        groups. The default rover gets exactly ``DynamicsParams()``."""
+        xx, yy, zz = rover.principal_inertia_kg_m2
+        d = rover.drive
+        built: dict[str, Any] = {
+            "body": BodyParams(
+                inertia_xx_kg_m2=xx,
+                inertia_yy_kg_m2=yy,
+                inertia_zz_kg_m2=zz,
+                gravity_m_s2=rover.gravity_m_s2,
+            ),
+            "drive": replace(
+                DriveParams(),
+                torque_limit_nm=d.torque_limit_nm,
+                motor=replace(
+                    MotorParams(),
+                    torque_constant_nm_a=d.torque_constant_nm_a,
+                    winding_resistance_ohm=d.winding_resistance_ohm,
+                    gear_ratio=d.gear_ratio,
+                    gear_efficiency=d.gear_efficiency,
+                    idle_power_w=d.idle_power_w,
+                ),
+            ),
+            "steering": replace(
+                SteeringParams(),
+                rate_limit_rad_s=math.radians(rover.steering.rate_limit_deg_s),
+                angle_limit_rad=math.radians(rover.steering.angle_limit_deg),
+            ),
+        }
+        return cls(rover=rover, **(built | changes))
 
     def with_sim(self, **changes: Any) -> DynamicsParams:
         return replace(self, sim=replace(self.sim, **changes))
@@ -269,7 +300,8 @@ class DynamicsParams:
         return k
 
     def to_dict(self) -> dict[str, Any]:
-        """Every parameter, nested by group (for the JSON result)."""
+        """Every parameter, nested by group (for the JSON result; the rover is echoed beside,
+        :meth:`roverpath.rover.Rover.to_dict`)."""
         out: dict[str, Any] = {}
         for f in fields(self):
             if f.name == "rover":

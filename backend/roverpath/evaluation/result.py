@@ -16,6 +16,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from roverpath.terramechanics.soil import SoilParams
 from roverpath.terramechanics.uncertainty import distribution_from_dict
 
 from .pareto import pareto_view
@@ -27,7 +28,7 @@ def add_comparisons(
     samples: Mapping[str, Sequence[Mapping[str, Any]]] | None,
     spec: UncertaintySpec | None,
     *,
-    soil: str,
+    soil: str | SoilParams,
 ) -> dict[str, Any]:
     """``result`` with ``pareto`` (and, given samples, ``uncertainty``) added, in place."""
     candidates = result.get("candidates") or []

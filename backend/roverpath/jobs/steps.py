@@ -231,7 +231,7 @@ def _plan(
     )
     saved = store.plans.save_planning(
         plan_id,
-        planning_document(result),
+        planning_document(result, inputs.max_inclination_dict()),
         status=SIMULATING,
         stage="simulating" if labels else "evaluating",
         fraction=PLANNING_DONE_FRACTION,
@@ -303,8 +303,8 @@ def run_monte_carlo(
             records = runner(
                 terrain,
                 candidate,
-                inputs.rover_name,
-                inputs.soil_name,
+                inputs.rover,
+                inputs.soil,
                 inputs.simulation_options,
                 inputs.uncertainty.to_dict(),
                 indices,
@@ -422,7 +422,7 @@ def run_simulation(
         # stage
         with guarded(f"plan {plan_id}: simulation of {label}") as outcome:
             extra = _soil_map_extra(store, record, inputs, should_stop)
-            args = (candidate, inputs.rover_name, inputs.soil_name, inputs.simulation_options)
+            args = (candidate, inputs.rover, inputs.soil, inputs.simulation_options)
             summary = _drive_in_corridor(
                 store,
                 record.terrain_id,
@@ -501,8 +501,8 @@ def run_operator_path(
         out = runner(
             terrain,
             path["waypoints_m"],
-            inputs.rover_name,
-            inputs.soil_name,
+            inputs.rover,
+            inputs.soil,
             inputs.simulation_options,
             **_soil_map_extra(store, record, inputs, None),
         )
@@ -562,6 +562,7 @@ def _evaluate(store: Store, plan_id: str) -> bool:
         blocks,
         recommendation,
         soil_name=inputs.soil_name,
+        soil=inputs.soil,
         uncertainty=inputs.uncertainty,
         samples=samples,
     )

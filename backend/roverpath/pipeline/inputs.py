@@ -19,7 +19,7 @@ holds it (:func:`candidate_path`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -31,10 +31,11 @@ from roverpath.evaluation.uncertainty import UncertaintySpec
 from roverpath.planning import PlannerSpec, SweepSpec
 from roverpath.planning.planner import DEFAULT_MAX_CANDIDATES, MAX_CANDIDATES_LIMIT, cell_of_point
 from roverpath.planning.sweep import DEFAULT_SWEEP
-from roverpath.rover import Rover, rover_preset
+from roverpath.rover import Rover, resolve_rover
 from roverpath.terrain import Terrain
 from roverpath.terrain.frames import dem_xy_of_lonlat, dem_xy_of_map, require_crs
-from roverpath.terramechanics.soil import DEFAULT_SOIL_NAME, soil_preset
+from roverpath.terramechanics.climb import DEFAULT_SLIP_LIMIT, ClimbLimit, climb_limit
+from roverpath.terramechanics.soil import SoilParams, resolve_soil
 from roverpath.terramechanics.uncertainty import distribution_from_dict
 
 SWEEP_FIELDS = ("w_b", "w_l_min", "w_l_max", "w_l_step", "inclination_total", "roll_share")
@@ -85,12 +86,18 @@ PLANNER_OPTIONS: dict[str, PlannerOption] = {
         "candidate cap", DEFAULT_MAX_CANDIDATES, ge=1, le=MAX_CANDIDATES_LIMIT
     ),
     "max_inclination_deg": PlannerOption(
-        "roll/pitch threshold in degrees",
+        "roll/pitch threshold in degrees, or auto: the slope where the wheel's steady-state "
+        f"climbing slip on the request's soil reaches {DEFAULT_SLIP_LIMIT:g}, capped by the "
+        "rover's static stability angles (docs/planning.md)",
         default_text=f"the rover's, {Rover().max_inclination_deg:g} for the default rover",
         gt=0,
         lt=90,
     ),
 }
+
+#: The word ``planner.max_inclination_deg`` (and ``--max-inclination-deg``) takes for the
+#: derived threshold (:func:`roverpath.terramechanics.climb.climb_limit`).
+AUTO = "auto"
 
 
 @dataclass(frozen=True)
@@ -106,6 +113,14 @@ class PlanningInputs:
     simulation_options: dict[str, Any]
     uncertainty: UncertaintySpec | None = None
     soil_map_id: str | None = None
+    soil: SoilParams = field(default_factory=lambda: resolve_soil(None))
+    #: how ``planner.max_inclination_deg: auto`` was derived (None: a number or the rover's)
+    climb: ClimbLimit | None = None
+
+    def max_inclination_dict(self) -> dict[str, Any]:
+        """The threshold the planner used and where it came from (the result's
+        ``planner.max_inclination``)."""
+        return max_inclination_dict(self.rover, self.climb)
 
     @property
     def samples(self) -> int:
@@ -117,17 +132,49 @@ class PlanningInputs:
         return simulation_params(self.rover, self.simulation_options)
 
 
+def max_inclination_dict(rover: Rover, climb: ClimbLimit | None) -> dict[str, Any]:
+    """``{"max_inclination_deg", "mode", ...}``: the planner's threshold and how it was set."""
+    if climb is not None:
+        return climb.to_dict()
+    return {"mode": "given", "max_inclination_deg": rover.max_inclination_deg}
+
+
+def resolve_max_inclination(
+    rover: Rover, soil: SoilParams, value: float | str | None
+) -> tuple[Rover, ClimbLimit | None]:
+    """``rover`` with the planner threshold ``value`` (degrees, ``"auto"`` or None: the
+    rover's own), and the derivation of an ``auto`` one."""
+    if value is None:
+        return rover, None
+    if isinstance(value, str):
+        if value != AUTO:
+            raise InputError(
+                f"planner.max_inclination_deg must be a number of degrees or {AUTO!r}, got "
+                f"{value!r}.",
+                field="planner.max_inclination_deg",
+            )
+        climb = climb_limit(rover, soil)
+        return rover.with_overrides(max_inclination_deg=climb.max_inclination_deg), climb
+    return rover.with_overrides(max_inclination_deg=float(value)), None
+
+
+def _name_of(value: Any, resolved_name: str) -> str:
+    return value if isinstance(value, str) else resolved_name
+
+
 def planning_inputs(request: dict[str, Any]) -> PlanningInputs:
-    """Rover, soil and planner settings of a request; InputError names what is wrong."""
-    rover_name = str(request.get("rover") or "default")
-    rover = rover_preset(rover_name)
-    soil_name = str(request.get("soil") or DEFAULT_SOIL_NAME)
-    soil_preset(soil_name)
+    """Rover, soil and planner settings of a request; InputError names what is wrong.
+
+    ``rover`` and ``soil`` are each a preset name or an object (:meth:`Rover.from_dict`,
+    :meth:`SoilParams.from_dict`); ``planner.max_inclination_deg`` a number or ``"auto"``."""
+    rover = resolve_rover(request.get("rover") or None)
+    rover_name = _name_of(request.get("rover") or "default", rover.name)
+    soil = resolve_soil(request.get("soil") or None)
+    soil_name = _name_of(request.get("soil") or soil.name, soil.name)
     planner: dict[str, Any] = dict(request.get("planner") or {})
     max_inclination = planner.pop("max_inclination_deg", None)
     mode = planner.pop("mode", None)  # planner.mode: exact | hierarchical | auto
-    if max_inclination is not None:
-        rover = rover.with_overrides(max_inclination_deg=float(max_inclination))
+    rover, climb = resolve_max_inclination(rover, soil, max_inclination)
     sweep = SweepSpec(**{k: planner[k] for k in SWEEP_FIELDS if planner.get(k) is not None})
     extra = set(planner) - set(PLANNER_OPTIONS)
     if extra:
@@ -145,7 +192,7 @@ def planning_inputs(request: dict[str, Any]) -> PlanningInputs:
     uncertainty = None
     if request.get("uncertainty") is not None:
         uncertainty = UncertaintySpec.from_dict(dict(request["uncertainty"]))
-        distribution_from_dict(soil_name, uncertainty.spreads)  # refuse bad spreads up front
+        distribution_from_dict(soil, uncertainty.spreads)  # refuse bad spreads up front
     if endpoint_frame(request) != "dem":
         raise InputError(
             "the start and goal are not in the DEM frame; convert the request with "
@@ -164,6 +211,8 @@ def planning_inputs(request: dict[str, Any]) -> PlanningInputs:
         simulation_options=dict(request.get("simulation") or {}),
         uncertainty=uncertainty,
         soil_map_id=request.get("soil_map_id"),
+        soil=soil,
+        climb=climb,
     )
 
 
@@ -270,8 +319,9 @@ SIMULATION_OPTIONS = {
 
 
 def simulation_params(rover: Rover, options: dict[str, Any] | None = None) -> DynamicsParams:
-    """The default dynamics for ``rover`` with the allowed ``options`` applied."""
-    params = DynamicsParams(rover=rover)
+    """The dynamics of ``rover`` (:meth:`DynamicsParams.for_rover`: every field of the rover
+    reaches the simulation) with the allowed ``options`` applied."""
+    params = DynamicsParams.for_rover(rover)
     options = dict(options or {})
     unknown = sorted(set(options) - set(SIMULATION_OPTIONS))
     if unknown:

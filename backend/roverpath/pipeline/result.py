@@ -30,6 +30,7 @@ from roverpath.planning.operator_path import path_length_xy_m
 from roverpath.terrain import Terrain
 from roverpath.terrain.frames import geo_transform, map_path
 from roverpath.terrain.soil_map import SoilMap
+from roverpath.terramechanics.soil import SoilParams, resolve_soil
 
 #: The ``status`` of a candidate whose simulation failed or never reported.
 FAILED = "failed"
@@ -41,11 +42,24 @@ MISSING_SIMULATION = {
 }
 
 
-def planning_document(result: PlanningResult) -> dict[str, Any]:
+def planning_document(
+    result: PlanningResult, max_inclination: dict[str, Any] | None = None
+) -> dict[str, Any]:
     """The planning result's JSON with the map frame: ``terrain.crs`` (WKT, None without one)
     and ``terrain.transform`` (the north-up affine in GDAL order, None without a CRS), and on
-    a georeferenced DEM each candidate's ``path_map``: its ``path_xyz`` in the DEM's CRS."""
+    a georeferenced DEM each candidate's ``path_map``: its ``path_xyz`` in the DEM's CRS.
+
+    ``planner.max_inclination_deg_used`` is the roll/pitch threshold the planner used and
+    ``planner.max_inclination`` how it was set (``max_inclination``, e.g.
+    :meth:`~roverpath.pipeline.inputs.PlanningInputs.max_inclination_dict`; by default the
+    rover's own, ``mode: given``)."""
     out = result.to_dict()
+    used = result.rover.max_inclination_deg
+    out["planner"] = {
+        **out["planner"],
+        "max_inclination_deg_used": used,
+        "max_inclination": max_inclination or {"mode": "given", "max_inclination_deg": used},
+    }
     terrain = result.terrain
     georeferenced = bool(terrain.crs_wkt)
     out["terrain"] = {
@@ -106,15 +120,19 @@ def result_document(
     recommendation: Recommendation,
     *,
     soil_name: str,
+    soil: SoilParams | None = None,
     settings: dict[str, Any] | None = None,
     uncertainty: UncertaintySpec | None = None,
     samples: Mapping[str, Sequence[Mapping[str, Any]]] | None = None,
 ) -> dict[str, Any]:
     """The result: ``planning`` with each candidate's block of ``simulations`` (a candidate
     without one gets :data:`MISSING_SIMULATION`), ``settings`` as ``simulation_settings``
-    when given, the recommendation, and the comparisons (with ``samples``: the uncertainty
-    blocks)."""
+    when given, the recommendation, the comparisons (with ``samples``: the uncertainty
+    blocks), and ``soil``: the whole soil the runs used (:meth:`SoilParams.to_dict`; the
+    rover is in ``planning``'s ``rover``)."""
     out = dict(planning)
+    resolved = soil if soil is not None else resolve_soil(soil_name)
+    out["soil"] = resolved.to_dict()
     out["candidates"] = [
         {**c, "simulation": simulations.get(c["label"]) or dict(MISSING_SIMULATION)}
         for c in planning.get("candidates", [])
@@ -123,7 +141,7 @@ def result_document(
         out["simulation_settings"] = settings
     out["recommended"] = recommendation.label
     out["recommendation"] = recommendation.explanation  # a sentence
-    return add_comparisons(out, samples, uncertainty, soil=soil_name)
+    return add_comparisons(out, samples, uncertainty, soil=resolved)
 
 
 def operator_path_document(

@@ -30,7 +30,8 @@ from roverpath.planning import PlannerSpec, PlanningResult
 from roverpath.rover import Rover
 from roverpath.terrain.model import Terrain
 from roverpath.terrain.soil_map import SoilMap
-from roverpath.terramechanics import DEFAULT_SOIL_NAME, soil_preset
+from roverpath.terramechanics import SoilParams
+from roverpath.terramechanics.soil import resolve_soil
 
 
 @dataclass(frozen=True, eq=False)
@@ -44,14 +45,18 @@ class PipelineResult:
     soil_map: SoilMap | None = None
     uncertainty: UncertaintySpec | None = None
     samples: dict[str, list[dict[str, Any]]] | None = None
+    soil: SoilParams | None = None
+    #: how the planner's roll/pitch threshold was set (``planner.max_inclination``)
+    max_inclination: dict[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The result document (:func:`roverpath.pipeline.result.result_document`)."""
         return result_document(
-            planning_document(self.planning),
+            planning_document(self.planning, self.max_inclination),
             {label: simulation_block(run, self.indices[label]) for label, run in self.runs.items()},
             self.recommendation,
             soil_name=self.soil_name,
+            soil=self.soil,
             settings=simulation_settings(self.soil_name, self.params, self.soil_map),
             uncertainty=self.uncertainty,
             samples=self.samples,
@@ -65,10 +70,11 @@ def run_pipeline(
     rover: Rover | None = None,
     spec: PlannerSpec | None = None,
     *,
-    soil: str | None = None,
+    soil: str | SoilParams | None = None,
     params: DynamicsParams | None = None,
     soil_map: SoilMap | None = None,
     uncertainty: UncertaintySpec | None = None,
+    max_inclination: dict[str, Any] | None = None,
 ) -> PipelineResult:
     """Plan the candidates, simulate each, compute the mobility indices and recommend one.
 
@@ -81,13 +87,13 @@ def run_pipeline(
     """
     rover = rover or Rover()
     spec = spec or PlannerSpec()
-    soil_name = soil or DEFAULT_SOIL_NAME
-    soil_preset(soil_name)  # an unknown soil is refused before planning
-    params = replace(params or DynamicsParams(), rover=rover)  # the simulated rover is the planned
+    soil_params = resolve_soil(soil)  # an unknown soil is refused before planning
+    soil_name = soil if isinstance(soil, str) else soil_params.name
+    params = _params_for(params, rover)  # the simulated rover is the planned
     planning = stages.plan(terrain, start_m, goal_m, rover, spec, params, soil_map=soil_map)
     runs = {
         cand.label: stages.simulate(
-            terrain, cand.smoothed_xyz_m, params, soil_name, soil_map=soil_map
+            terrain, cand.smoothed_xyz_m, params, soil_params, soil_map=soil_map
         )
         for cand in planning.candidates
     }
@@ -99,7 +105,7 @@ def run_pipeline(
                 terrain,
                 cand.smoothed_xyz_m,
                 params,
-                soil_name,
+                soil_params,
                 uncertainty,
                 range(uncertainty.samples),
                 soil_map=soil_map,
@@ -116,6 +122,26 @@ def run_pipeline(
         soil_map=soil_map,
         uncertainty=uncertainty,
         samples=samples,
+        soil=soil_params,
+        max_inclination=max_inclination,
+    )
+
+
+def _params_for(params: DynamicsParams | None, rover: Rover) -> DynamicsParams:
+    """``params`` for ``rover``: as given when they were built for the same rover (its
+    planner threshold and name aside), else the rover's inertias, gravity, drive and steering
+    (:meth:`DynamicsParams.for_rover`) with the other groups of ``params`` kept."""
+    if params is None:
+        return DynamicsParams.for_rover(rover)
+    same = replace(params.rover, name=rover.name, max_inclination_deg=rover.max_inclination_deg)
+    if same == rover:
+        return replace(params, rover=rover)
+    return DynamicsParams.for_rover(
+        rover,
+        contact=params.contact,
+        follower=params.follower,
+        outcome=params.outcome,
+        sim=params.sim,
     )
 
 

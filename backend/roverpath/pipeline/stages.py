@@ -35,7 +35,8 @@ from roverpath.planning.operator_path import prepare_operator_path
 from roverpath.rover import Rover, rover_preset
 from roverpath.terrain.model import Terrain
 from roverpath.terrain.soil_map import SoilMap
-from roverpath.terramechanics import DEFAULT_SOIL_NAME, SoilParams, soil_preset
+from roverpath.terramechanics import SoilParams
+from roverpath.terramechanics.soil import resolve_soil
 from roverpath.terramechanics.uncertainty import (
     distribution_from_dict,
     sample_soil,
@@ -74,14 +75,14 @@ def simulate(
     terrain: Terrain,
     path_xyz_m: NDArray[np.float64],
     params: DynamicsParams,
-    soil: str | None = None,
+    soil: str | SoilParams | None = None,
     *,
     soil_map: SoilMap | None = None,
     should_stop: StopCheck | None = None,
 ) -> RunResult:
-    """One run along ``path_xyz_m`` on the ``soil`` preset (default: the default soil), or
-    with ``soil_map`` on the soil of the map's class under each wheel."""
-    soil_params = soil_preset(soil or DEFAULT_SOIL_NAME)
+    """One run along ``path_xyz_m`` on ``soil`` (a preset name or a soil; default: the default
+    soil), or with ``soil_map`` on the soil of the map's class under each wheel."""
+    soil_params = resolve_soil(soil)
     return simulate_path(
         terrain, path_xyz_m, params, soil_params, soil_map=soil_map, should_stop=should_stop
     )
@@ -145,7 +146,7 @@ def operator_path(
     terrain: Terrain,
     waypoints_m: Any,
     params: DynamicsParams,
-    soil: str | None = None,
+    soil: str | SoilParams | None = None,
     *,
     spacing_m: float | None = None,
     soil_map: SoilMap | None = None,
@@ -178,7 +179,7 @@ def simulate_candidate(
     terrain: Terrain,
     candidate: dict[str, Any],
     rover: str | Rover = "default",
-    soil: str | None = None,
+    soil: str | SoilParams | None = None,
     options: dict[str, Any] | None = None,
     soil_map: SoilMap | None = None,
     should_stop: StopCheck | None = None,
@@ -210,7 +211,7 @@ def monte_carlo_candidate(
     terrain: Terrain,
     candidate: dict[str, Any],
     rover: str | Rover,
-    soil: str | None,
+    soil: str | SoilParams | None,
     options: dict[str, Any] | None,
     uncertainty: dict[str, Any],
     indices: range | list[int],
@@ -223,7 +224,7 @@ def monte_carlo_candidate(
         terrain,
         candidate_path(candidate),
         simulation_params(_rover(rover), options),
-        soil or DEFAULT_SOIL_NAME,
+        resolve_soil(soil),
         UncertaintySpec.from_dict(uncertainty),
         indices,
         soil_map=soil_map,
@@ -235,7 +236,7 @@ def evaluate_operator_path(
     terrain: Terrain,
     waypoints_m: Any,
     rover: str | Rover = "default",
-    soil: str | None = None,
+    soil: str | SoilParams | None = None,
     options: dict[str, Any] | None = None,
     spacing_m: float | None = None,
     soil_map: SoilMap | None = None,

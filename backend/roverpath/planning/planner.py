@@ -183,14 +183,7 @@ class PlanningResult:
                 )
         return {
             "terrain": self.terrain.summary(),
-            "rover": {
-                "name": self.rover.name,
-                "wheelbase_m": self.rover.wheelbase_m,
-                "track_m": self.rover.track_m,
-                "wheel_radius_m": self.rover.wheel_radius_m,
-                "wheel_width_m": self.rover.wheel_width_m,
-                "max_inclination_deg": self.rover.max_inclination_deg,
-            },
+            "rover": self.rover.to_dict(),
             "planner": {
                 "w_b": self.spec.sweep.w_b,
                 "w_l_min": self.spec.sweep.w_l_min,
