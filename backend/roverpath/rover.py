@@ -280,9 +280,10 @@ class Rover:
             return _rover_of(d)
         except InputError as exc:
             where = f"{field_prefix}.{exc.field}" if exc.field else field_prefix
-            raise InputError(
-                str(exc).replace("rover ", f"{field_prefix}.", 1), field=where
-            ) from None
+            text = str(exc)
+            if text.startswith("rover "):
+                text = f"{field_prefix}.{text[len('rover ') :]}"
+            raise InputError(text, field=where) from None
 
 
 _SCALARS = (
@@ -337,7 +338,8 @@ def _group(d: Mapping[str, Any], key: str, kind: type[Any]) -> Any:
     unknown = sorted(set(value) - set(names))
     if unknown:
         raise InputError(
-            f"unknown rover {key} field(s) {', '.join(unknown)}; known: {', '.join(names)}.",
+            f"unknown field(s) {', '.join(f'rover.{key}.{u}' for u in unknown)}; known: "
+            f"{', '.join(names)}.",
             field=f"{key}.{unknown[0]}",
         )
     return kind(**{k: _check_number(f"{key}.{k}", v) for k, v in value.items()})
@@ -347,7 +349,7 @@ def _rover_of(d: Mapping[str, Any]) -> Rover:
     unknown = sorted(set(d) - _KNOWN)
     if unknown:
         raise InputError(
-            f"unknown rover field(s) {', '.join(unknown)}; known: "
+            f"unknown field(s) {', '.join(f'rover.{u}' for u in unknown)}; known: "
             f"{', '.join(sorted(_KNOWN - set(DERIVED_FIELDS)))}.",
             field=unknown[0],
         )

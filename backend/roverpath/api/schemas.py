@@ -229,6 +229,24 @@ def planner_field(name: str) -> Any:
     )
 
 
+def _degrees_or_auto(value: Any) -> str:
+    return "auto" if isinstance(value, str) else "degrees"
+
+
+MaxInclinationField = Annotated[
+    Annotated[
+        FiniteFloat,
+        Tag("degrees"),
+        Field(
+            gt=PLANNER_OPTIONS["max_inclination_deg"].gt,
+            lt=PLANNER_OPTIONS["max_inclination_deg"].lt,
+        ),
+    ]
+    | Annotated[Literal["auto"], Tag("auto")],
+    Discriminator(_degrees_or_auto),
+]
+
+
 class PlannerOptions(BaseModel):
     """The weight sweep and candidate settings (``roverpath plan`` options).
 
@@ -245,17 +263,9 @@ class PlannerOptions(BaseModel):
     roll_share: FiniteFloat | None = planner_field("roll_share")
     max_candidates: int | None = planner_field("max_candidates")
     similarity_m: FiniteFloat | None = planner_field("similarity_m")
-    max_inclination_deg: (
-        Annotated[
-            FiniteFloat,
-            Field(
-                gt=PLANNER_OPTIONS["max_inclination_deg"].gt,
-                lt=PLANNER_OPTIONS["max_inclination_deg"].lt,
-            ),
-        ]
-        | Literal["auto"]
-        | None
-    ) = Field(default=None, description=PLANNER_OPTIONS["max_inclination_deg"].described())
+    max_inclination_deg: MaxInclinationField | None = Field(
+        default=None, description=PLANNER_OPTIONS["max_inclination_deg"].described()
+    )
     mode: Literal["exact", "hierarchical", "auto"] | None = Field(
         default=None,
         description="exact full-resolution sweep, coarse-to-fine, or auto by map size (auto)",
@@ -343,7 +353,7 @@ class SimulationOptions(BaseModel):
 
 
 #: The tags of the preset-or-object unions; a validation problem's field leaves them out.
-UNION_TAGS = frozenset({"preset", "object", "bekker", "reece"})
+UNION_TAGS = frozenset({"preset", "object", "bekker", "reece", "degrees", "auto"})
 
 _DEFAULT_ROVER = Rover()
 
@@ -879,6 +889,7 @@ def _models_in(annotation: Any) -> list[type[BaseModel]]:
 FIELD_RANGES: dict[str, str] = {
     **field_ranges(PlanRequest),
     **field_ranges(FractalRequest),
+    "planner.max_inclination_deg": "> 0 and < 90, or auto",
 }
 
 

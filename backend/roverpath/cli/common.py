@@ -11,10 +11,27 @@ from pathlib import Path
 from typing import Any
 
 from roverpath.errors import InputError
+from roverpath.rover import BODY_GRAVITY_M_S2, ROVER_PRESETS, Rover, rover_preset
+from roverpath.terramechanics.soil import SoilParams, soil_preset
 
 #: Exit status of a plan that found no path from start to goal (its result is still written;
 #: 2 is bad input, 1 a failure).
 EXIT_NO_PATH = 3
+
+
+def inclination_arg(text: str) -> float | str:
+    """``--max-inclination-deg``: degrees, or ``auto`` (docs/planning.md)."""
+    if text.strip().lower() == "auto":
+        return "auto"
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected a number of degrees or auto, got {text!r}"
+        ) from None
+    if not (math.isfinite(value) and 0 < value < 90):
+        raise argparse.ArgumentTypeError(f"must lie between 0 and 90 degrees, got {text!r}")
+    return value
 
 
 def point_m(text: str) -> tuple[float, float]:
@@ -160,3 +177,92 @@ def table(headers: list[str], rows: list[list[str]]) -> str:
     line = "  ".join(h.ljust(w) for h, w in zip(headers, widths, strict=True))
     body = ["  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)) for r in rows]
     return "\n".join([line, "  ".join("-" * w for w in widths), *body])
+
+
+# --- rover and soil descriptions ----------------------------------------------------------------
+def read_json_object(path: str, option: str) -> dict[str, Any]:
+    """The JSON object in the file ``path`` given to ``option``; InputError naming both."""
+    try:
+        text = Path(path).read_text()
+    except OSError as exc:
+        raise InputError(f"cannot read {option} {path!r} ({exc.strerror or exc}).") from None
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputError(
+            f"{option} {path!r} is not valid JSON ({exc.msg} at line {exc.lineno}, column "
+            f"{exc.colno})."
+        ) from None
+    if not isinstance(value, dict):
+        raise InputError(
+            f"{option} {path!r} must hold a JSON object (the fields of GET /api/v1/presets), "
+            f"not a {type(value).__name__}."
+        )
+    return value
+
+
+def add_rover_soil_options(p: argparse.ArgumentParser, *, default_rover: str | None) -> None:
+    """``--rover``/``--rover-file``, ``--body``, ``--soil``/``--soil-file`` (docs/dynamics.md)."""
+    rover = p.add_mutually_exclusive_group()
+    rover.add_argument(
+        "--rover",
+        default=default_rover,
+        help=f"rover preset, one of {', '.join(sorted(ROVER_PRESETS))} (default: default)",
+    )
+    rover.add_argument(
+        "--rover-file",
+        metavar="FILE",
+        help="a JSON rover object (the fields of a rover of GET /api/v1/presets; missing ones "
+        "take the default rover's)",
+    )
+    p.add_argument(
+        "--body",
+        choices=tuple(BODY_GRAVITY_M_S2),
+        help="put the preset or file rover on this body (its gravity: "
+        + ", ".join(f"{k} {v:g} m/s²" for k, v in BODY_GRAVITY_M_S2.items())
+        + ")",
+    )
+    soil = p.add_mutually_exclusive_group()
+    soil.add_argument("--soil", help="soil preset (default: lunar-regolith-simulant)")
+    soil.add_argument(
+        "--soil-file",
+        metavar="FILE",
+        help="a JSON soil object (the fields of a soil of GET /api/v1/presets)",
+    )
+
+
+def rover_request(args: argparse.Namespace) -> str | dict[str, Any] | None:
+    """The request's ``rover`` from ``--rover``/``--rover-file``/``--body``: a preset name, or
+    an object (the file's, or the preset's with ``--body``); checked here (InputError naming
+    the option and field)."""
+    if args.rover_file is not None:
+        given = read_json_object(args.rover_file, "--rover-file")
+        if args.body is not None:
+            given = {k: v for k, v in given.items() if k not in ("gravity_m_s2", "body")}
+            given["body"] = args.body
+        _check(lambda: Rover.from_dict(given), "--rover-file")
+        return given
+    if args.body is not None:
+        return rover_preset(args.rover or "default").on_body(args.body).to_dict()
+    if args.rover is not None:
+        rover_preset(args.rover)
+    return args.rover
+
+
+def soil_request(args: argparse.Namespace) -> str | dict[str, Any] | None:
+    """The request's ``soil`` from ``--soil``/``--soil-file`` (None: the default)."""
+    if getattr(args, "soil_file", None) is not None:
+        given = read_json_object(args.soil_file, "--soil-file")
+        _check(lambda: SoilParams.from_dict(given), "--soil-file")
+        return given
+    if args.soil is not None:
+        soil_preset(args.soil)
+    return args.soil
+
+
+def _check(build: Any, option: str) -> None:
+    try:
+        build()
+    except InputError as exc:
+        where = f" ({exc.field})" if exc.field and exc.field not in str(exc) else ""
+        raise InputError(f"{option}{where}: {exc}", field=exc.field) from None

@@ -21,8 +21,12 @@ from typing import Any
 from roverpath.cli.common import (
     EXIT_NO_PATH,
     add_endpoint_options,
+    add_rover_soil_options,
     add_window_arguments,
+    inclination_arg,
     refuse_window_without_dem,
+    rover_request,
+    soil_request,
     table,
     write_json,
 )
@@ -41,11 +45,17 @@ from roverpath.exports import (
     with_map_columns,
 )
 from roverpath.pipeline import PipelineResult, evaluate_operator_path, run_pipeline
-from roverpath.pipeline.inputs import PLANNER_OPTIONS, dem_frame_request, endpoint_fields
+from roverpath.pipeline.inputs import (
+    PLANNER_OPTIONS,
+    dem_frame_request,
+    endpoint_fields,
+    max_inclination_dict,
+    resolve_max_inclination,
+)
 from roverpath.pipeline.result import planning_document
 from roverpath.planning import PlannerSpec, PlanningResult, SweepSpec, plan_candidates
 from roverpath.planning.operator_path import read_waypoints
-from roverpath.rover import Rover, rover_preset
+from roverpath.rover import Rover, resolve_rover
 from roverpath.terrain.fractal import (
     DEFAULT_DEMO_GOAL_M,
     DEFAULT_DEMO_START_M,
@@ -55,7 +65,7 @@ from roverpath.terrain.frames import map_xy_of_dem
 from roverpath.terrain.io import read_dem
 from roverpath.terrain.model import Terrain
 from roverpath.terrain.soil_map import SoilMap, parse_legend, read_soil_map
-from roverpath.terramechanics import soil_preset
+from roverpath.terramechanics.soil import SoilParams, resolve_soil
 
 #: The largest DEM ``roverpath plan`` reads: 8192² cells, planned coarse-to-fine beyond 4096²
 #: (``--planner-mode auto``, docs/planning.md "Planning at scale").
@@ -63,8 +73,8 @@ CLI_MAX_CELLS = 8192 * 8192
 
 #: The planner options ``roverpath plan`` takes (``--w-b`` …), their defaults and help from
 #: :data:`roverpath.pipeline.inputs.PLANNER_OPTIONS`, the API schema's too.
-PLANNER_ARGS: dict[str, type] = {
-    "max_inclination_deg": float,
+PLANNER_ARGS: dict[str, Any] = {
+    "max_inclination_deg": inclination_arg,
     "w_b": float,
     "w_l_min": float,
     "w_l_max": float,
@@ -88,8 +98,7 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("--z-scale-m", type=float, help="metres per grey level (PNG height maps)")
     add_window_arguments(p)
     add_endpoint_options(p)
-    p.add_argument("--rover", default="default", help="rover preset (default: default)")
-    p.add_argument("--soil", help="soil preset (used by the simulation)")
+    add_rover_soil_options(p, default_rover="default")
     p.add_argument(
         "--soil-map",
         help="soil-class raster beside the DEM, same grid (.npy, GeoTIFF, CSV, 8-bit PNG)",
@@ -157,8 +166,11 @@ def _demo_terrain(args: argparse.Namespace) -> Terrain:
 
 
 def run_plan(args: argparse.Namespace) -> int:
-    if args.soil is not None:
-        soil_preset(args.soil)  # refuse an unknown soil before planning
+    # rover and soil first: a bad preset or file is refused before the DEM is read
+    rover = resolve_rover(rover_request(args))
+    soil = resolve_soil(soil_request(args))
+    rover, climb = resolve_max_inclination(rover, soil, args.max_inclination_deg)
+    max_inclination = max_inclination_dict(rover, climb)
     terrain = (
         read_dem(
             args.dem,
@@ -173,9 +185,6 @@ def run_plan(args: argparse.Namespace) -> int:
     )
     start, goal = _endpoints_m(args, terrain)
     soil_map = _soil_map(args, terrain)
-    rover = rover_preset(args.rover)
-    if args.max_inclination_deg is not None:
-        rover = rover.with_overrides(max_inclination_deg=args.max_inclination_deg)
     spec = PlannerSpec(
         sweep=SweepSpec(
             w_b=args.w_b,
@@ -190,9 +199,9 @@ def run_plan(args: argparse.Namespace) -> int:
         mode=args.planner_mode,
     )
     if not args.plan_only:
-        return _run_full(args, terrain, start, goal, rover, spec, soil_map)
+        return _run_full(args, terrain, start, goal, rover, spec, soil, soil_map, max_inclination)
     result = plan_candidates(terrain, start, goal, rover, spec, soil_map=soil_map)
-    payload = planning_document(result)
+    payload = planning_document(result, max_inclination)
     write_json(payload, args.out, to_stdout=args.json)
     if not args.json:
         print(format_plan(result))
@@ -254,9 +263,11 @@ def _run_full(
     goal: tuple[float, float],
     rover: Rover,
     spec: PlannerSpec,
+    soil: SoilParams,
     soil_map: SoilMap | None = None,
+    max_inclination: dict[str, Any] | None = None,
 ) -> int:
-    params = DynamicsParams(rover=rover)
+    params = DynamicsParams.for_rover(rover)
     if args.dt_s is not None:
         params = params.with_sim(dt_s=args.dt_s)
     if args.speed_m_s is not None:
@@ -276,10 +287,11 @@ def _run_full(
         goal,
         rover,
         spec,
-        soil=args.soil,
+        soil=soil,
         params=params,
         soil_map=soil_map,
         uncertainty=uncertainty,
+        max_inclination=max_inclination,
     )
     payload = result.to_dict()
     operator_paths = []
@@ -289,7 +301,7 @@ def _run_full(
             terrain,
             pts,
             rover,
-            args.soil,
+            soil,
             {"dt_s": params.sim.dt_s, "speed_m_s": params.follower.speed_m_s},
             soil_map=soil_map,
         )

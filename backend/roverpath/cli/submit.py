@@ -18,8 +18,12 @@ from roverpath.cli.common import (
     EXIT_NO_PATH,
     add_api_options,
     add_endpoint_options,
+    add_rover_soil_options,
     add_window_arguments,
+    inclination_arg,
     refuse_window_without_dem,
+    rover_request,
+    soil_request,
     table,
     write_json,
 )
@@ -45,9 +49,13 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("--z-scale-m", type=float, help="metres per grey level (PNG height maps)")
     add_window_arguments(p)
     add_endpoint_options(p)
-    p.add_argument("--rover", help="rover preset")
-    p.add_argument("--soil", help="soil preset")
+    add_rover_soil_options(p, default_rover=None)
     p.add_argument("--max-candidates", type=int, help="candidate cap (6)")
+    p.add_argument(
+        "--max-inclination-deg",
+        type=inclination_arg,
+        help="roll/pitch threshold in degrees, or auto (the rover's: 15 for the default)",
+    )
     p.add_argument("--w-l-step", type=float, help="sweep step of W_L (0.01)")
     p.add_argument("--no-wait", action="store_true", help="print the plan id and return")
     p.add_argument("--timeout-s", type=float, default=600.0, help="give up waiting after (600)")
@@ -129,6 +137,7 @@ def _endpoints(args: argparse.Namespace) -> dict[str, tuple[float, float]]:
 
 
 def _submit(api: RoverpathClient, args: argparse.Namespace) -> int:
+    rover, soil = rover_request(args), soil_request(args)  # refused before any upload
     endpoints = _endpoints(args)
     if args.dem:
         if not Path(args.dem).is_file():
@@ -165,7 +174,11 @@ def _submit(api: RoverpathClient, args: argparse.Namespace) -> int:
     )
     planner = {
         k: v
-        for k, v in (("max_candidates", args.max_candidates), ("w_l_step", args.w_l_step))
+        for k, v in (
+            ("max_candidates", args.max_candidates),
+            ("w_l_step", args.w_l_step),
+            ("max_inclination_deg", args.max_inclination_deg),
+        )
         if v is not None
     }
     plan = api.submit_plan(
@@ -176,8 +189,8 @@ def _submit(api: RoverpathClient, args: argparse.Namespace) -> int:
         goal_map=endpoints.get("goal_map"),
         start_lonlat=endpoints.get("start_lonlat"),
         goal_lonlat=endpoints.get("goal_lonlat"),
-        rover=args.rover,
-        soil=args.soil,
+        rover=rover,
+        soil=soil,
         planner=planner or None,
     )
     print(

@@ -12,6 +12,7 @@ import json
 import math
 from typing import Any
 
+from roverpath.cli.common import soil_request
 from roverpath.errors import InputError
 from roverpath.rover import STANDARD_GRAVITY_M_S2
 from roverpath.terramechanics import (
@@ -22,6 +23,7 @@ from roverpath.terramechanics import (
     soil_preset,
     solve_sinkage,
 )
+from roverpath.terramechanics.soil import resolve_soil
 
 _OUTPUT_KEYS = (
     ("sinkage_m", "m"),
@@ -46,10 +48,16 @@ def add_parser(subparsers: Any) -> None:
             "Frame: x forward, y left, z up; Fy opposes the side slip."
         ),
     )
-    parser.add_argument(
+    soil = parser.add_mutually_exclusive_group()
+    soil.add_argument(
         "--soil",
         default=DEFAULT_SOIL_NAME,
         help=f"soil preset, one of {', '.join(sorted(SOIL_PRESETS))} (default {DEFAULT_SOIL_NAME})",
+    )
+    soil.add_argument(
+        "--soil-file",
+        metavar="FILE",
+        help="a JSON soil object (the fields of a soil of GET /api/v1/presets)",
     )
     parser.add_argument("--load-n", type=float, default=64.68, help="wheel load W in N (64.68)")
     parser.add_argument(
@@ -91,7 +99,7 @@ def solve(args: argparse.Namespace) -> dict[str, Any]:
             field="slip_angle_deg",
         )
     model = ContactModel(
-        soil=soil_preset(args.soil),
+        soil=resolve_soil(soil_request(args)) if args.soil_file else soil_preset(args.soil),
         wheel=WheelParams(wheel_radius_m=args.radius_m, wheel_width_m=args.width_m),
         gravity_m_s2=args.gravity_m_s2,
     )
