@@ -48,6 +48,7 @@ from roverpath.pipeline.result import (
     planning_document,
     recommend_blocks,
     result_document,
+    simulation_settings,
 )
 from roverpath.store import Store
 from roverpath.store.records import (
@@ -563,6 +564,7 @@ def _evaluate(store: Store, plan_id: str) -> bool:
         recommendation,
         soil_name=inputs.soil_name,
         soil=inputs.soil,
+        settings=simulation_settings(inputs.soil_name, inputs.dynamics_params()),
         uncertainty=inputs.uncertainty,
         samples=samples,
     )
