@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from roverpath.cli import main
-from roverpath.dynamics import DynamicsParams
+from roverpath.dynamics import DynamicsParams, simulate_path
 from roverpath.dynamics import params as kp
 from roverpath.dynamics.simulate import static_sinkage_m
 from roverpath.errors import InputError
@@ -23,6 +23,7 @@ from roverpath.planning import PlannerSpec, plan_candidates
 from roverpath.planning.features import compute_edge_features, contact_points, footprint_stencil
 from roverpath.rover import BODY_GRAVITY_M_S2, ROVER_PRESETS, DriveSpec, Rover, rover_preset
 from roverpath.services.presets import presets
+from roverpath.terrain import make_terrain
 from roverpath.terrain.fractal import DEFAULT_DEMO_SPEC, FractalSpec, fractal_terrain
 from roverpath.terramechanics.climb import DEFAULT_SLIP_LIMIT, climb_limit, static_stability_deg
 from roverpath.terramechanics.soil import SOIL_PRESETS, resolve_soil
@@ -75,6 +76,7 @@ def test_the_default_rover_gives_the_default_dynamics_bit_for_bit() -> None:
         ({"drive": DriveSpec(winding_resistance_ohm=1.1)}, kp.K_DRIVE_MOTOR + kp.M_R, 1.1),
         ({"drive": DriveSpec(gear_efficiency=0.8)}, kp.K_DRIVE_MOTOR + kp.M_ETA, 0.8),
         ({"drive": DriveSpec(idle_power_w=3.0)}, kp.K_DRIVE_MOTOR + kp.M_IDLE, 3.0),
+        ({"drive": DriveSpec(spin_inertia_kg_m2=0.05)}, kp.K_SPIN_J, 0.05),
         ({"mass_kg": 40.0}, kp.K_MASS, 40.0),
         ({"wheel_radius_m": 0.12}, kp.K_RADIUS, 0.12),
     ],
@@ -115,6 +117,26 @@ def test_static_sinkage_on_the_moon_follows_the_rigid_wheel_power_law(soil_name:
     n = soil.sinkage_exponent_n
     assert moon < earth
     assert moon / earth == pytest.approx((1.62 / 9.80665) ** (2 / (2 * n + 1)), rel=0.02)
+
+
+@pytest.mark.parametrize("name", sorted(ROVER_PRESETS))
+@pytest.mark.parametrize("soil_name", ["lunar-regolith-simulant", "lete-sand"])
+def test_every_preset_drives_a_straight_path_on_flat_ground(name: str, soil_name: str) -> None:
+    # soft and firm soil at the default 4 ms step: each preset's scaled inertias keep the
+    # step stable (the K10-class rover with the default rover's 0.015 kg·m² wheel did not)
+    terrain = make_terrain(np.zeros((30, 30)), 0.2, "npy")
+    path = np.array([[1.0, 3.0, 0.0], [2.0, 3.0, 0.0], [3.0, 3.0, 0.0]])
+    params = DynamicsParams.for_rover(ROVER_PRESETS[name]).with_sim(max_drive_s=60.0)
+    run = simulate_path(terrain, path, params, SOIL_PRESETS[soil_name])
+    assert run.status == "reached", run.event
+
+
+def test_wheel_spin_inertia_scales_with_mass_and_radius_squared() -> None:
+    assert Rover().spin_inertia_kg_m2 == 0.015
+    bigger = Rover(mass_kg=2 * Rover().mass_kg, wheel_radius_m=0.18)
+    assert bigger.spin_inertia_kg_m2 == pytest.approx(0.015 * 2 * 4)
+    given = Rover.from_dict({"drive": {"spin_inertia_kg_m2": 0.2}})
+    assert DynamicsParams.for_rover(given).drive.spin_inertia_kg_m2 == 0.2
 
 
 # --- bad fields ----------------------------------------------------------------------------------

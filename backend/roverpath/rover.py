@@ -38,6 +38,10 @@ BODY_GRAVITY_M_S2: dict[str, float] = {
 #: 0.5 × 0.4 × 0.15 m plus four 1.1 kg wheels at the hubs, rounded; docs/dynamics.md).
 DEFAULT_INERTIA_KG_M2 = (0.6, 0.8, 1.2)
 
+#: Spin inertia of each of the default rover's wheels about its axle, the rotor's reflected through
+#: the gear included, kg·m² (docs/dynamics.md).
+DEFAULT_SPIN_INERTIA_KG_M2 = 0.015
+
 #: Bounds of every number of a rover: field → (low, high); the low bound is exclusive for the
 #: fields in :data:`EXCLUSIVE_LOW`, the high bound always inclusive. Wide enough for a 1 kg
 #: micro-rover to a 10 t vehicle; a value outside is a typo or a unit slip (mm for m, g for kg).
@@ -57,6 +61,7 @@ RANGES: dict[str, tuple[float, float]] = {
     "drive.gear_efficiency": (0.0, 1.0),
     "drive.torque_limit_nm": (0.0, 1e5),
     "drive.idle_power_w": (0.0, 1e4),
+    "drive.spin_inertia_kg_m2": (0.0, 100.0),
     "steering.rate_limit_deg_s": (0.0, 360.0),
     "steering.angle_limit_deg": (0.0, 90.0),
 }
@@ -67,6 +72,7 @@ EXCLUSIVE_LOW = frozenset(
         "inertia_kg_m2",
         "drive.gear_efficiency",
         "drive.torque_limit_nm",
+        "drive.spin_inertia_kg_m2",
         "steering.rate_limit_deg_s",
         "steering.angle_limit_deg",
     }
@@ -98,6 +104,9 @@ class DriveSpec:
     winding resistance R, gear ratio N and efficiency η, the joint torque limit of the wheel's
     rate controller, and the power its driver electronics draw whenever the rover runs
     (:class:`roverpath.dynamics.params.MotorParams` has the electrical model).
+    ``spin_inertia_kg_m2`` is each wheel's inertia about its axle with the rotor's reflected
+    through the gear; None: the default rover's 0.015 kg·m² scaled by the rule of
+    :attr:`Rover.spin_inertia_kg_m2`.
     """
 
     torque_constant_nm_a: float = 0.0234
@@ -106,10 +115,12 @@ class DriveSpec:
     gear_efficiency: float = 0.6
     torque_limit_nm: float = 6.0
     idle_power_w: float = 1.0
+    spin_inertia_kg_m2: float | None = None
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            _check_number(f"drive.{f.name}", getattr(self, f.name))
+            if getattr(self, f.name) is not None:
+                _check_number(f"drive.{f.name}", getattr(self, f.name))
 
 
 @dataclass(frozen=True)
@@ -224,6 +235,20 @@ class Rover:
             zz0 * m * ((w2 + t2) / (d.wheelbase_m**2 + d.track_m**2)),
         )
 
+    @property
+    def spin_inertia_kg_m2(self) -> float:
+        """Each wheel's spin inertia (axle, rotor reflected), kg·m²: the given one, or the
+        default rover's :data:`DEFAULT_SPIN_INERTIA_KG_M2` scaled as a wheel of mass ∝ the
+        rover's and radius r: J = J₀·(m/m₀)·(r/r₀)² (docs/dynamics.md)."""
+        if self.drive.spin_inertia_kg_m2 is not None:
+            return self.drive.spin_inertia_kg_m2
+        d = _DEFAULT_GEOMETRY
+        return (
+            DEFAULT_SPIN_INERTIA_KG_M2
+            * (self.mass_kg / d.mass_kg)
+            * (self.wheel_radius_m / d.wheel_radius_m) ** 2
+        )
+
     def with_overrides(self, **changes: Any) -> Rover:
         return replace(self, **changes)
 
@@ -249,7 +274,11 @@ class Rover:
             "max_inclination_deg": self.max_inclination_deg,
             "inertia_kg_m2": {"xx": xx, "yy": yy, "zz": zz},
             "inertia_given": self.inertia_kg_m2 is not None,
-            "drive": {f.name: getattr(self.drive, f.name) for f in fields(self.drive)},
+            "drive": {
+                **{f.name: getattr(self.drive, f.name) for f in fields(self.drive)},
+                "spin_inertia_kg_m2": self.spin_inertia_kg_m2,
+            },
+            "spin_inertia_given": self.drive.spin_inertia_kg_m2 is not None,
             "steering": {f.name: getattr(self.steering, f.name) for f in fields(self.steering)},
             "gravity_m_s2": self.gravity_m_s2,
             "body": self.body,
@@ -301,6 +330,7 @@ _KNOWN = frozenset(
         *_SCALARS,
         "inertia_kg_m2",
         "inertia_given",
+        "spin_inertia_given",
         "drive",
         "steering",
         "gravity_m_s2",
@@ -370,7 +400,10 @@ def _rover_of(d: Mapping[str, Any]) -> Rover:
                 field="inertia_kg_m2",
             )
         changes["inertia_kg_m2"] = _check_inertia((inertia["xx"], inertia["yy"], inertia["zz"]))
-    changes["drive"] = _group(d, "drive", DriveSpec)
+    drive = d.get("drive")
+    if isinstance(drive, Mapping) and d.get("spin_inertia_given", True) is False:
+        drive = {k: v for k, v in drive.items() if k != "spin_inertia_kg_m2"}  # an echo: scaled
+    changes["drive"] = _group({"drive": drive}, "drive", DriveSpec)
     changes["steering"] = _group(d, "steering", SteeringSpec)
     body, gravity = d.get("body"), d.get("gravity_m_s2")
     if body is not None and body not in BODY_GRAVITY_M_S2:
@@ -435,8 +468,8 @@ ROVER_PRESETS: dict[str, Rover] = {
                 "the published figures used are: about 10 kg, four wheels, the Moon. Wheel "
                 "radius 0.06 m, width 0.05 m, wheelbase and track 0.36 m, centre-of-mass height "
                 "0.15 m, the drive motor of the default rover with a 1.5 N·m torque limit and "
-                "0.5 W idle power, the default steering, the inertias scaled from the default "
-                "rover: roverpath assumption, not Rashid's design values."
+                "0.5 W idle power, the default steering, the chassis and wheel spin inertias "
+                "scaled from the default rover: roverpath assumption, not Rashid's design values."
             ),
         ),
         Rover(
@@ -462,8 +495,9 @@ ROVER_PRESETS: dict[str, Rover] = {
                 "used are: about 100 kg, four-wheel drive and four-wheel steering, tested on "
                 "Earth. Wheel radius 0.15 m, width 0.12 m, wheelbase 0.80 m, track 0.70 m, "
                 "centre-of-mass height 0.35 m, the motors (k_t 0.06 N·m/A, 0.6 Ω, 100:1 at "
-                "70 %, 30 N·m limit, 5 W idle), a 30 °/s steering rate and the inertias scaled "
-                "from the default rover: roverpath assumption, not K10's design values."
+                "70 %, 30 N·m limit, 5 W idle), a 30 °/s steering rate and the chassis and wheel "
+                "spin inertias scaled from the default rover: roverpath assumption, not "
+                "K10's design values."
             ),
         ),
     )

@@ -409,6 +409,13 @@ class DriveOptions(BaseModel):
     idle_power_w: FiniteFloat | None = rover_field(
         "drive.idle_power_w", _D.idle_power_w, " W", "driver electronics power while running"
     )
+    spin_inertia_kg_m2: FiniteFloat | None = Field(
+        default=None,
+        gt=RANGES["drive.spin_inertia_kg_m2"][0],
+        le=RANGES["drive.spin_inertia_kg_m2"][1],
+        description="each wheel's spin inertia, rotor reflected (absent: the default rover's "
+        "0.015 kg·m² scaled by mass and wheel radius², docs/dynamics.md)",
+    )
 
 
 class SteeringOptions(BaseModel):
@@ -484,6 +491,10 @@ class RoverSpec(BaseModel):
     )
     inertia_given: bool | None = Field(
         default=None, description="false: read inertia_kg_m2 as scaled (as an echo says)"
+    )
+    spin_inertia_given: bool | None = Field(
+        default=None,
+        description="false: read drive.spin_inertia_kg_m2 as scaled (as an echo says)",
     )
     drive: DriveOptions | None = None
     steering: SteeringOptions | None = None

@@ -195,7 +195,7 @@ class DynamicsParams:
     @classmethod
     def for_rover(cls, rover: Rover, **changes: Any) -> DynamicsParams:
         """The dynamics of ``rover``: its inertias and gravity (:class:`BodyParams`), its drive
-        motor and torque limit (:class:`DriveParams`), its steering limits
+        motor, torque limit and wheel spin inertia (:class:`DriveParams`), its steering limits
         (:class:`SteeringParams`); everything else at the default. ``changes`` replace whole
         groups. The default rover gets exactly ``DynamicsParams()``."""
         xx, yy, zz = rover.principal_inertia_kg_m2
@@ -209,6 +209,7 @@ class DynamicsParams:
             ),
             "drive": replace(
                 DriveParams(),
+                spin_inertia_kg_m2=rover.spin_inertia_kg_m2,
                 torque_limit_nm=d.torque_limit_nm,
                 motor=replace(
                     MotorParams(),
