@@ -327,3 +327,15 @@ def test_demo_plan_with_the_default_rover_is_unchanged_by_the_new_fields() -> No
     assert [c.path_xyz_m.tolist() for c in a.candidates] == [
         c.path_xyz_m.tolist() for c in b.candidates
     ]
+
+
+def test_wheel_takes_a_soil_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    soil = SOIL_PRESETS["dry-sand"].to_dict()
+    assert main(["wheel", "--soil", "dry-sand", "--slip", "0.3", "--json"]) == 0
+    by_name = json.loads(capsys.readouterr().out)
+    path = _write(tmp_path, "soil.json", soil)
+    assert main(["wheel", "--soil-file", path, "--slip", "0.3", "--json"]) == 0
+    by_file = json.loads(capsys.readouterr().out)
+    assert by_file == by_name
+    assert main(["wheel", "--soil-file", _write(tmp_path, "bad.json", {"cohesion_pa": 1})]) == 2
+    assert "soil.friction_angle_deg" in capsys.readouterr().err
