@@ -304,8 +304,8 @@ def run_monte_carlo(
             records = runner(
                 terrain,
                 candidate,
-                inputs.rover,
-                inputs.soil,
+                inputs.rover_ref,
+                inputs.soil_ref,
                 inputs.simulation_options,
                 inputs.uncertainty.to_dict(),
                 indices,
@@ -423,7 +423,7 @@ def run_simulation(
         # stage
         with guarded(f"plan {plan_id}: simulation of {label}") as outcome:
             extra = _soil_map_extra(store, record, inputs, should_stop)
-            args = (candidate, inputs.rover, inputs.soil, inputs.simulation_options)
+            args = (candidate, inputs.rover_ref, inputs.soil_ref, inputs.simulation_options)
             summary = _drive_in_corridor(
                 store,
                 record.terrain_id,
@@ -502,8 +502,8 @@ def run_operator_path(
         out = runner(
             terrain,
             path["waypoints_m"],
-            inputs.rover,
-            inputs.soil,
+            inputs.rover_ref,
+            inputs.soil_ref,
             inputs.simulation_options,
             **_soil_map_extra(store, record, inputs, None),
         )

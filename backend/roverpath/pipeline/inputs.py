@@ -19,6 +19,7 @@ holds it (:func:`candidate_path`).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -116,6 +117,20 @@ class PlanningInputs:
     soil: SoilParams = field(default_factory=lambda: resolve_soil(None))
     #: how ``planner.max_inclination_deg: auto`` was derived (None: a number or the rover's)
     climb: ClimbLimit | None = None
+    #: whether the request named a preset (True) or gave an object
+    rover_by_name: bool = True
+    soil_by_name: bool = True
+
+    @property
+    def rover_ref(self) -> str | Rover:
+        """What a job hands a stage as the rover: the preset's name when the request named
+        one (the simulation does not read the planner's threshold), else the rover itself."""
+        return self.rover_name if self.rover_by_name else self.rover
+
+    @property
+    def soil_ref(self) -> str | SoilParams:
+        """What a job hands a stage as the soil: the preset's name, or the soil itself."""
+        return self.soil_name if self.soil_by_name else self.soil
 
     def max_inclination_dict(self) -> dict[str, Any]:
         """The threshold the planner used and where it came from (the result's
@@ -213,6 +228,8 @@ def planning_inputs(request: dict[str, Any]) -> PlanningInputs:
         soil_map_id=request.get("soil_map_id"),
         soil=soil,
         climb=climb,
+        rover_by_name=not isinstance(request.get("rover"), Mapping),
+        soil_by_name=not isinstance(request.get("soil"), Mapping),
     )
 
 
