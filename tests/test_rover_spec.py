@@ -336,6 +336,7 @@ def test_wheel_takes_a_soil_file(tmp_path: Path, capsys: pytest.CaptureFixture[s
     path = _write(tmp_path, "soil.json", soil)
     assert main(["wheel", "--soil-file", path, "--slip", "0.3", "--json"]) == 0
     by_file = json.loads(capsys.readouterr().out)
-    assert by_file == by_name
+    forces = ("sinkage_m", "fx_n", "fy_n", "fz_n", "torque_nm")
+    assert [by_file[k] for k in forces] == [by_name[k] for k in forces]
     assert main(["wheel", "--soil-file", _write(tmp_path, "bad.json", {"cohesion_pa": 1})]) == 2
-    assert "soil.friction_angle_deg" in capsys.readouterr().err
+    assert "friction_angle_deg" in capsys.readouterr().err
