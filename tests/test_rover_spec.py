@@ -340,3 +340,18 @@ def test_wheel_takes_a_soil_file(tmp_path: Path, capsys: pytest.CaptureFixture[s
     assert [by_file[k] for k in forces] == [by_name[k] for k in forces]
     assert main(["wheel", "--soil-file", _write(tmp_path, "bad.json", {"cohesion_pa": 1})]) == 2
     assert "friction_angle_deg" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("soil_name", sorted(SOIL_PRESETS))
+def test_auto_is_where_the_steady_climbing_slip_reaches_the_limit(soil_name: str) -> None:
+    # the inverse question, answered by steady_state.climbing_slip's own bracketing: at the
+    # threshold auto gives, the wheel's steady climbing slip is the slip limit
+    from roverpath.terramechanics.contact import ContactModel
+    from roverpath.terramechanics.steady_state import climbing_slip
+    from roverpath.terramechanics.wheel import WheelParams
+
+    rover, soil = Rover(), SOIL_PRESETS[soil_name]
+    limit = climb_limit(rover, soil)
+    model = ContactModel(soil, WheelParams.from_rover(rover), rover.gravity_m_s2)
+    slip = climbing_slip(model, rover.static_wheel_load_n, math.radians(limit.max_inclination_deg))
+    assert slip == pytest.approx(DEFAULT_SLIP_LIMIT, abs=1e-6)
