@@ -24,6 +24,8 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from roverpath.terramechanics.soil import SoilParams
+
 from .draws import run_distribution_from_dict
 from .pareto import pareto_view
 from .uncertainty import (
@@ -39,7 +41,7 @@ def add_comparisons(
     samples: Mapping[str, Sequence[Mapping[str, Any]]] | None,
     spec: UncertaintySpec | None,
     *,
-    soil: str,
+    soil: str | SoilParams,
 ) -> dict[str, Any]:
     """``result`` with ``pareto`` (and, given samples, ``uncertainty``) added, in place; its
     ``operator_paths``, when it has any, take part (module docstring). Running it again on

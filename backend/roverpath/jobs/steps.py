@@ -49,6 +49,7 @@ from roverpath.pipeline.result import (
     planning_document,
     recommend_blocks,
     result_document,
+    simulation_settings,
 )
 from roverpath.store import Store
 from roverpath.store.records import (
@@ -232,7 +233,7 @@ def _plan(
     )
     saved = store.plans.save_planning(
         plan_id,
-        planning_document(result),
+        planning_document(result, inputs.max_inclination_dict()),
         status=SIMULATING,
         stage="simulating" if labels else "evaluating",
         fraction=PLANNING_DONE_FRACTION,
@@ -304,8 +305,8 @@ def run_monte_carlo(
             records = runner(
                 terrain,
                 candidate,
-                inputs.rover_name,
-                inputs.soil_name,
+                inputs.rover_ref,
+                inputs.soil_ref,
                 inputs.simulation_options,
                 inputs.uncertainty.to_dict(),
                 indices,
@@ -423,7 +424,7 @@ def run_simulation(
         # stage
         with guarded(f"plan {plan_id}: simulation of {label}") as outcome:
             extra = _soil_map_extra(store, record, inputs, should_stop)
-            args = (candidate, inputs.rover_name, inputs.soil_name, inputs.simulation_options)
+            args = (candidate, inputs.rover_ref, inputs.soil_ref, inputs.simulation_options)
             summary = _drive_in_corridor(
                 store,
                 record.terrain_id,
@@ -508,8 +509,8 @@ def run_operator_path(
         out = runner(
             terrain,
             path["waypoints_m"],
-            inputs.rover_name,
-            inputs.soil_name,
+            inputs.rover_ref,
+            inputs.soil_ref,
             inputs.simulation_options,
             **_soil_map_extra(store, record, inputs, None),
         )
@@ -541,8 +542,8 @@ def run_operator_path(
                 chunk = mc_runner(
                     terrain,
                     {"smoothed_xyz": out["smoothed_xyz"]},
-                    inputs.rover_name,
-                    inputs.soil_name,
+                    inputs.rover_ref,
+                    inputs.soil_ref,
                     inputs.simulation_options,
                     spec.to_dict(),
                     indices,
@@ -598,6 +599,8 @@ def _evaluate(store: Store, plan_id: str) -> bool:
         blocks,
         recommendation,
         soil_name=inputs.soil_name,
+        soil=inputs.soil,
+        settings=simulation_settings(inputs.soil_name, inputs.dynamics_params()),
         uncertainty=inputs.uncertainty,
         samples=samples,
     )

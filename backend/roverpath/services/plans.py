@@ -420,7 +420,7 @@ def merged_result(store: Store, record: PlanRecord) -> dict[str, Any] | None:
     return with_operator_paths(
         result,
         paths,
-        soil_name=inputs.soil_name,
+        soil=inputs.soil_ref,
         uncertainty=inputs.uncertainty,
         samples=samples,
     )
