@@ -30,6 +30,8 @@ import numpy.typing as npt
 from roverpath.terramechanics.fast import P_TAN_PHI, wheel_forces_kernel
 
 from .params import (
+    K_ARRIVAL_RADIUS,
+    K_ARRIVAL_RISE,
     K_C_NORMAL,
     K_C_STICK,
     K_CONTROL_DT,
@@ -159,8 +161,13 @@ X_POWER, X_ENERGY = 42, 43
     U_T_MAX_ROLL,
     U_T_MAX_PITCH,
     U_ROLLOVER_AXIS,
-) = range(20)
-N_SUMMARY = 20
+    U_CLOSEST_GOAL,
+    U_REACH_RULE,
+) = range(22)
+N_SUMMARY = 22
+
+# --- how a goal was reached (:func:`goal_outcome`) -------------------------------------------
+GOAL_NOT_YET, GOAL_WITHIN, GOAL_PASSED = 0, 1, 2
 
 
 # --- small vector helpers -----------------------------------------------------------------------
@@ -588,7 +595,12 @@ def step_kernel(
 def nearest_on_path(
     path: FloatArray, cum: FloatArray, x: float, y: float, hint: int
 ) -> tuple[int, float, float]:
-    """(segment, progress along the path m, signed cross-track error m, + left) near ``hint``."""
+    """(segment, progress along the path m, signed cross-track error m, + left) near ``hint``.
+
+    Behind the start the first segment extends (progress negative); the last one does not
+    extend past the goal: progress never exceeds the path's length, and past the goal the
+    cross-track error is the distance to the goal (signed by the side of the last segment).
+    """
     n = path.shape[0]
     lo = max(0, hint - 10)
     hi = min(n - 2, hint + 30)
@@ -597,8 +609,8 @@ def nearest_on_path(
         sx, sy = path[j + 1, 0] - path[j, 0], path[j + 1, 1] - path[j, 1]
         ll = sx * sx + sy * sy
         t = 0.0 if ll == 0.0 else ((x - path[j, 0]) * sx + (y - path[j, 1]) * sy) / ll
-        # the end segments extend beyond the ends: behind the start progress is negative
-        t = min(max(t, 0.0 if j > 0 else -1e9), 1.0 if j < n - 2 else 1e9)
+        # the first segment extends behind the start (progress negative); none past the goal
+        t = min(max(t, 0.0 if j > 0 else -1e9), 1.0)
         qx, qy = path[j, 0] + t * sx - x, path[j, 1] + t * sy - y
         d2 = qx * qx + qy * qy
         if d2 < best_d2:
@@ -608,6 +620,25 @@ def nearest_on_path(
     xte = math.sqrt(best_d2) * (1.0 if side >= 0.0 else -1.0)
     progress = cum[best] + best_t * (cum[best + 1] - cum[best])
     return best, progress, xte
+
+
+@numba.njit(cache=True)
+def goal_outcome(
+    k: FloatArray, goal_distance_m: float, closest_m: float, progress_m: float, length_m: float
+) -> int:
+    """Whether the goal is reached (``OutcomeParams``): ``GOAL_WITHIN`` the tolerance, or
+    ``GOAL_PASSED`` in the final approach (less than the look-ahead of path left) with the
+    closest approach so far (``closest_m``, this step's distance included) within the arrival
+    radius and the distance risen the arrival rise above it; else ``GOAL_NOT_YET``."""
+    if goal_distance_m < k[K_GOAL_TOL]:
+        return GOAL_WITHIN
+    if (
+        progress_m + k[K_LOOKAHEAD] >= length_m
+        and closest_m <= k[K_ARRIVAL_RADIUS]
+        and goal_distance_m > closest_m + k[K_ARRIVAL_RISE]
+    ):
+        return GOAL_PASSED
+    return GOAL_NOT_YET
 
 
 @numba.njit(cache=True)
@@ -663,7 +694,8 @@ def pure_pursuit(
 # A run's loop state between slices (:func:`run_slice`): the two state buffers, the controls,
 # the last step's diagnostics, the stuck-detector ring, the low-pass filters, and these scalars.
 F_NEXT_RING_T, F_SPEED_INT, F_ENERGY, F_LENGTH, F_NEXT_OUT, F_PROGRESS, F_XTE = range(7)
-N_CARRY_F = 7
+F_CLOSEST_GOAL = 7
+N_CARRY_F = 8
 I_RING_COUNT, I_HINT, I_STATUS, I_ROWS, I_STEP = range(5)
 N_CARRY_I = 5
 
@@ -693,6 +725,7 @@ def run_start(
     fs = np.zeros(N_CARRY_F)
     ints = np.zeros(N_CARRY_I, dtype=np.int64)
     ints[I_STATUS] = RUNNING
+    fs[F_CLOSEST_GOAL] = 1e300
     for a_ in range(N_SUMMARY):
         summary[a_] = 0.0
     return xs, u, diag, ring, filt, fs, ints
@@ -747,6 +780,7 @@ def run_slice(
     next_out = fs[F_NEXT_OUT]
     progress = fs[F_PROGRESS]
     xte = fs[F_XTE]
+    closest = fs[F_CLOSEST_GOAL]
     ring_count = ints[I_RING_COUNT]
     hint = ints[I_HINT]
     status = ints[I_STATUS]
@@ -831,14 +865,18 @@ def run_slice(
                     )
         # --- outcomes ---------------------------------------------------------------------------
         gx, gy = xa[S_P] - goal_x, xa[S_P + 1] - goal_y
+        goal_dist = math.sqrt(gx * gx + gy * gy)
+        closest = min(closest, goal_dist)
+        goal = goal_outcome(k, goal_dist, closest, progress, total_len)
         if abs(roll) > k[K_ROLL_LIM] or abs(pitch) > k[K_PITCH_LIM]:
             status = ROLLOVER
             over_roll = abs(roll) > k[K_ROLL_LIM]
             summary[U_DETAIL] = roll if over_roll else pitch
             summary[U_ROLLOVER_AXIS] = 0.0 if over_roll else 1.0
-        elif math.sqrt(gx * gx + gy * gy) < k[K_GOAL_TOL]:
+        elif goal != GOAL_NOT_YET:
             status = REACHED
-            summary[U_DETAIL] = math.sqrt(gx * gx + gy * gy)
+            summary[U_DETAIL] = goal_dist if goal == GOAL_WITHIN else closest
+            summary[U_REACH_RULE] = goal
         elif abs(xte) > k[K_MAX_XTE]:
             status = DEVIATED
             summary[U_DETAIL] = xte
@@ -900,6 +938,7 @@ def run_slice(
     fs[F_NEXT_OUT] = next_out
     fs[F_PROGRESS] = progress
     fs[F_XTE] = xte
+    fs[F_CLOSEST_GOAL] = closest
     ints[I_RING_COUNT] = ring_count
     ints[I_HINT] = hint
     ints[I_STATUS] = status
@@ -923,6 +962,7 @@ def run_finish(
     summary[U_CROSS_TRACK] = fs[F_XTE]
     summary[U_ENERGY_J] = fs[F_ENERGY]
     summary[U_LENGTH] = fs[F_LENGTH]
+    summary[U_CLOSEST_GOAL] = fs[F_CLOSEST_GOAL] if fs[F_CLOSEST_GOAL] < 1e300 else -1.0
     for a_ in range(N_STATE):
         final_state[a_] = xs[0, a_]
     return int(ints[I_ROWS])

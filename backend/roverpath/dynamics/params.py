@@ -123,7 +123,13 @@ class FollowerParams:
 class OutcomeParams:
     """Tolerances of the run outcomes (docs/dynamics.md).
 
-    * reached: the rover's centre within ``goal_tolerance_m`` of the goal (horizontal).
+    * reached: the rover's centre within ``goal_tolerance_m`` of the goal (horizontal); or,
+      in the final approach (the look-ahead point is the goal: less than ``lookahead_m`` of
+      path left), the rover passing the goal within ``arrival_radius_m``: its distance to the
+      goal has risen ``arrival_rise_m`` above the closest approach while within that radius.
+      A rover whose turning circle cannot close onto a path that curls into its goal passes
+      beside it instead of onto it; 0.2 m is less than half the track (0.23 m), so the goal
+      passed under the body between the wheel tracks. The event's detail names the rule.
     * rollover: |roll| or |pitch| past the static stability angle of the geometry,
       atan((track/2)/h_com) and atan((wheelbase/2)/h_com), times ``stability_fraction``.
     * deviated: cross-track error to the reference path above ``max_cross_track_m``.
@@ -132,6 +138,8 @@ class OutcomeParams:
     """
 
     goal_tolerance_m: float = 0.10
+    arrival_radius_m: float = 0.20
+    arrival_rise_m: float = 0.005
     stability_fraction: float = 1.0
     max_cross_track_m: float = 0.5
     stuck_window_s: float = 20.0
@@ -266,6 +274,7 @@ class DynamicsParams:
         k[K_DT], k[K_OUT_DT], k[K_SETTLE] = m.dt_s, 1.0 / m.output_hz, m.settle_s
         k[K_INDEX_DELAY], k[K_INDEX_TAU] = m.index_delay_s, m.index_filter_s
         k[K_LOADED] = m.loaded_fraction * r.static_wheel_load_n
+        k[K_ARRIVAL_RADIUS], k[K_ARRIVAL_RISE] = o.arrival_radius_m, o.arrival_rise_m
         return k
 
     def to_dict(self) -> dict[str, Any]:
@@ -335,4 +344,5 @@ K_SPEED, K_LOOKAHEAD, K_KAPPA_MAX, K_SPEED_KP, K_SPEED_KI, K_RAMP = 44, 45, 46, 
 K_GOAL_TOL, K_MAX_XTE, K_ROLL_LIM, K_PITCH_LIM, K_STUCK_WIN, K_STUCK_MIN = 50, 51, 52, 53, 54, 55
 K_DT, K_OUT_DT, K_SETTLE, K_INDEX_DELAY, K_INDEX_TAU, K_LOADED = 56, 57, 58, 59, 60, 61
 K_CONTROL_DT = 62
-N_K = 63
+K_ARRIVAL_RADIUS, K_ARRIVAL_RISE = 63, 64
+N_K = 65

@@ -363,3 +363,76 @@ def step(m: Model, x: State, u: Control) -> tuple[State, list[Wheel]]:
         step=x.step + 1,
     )
     return new, wheels
+
+
+# --- path follower and goal rule (the compiled run's :func:`kn.nearest_on_path`,
+# :func:`kn.point_at` and :func:`kn.goal_outcome`) -------------------------------------------
+def nearest_on_path(
+    path_xy_m: FloatArray, cum_m: FloatArray, x_m: float, y_m: float, hint: int
+) -> tuple[int, float, float]:
+    """(segment, progress m, signed cross-track error m, + left) of the point nearest to
+    (x, y) on the segments ``hint − 10 … hint + 30`` (the follower's search window).
+
+    The first segment extends behind the start, so there progress is negative; the last one
+    ends at the goal, so progress never exceeds the path's length and past the goal the
+    cross-track error is the distance to the goal. The first segment of the window at the
+    smallest distance wins; the sign is the side of that segment's direction.
+    """
+    n = len(path_xy_m)
+    p = np.array([x_m, y_m])
+    best: tuple[float, int, float] | None = None
+    for j in range(max(0, hint - 10), min(n - 2, hint + 30) + 1):
+        a, b = path_xy_m[j, :2], path_xy_m[j + 1, :2]
+        seg = b - a
+        ll = float(seg @ seg)
+        t = 0.0 if ll == 0.0 else float((p - a) @ seg) / ll
+        t = min(max(t, -1e9 if j == 0 else 0.0), 1.0)
+        d2 = float(np.sum((a + t * seg - p) ** 2))
+        if best is None or d2 < best[0]:
+            best = (d2, j, t)
+    assert best is not None
+    d2, j, t = best
+    seg = path_xy_m[j + 1, :2] - path_xy_m[j, :2]
+    rel = p - path_xy_m[j, :2]
+    left = seg[0] * rel[1] - seg[1] * rel[0] >= 0.0
+    progress = cum_m[j] + t * (cum_m[j + 1] - cum_m[j])
+    return j, float(progress), math.sqrt(d2) * (1.0 if left else -1.0)
+
+
+def lookahead_point(
+    path_xy_m: FloatArray, cum_m: FloatArray, progress_m: float, lookahead_m: float
+) -> tuple[float, float]:
+    """Pure pursuit's target: the path point ``lookahead_m`` beyond ``progress_m``; the final
+    point when less than the look-ahead is left (it never runs past the goal)."""
+    s = progress_m + lookahead_m
+    if s >= cum_m[-1]:
+        return float(path_xy_m[-1, 0]), float(path_xy_m[-1, 1])
+    x = float(np.interp(s, cum_m, path_xy_m[:, 0]))
+    y = float(np.interp(s, cum_m, path_xy_m[:, 1]))
+    return x, y
+
+
+def goal_outcome(
+    params: DynamicsParams,
+    goal_distance_m: float,
+    closest_m: float,
+    progress_m: float,
+    length_m: float,
+) -> int:
+    """Whether this step reaches the goal (:class:`~roverpath.dynamics.params.OutcomeParams`):
+
+    * ``kn.GOAL_WITHIN``: the centre is within the goal tolerance;
+    * ``kn.GOAL_PASSED``: in the final approach (less than the look-ahead of path left, so
+      the rover aims at the goal itself), its closest approach so far ``closest_m`` lies
+      within the arrival radius and the distance has since risen by the arrival rise: it
+      passed beside the goal and is now driving away;
+    * ``kn.GOAL_NOT_YET`` otherwise.
+    """
+    o = params.outcome
+    if goal_distance_m < o.goal_tolerance_m:
+        return kn.GOAL_WITHIN
+    final_approach = progress_m + params.follower.lookahead_m >= length_m
+    moving_away = goal_distance_m > closest_m + o.arrival_rise_m
+    if final_approach and closest_m <= o.arrival_radius_m and moving_away:
+        return kn.GOAL_PASSED
+    return kn.GOAL_NOT_YET

@@ -276,7 +276,15 @@ def _event(status: str, u: FloatArray, length: float, params: DynamicsParams) ->
     t = float(u[kn.U_T_EVENT])
     detail_value = float(u[kn.U_DETAIL])
     o = params.outcome
-    if status == "reached":
+    closest = float(u[kn.U_CLOSEST_GOAL])
+    progress = float(u[kn.U_PROGRESS])
+    final_approach = progress + params.follower.lookahead_m >= length
+    if status == "reached" and int(u[kn.U_REACH_RULE]) == kn.GOAL_PASSED:
+        detail = (
+            f"passed the goal {detail_value:.3f} m away (closest approach; within the arrival "
+            f"radius {o.arrival_radius_m} m, outside the tolerance {o.goal_tolerance_m} m)"
+        )
+    elif status == "reached":
         detail = f"within {detail_value:.3f} m of the goal (tolerance {o.goal_tolerance_m} m)"
     elif status == "rollover":
         which = "roll" if bool(u[kn.U_ROLLOVER_AXIS] == 0.0) else "pitch"
@@ -297,6 +305,11 @@ def _event(status: str, u: FloatArray, length: float, params: DynamicsParams) ->
         )
     else:
         detail = f"{detail_value:.2f} m of the path left when the time limit ran out"
+    if status in ("deviated", "timeout", "stuck") and final_approach:
+        detail += (
+            f"; in the final approach, {closest:.3f} m from the goal at the closest (arrival "
+            f"radius {o.arrival_radius_m} m)"
+        )
     return {
         "type": status,
         "t_s": round(t, 3),
@@ -306,6 +319,7 @@ def _event(status: str, u: FloatArray, length: float, params: DynamicsParams) ->
         "progress_m": round(float(u[kn.U_PROGRESS]), 4),
         "path_length_m": round(length, 4),
         "cross_track_m": round(float(u[kn.U_CROSS_TRACK]), 4),
+        "closest_goal_m": round(closest, 4) if closest >= 0.0 else None,
         "detail": detail,
     }
 
