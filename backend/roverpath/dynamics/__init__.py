@@ -16,7 +16,8 @@ deviated or timeout. DC-motor models turn the joint torques and rates into elect
 
 Modules: :mod:`.params` (all parameters, packed for the compiled code), :mod:`.reference`
 (the readable step, ``step(params, state, control) -> state``), :mod:`.kernel` (the same step
-compiled, and the whole run loop), :mod:`.simulate` (placement and :func:`simulate_path`).
+compiled, and the whole run loop), :mod:`.simulate` (placement, :func:`simulate_path`, and
+:func:`simulate_batch`: one path driven once per draw of soils and parameters, cheaper per run).
 
 Frames: DEM/world frame x east, y north, z up (metres); body frame x forward, y left, z up,
 origin at the centre of mass; wheel terrain frame x along the wheel's heading in the terrain
@@ -25,6 +26,6 @@ about y (positive nose down), then roll about x (positive left side up).
 """
 
 from .params import DynamicsParams
-from .simulate import RunResult, simulate_path
+from .simulate import RunResult, simulate_batch, simulate_path
 
-__all__ = ["DynamicsParams", "RunResult", "simulate_path"]
+__all__ = ["DynamicsParams", "RunResult", "simulate_batch", "simulate_path"]

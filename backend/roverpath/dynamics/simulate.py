@@ -20,14 +20,16 @@ the same result, bit for bit, as a run in one call.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from roverpath.errors import InputError, StopRequestedError
+from roverpath.rover import Rover
 from roverpath.terrain.model import Terrain
 from roverpath.terrain.soil_map import SoilMap
 from roverpath.terramechanics import (
@@ -86,7 +88,7 @@ class RunResult:
         return {c: np.round(self.series[:, j], 6).tolist() for j, c in enumerate(self.columns)}
 
 
-@lru_cache(maxsize=16)
+@lru_cache(maxsize=1024)
 def fast_wheel_model(soil: SoilParams, wheel: WheelParams, gravity: float, points: int) -> Any:
     return FastWheelModel(ContactModel(soil=soil, wheel=wheel, gravity_m_s2=gravity), points)
 
@@ -107,17 +109,27 @@ def soil_table(
 
 def static_sinkage_m(params: DynamicsParams, soil: SoilParams) -> float:
     """Steady-state sinkage of one wheel under the static load at zero slip."""
-    model = ContactModel(
-        soil=soil, wheel=WheelParams.from_rover(params.rover), gravity_m_s2=params.body.gravity_m_s2
-    )
-    load = params.rover.mass_kg * params.body.gravity_m_s2 / 4.0
-    return float(solve_sinkage(model, load, 0.0, 0.0).sinkage_m)
+    return _static_sinkage_cached(params.rover, params.body.gravity_m_s2, soil)
 
 
 def initial_state(
     params: DynamicsParams, terrain: Terrain, path_xyz_m: FloatArray, soil: SoilParams
 ) -> FloatArray:
     """The rover at rest at the path's start, heading along it, on the terrain's local plane."""
+    sink = (
+        static_sinkage_m(params, soil)
+        if params.sim.initial_sinkage_m is None
+        else params.sim.initial_sinkage_m
+    )
+    return _placed(params, _placement(params, terrain, path_xyz_m), sink)
+
+
+Placement = tuple[FloatArray, FloatArray, FloatArray]
+
+
+def _placement(params: DynamicsParams, terrain: Terrain, path_xyz_m: FloatArray) -> Placement:
+    """(ground point, plane normal, quaternion) of the rover at the path's start: what the
+    start pose needs besides the sinkage (it depends on the hub positions, not the soil)."""
     path = np.asarray(path_xyz_m, dtype=np.float64)
     start = path[0, :2]
     # heading from the start towards the path point 0.3 m on (the end of a shorter path)
@@ -139,15 +151,15 @@ def initial_state(
     bx /= np.linalg.norm(bx)
     by = np.cross(n, bx)
     R = np.column_stack([bx, by, n])
-    sink = (
-        static_sinkage_m(params, soil)
-        if params.sim.initial_sinkage_m is None
-        else params.sim.initial_sinkage_m
-    )
     ground = np.array([start[0], start[1], coef[0]])
+    return ground, n, quaternion_from_matrix(R)
+
+
+def _placed(params: DynamicsParams, placement: Placement, sinkage_m: float) -> FloatArray:
+    ground, n, q = placement
     x = np.zeros(kn.N_STATE)
-    x[kn.S_P : kn.S_P + 3] = ground + n * (params.rover.com_height_m - sink)
-    x[kn.S_Q : kn.S_Q + 4] = quaternion_from_matrix(R)
+    x[kn.S_P : kn.S_P + 3] = ground + n * (params.rover.com_height_m - sinkage_m)
+    x[kn.S_Q : kn.S_Q + 4] = q
     return x
 
 
@@ -175,74 +187,193 @@ def simulate_path(
     (:class:`~roverpath.errors.StopRequestedError`).
     """
     params = params or DynamicsParams()
-    soil = soil or soil_preset(DEFAULT_SOIL_NAME)
-    path = np.ascontiguousarray(np.asarray(path_xyz_m, dtype=np.float64)[:, :3])
-    if path.ndim != 2 or len(path) < 2:
-        raise InputError("a path to simulate needs at least two points.", field="path")
-    if not np.isfinite(path).all():
-        raise InputError("the path to simulate holds NaN or infinite coordinates.", field="path")
-    cum = _cum(path)
-    length = float(cum[-1])
-    if soil_map is None:
-        table_soils: tuple[SoilParams, ...] = (soil,)
-        classes = np.zeros((1, 1), dtype=np.uint8)
+    course = _Course.of(terrain, path_xyz_m, soil_map)
+    draw = soils if soil_map is not None else (soil or soil_preset(DEFAULT_SOIL_NAME))
+    return course.run(params, draw, x0=x0, should_stop=should_stop, slice_steps=slice_steps)
+
+
+#: One draw of :func:`simulate_batch`: a soil (one soil everywhere), or with a soil map the
+#: name → soil mapping that replaces the presets its legend names (None: the presets).
+SoilDraw = SoilParams | Mapping[str, SoilParams] | None
+
+
+def simulate_batch(
+    terrain: Terrain,
+    path_xyz_m: FloatArray,
+    params: DynamicsParams | Sequence[DynamicsParams],
+    soils: Sequence[SoilDraw],
+    *,
+    soil_map: SoilMap | None = None,
+    record_series: bool = False,
+    should_stop: Callable[[], bool] | None = None,
+    slice_steps: int = SLICE_STEPS,
+) -> list[RunResult]:
+    """Drive one path once per draw: ``soils[i]`` with ``params`` (one for every draw) or
+    ``params[i]`` (per-draw model parameters: rover, motors, soil contact, controller…).
+
+    Draw ``i`` gives exactly the :class:`RunResult` of ``simulate_path(terrain, path_xyz_m,
+    params[i], soils[i])`` (with ``soil_map``: ``simulate_path(..., soil_map=soil_map,
+    soils=soils[i])``): same summary, status and event, bit for bit
+    (tests/dynamics/test_batch.py). It is cheaper per run because what does not change between
+    draws is done once: the path's checks and arc lengths, the contiguous DEM, the soil map's
+    class grid, the start pose on the terrain (per distinct rover geometry); and because without
+    ``record_series`` the runs record no time series (``series`` is then ``(0, N_SERIES)``;
+    the summary, the event and :func:`roverpath.evaluation.mobility_index` do not need it).
+    The static sinkage and the packed wheel model are cached per distinct soil.
+
+    ``should_stop`` is asked between slices of every run (:func:`simulate_path`).
+    """
+    if isinstance(params, DynamicsParams):
+        per_draw: Sequence[DynamicsParams] = [params] * len(soils)
     else:
-        if soil_map.shape != terrain.shape:
+        per_draw = params
+        if len(per_draw) != len(soils):
             raise InputError(
-                f"the soil map is {soil_map.shape[0]}×{soil_map.shape[1]} cells but the DEM is "
-                f"{terrain.rows}×{terrain.cols}; they must have the same grid.",
-                field="soil_map",
+                f"simulate_batch got {len(per_draw)} parameter sets for {len(soils)} soils; "
+                "give one DynamicsParams, or one per draw."
             )
-        classes, names = soil_map.table()
-        lookup = dict(soils or {})
-        table_soils = tuple(lookup.get(n) or soil_preset(n) for n in names)
-        start_name = soil_map.soil_name_at_xy(float(path[0, 0]), float(path[0, 1]))
-        soil = lookup.get(start_name) or soil_preset(start_name)
-    if x0 is None:
-        x0 = initial_state(params, terrain, path, soil)
-    table, nodes, weights = soil_table(table_soils, params)
-    o = params.outcome
-    max_drive = params.sim.max_drive_s
-    if max_drive is None:
-        max_drive = o.timeout_factor * length / params.follower.speed_m_s + o.timeout_margin_s
-    rows = math.ceil(max_drive * params.sim.output_hz) + 4
-    series = np.zeros((rows, kn.N_SERIES))
-    summary = np.zeros(kn.N_SUMMARY)
-    final = np.zeros(kn.N_STATE)
-    dem = np.ascontiguousarray(terrain.elevation_m, dtype=np.float64)
-    inputs = (params.pack(), table, nodes, weights, dem, float(terrain.resolution_m), classes)
-    x0 = np.ascontiguousarray(x0, dtype=np.float64)
-    if should_stop is None:
-        n = kn.run_kernel(*inputs, path, cum, x0, float(max_drive), series, summary, final)
-    else:
-        n = _run_in_slices(
-            inputs,
-            path,
-            cum,
-            x0,
-            float(max_drive),
-            series,
-            summary,
-            final,
-            should_stop,
-            max(1, int(slice_steps)),
+    course = _Course.of(terrain, path_xyz_m, soil_map)
+    return [
+        course.run(
+            p,
+            soil,
+            record_series=record_series,
+            should_stop=should_stop,
+            slice_steps=slice_steps,
         )
-    code = int(summary[kn.U_STATUS])
-    if code == kn.FAILED:
-        raise RuntimeError(
-            f"the simulation became numerically unstable at t = {summary[kn.U_T_EVENT]:.3f} s "
-            f"(dt = {params.sim.dt_s} s); use a smaller --dt-s."
+        for p, soil in zip(per_draw, soils, strict=True)
+    ]
+
+
+@dataclass(eq=False)
+class _Course:
+    """What every run of one path on one terrain (and soil map) shares."""
+
+    terrain: Terrain
+    path: FloatArray
+    cum: FloatArray
+    length_m: float
+    dem: FloatArray
+    soil_map: SoilMap | None
+    classes: npt.NDArray[np.uint8]
+    names: tuple[str, ...]
+    start_soil_name: str | None
+    placements: dict[tuple[float, ...], Placement] = field(default_factory=dict)
+
+    @classmethod
+    def of(cls, terrain: Terrain, path_xyz_m: FloatArray, soil_map: SoilMap | None) -> _Course:
+        path = np.ascontiguousarray(np.asarray(path_xyz_m, dtype=np.float64)[:, :3])
+        if path.ndim != 2 or len(path) < 2:
+            raise InputError("a path to simulate needs at least two points.", field="path")
+        if not np.isfinite(path).all():
+            raise InputError(
+                "the path to simulate holds NaN or infinite coordinates.", field="path"
+            )
+        cum = _cum(path)
+        if soil_map is None:
+            classes = np.zeros((1, 1), dtype=np.uint8)
+            names: tuple[str, ...] = ()
+            start_name = None
+        else:
+            if soil_map.shape != terrain.shape:
+                raise InputError(
+                    f"the soil map is {soil_map.shape[0]}×{soil_map.shape[1]} cells but the DEM "
+                    f"is {terrain.rows}×{terrain.cols}; they must have the same grid.",
+                    field="soil_map",
+                )
+            classes, legend = soil_map.table()
+            names = tuple(legend)
+            start_name = soil_map.soil_name_at_xy(float(path[0, 0]), float(path[0, 1]))
+        dem = np.ascontiguousarray(terrain.elevation_m, dtype=np.float64)
+        return cls(terrain, path, cum, float(cum[-1]), dem, soil_map, classes, names, start_name)
+
+    def _start(self, params: DynamicsParams, soil: SoilParams) -> FloatArray:
+        """:func:`initial_state`, with the pose on the terrain computed once per geometry."""
+        key = (*params.hub_positions_body_m.reshape(-1).tolist(), params.rover.com_height_m)
+        placement = self.placements.get(key)
+        if placement is None:
+            placement = self.placements[key] = _placement(params, self.terrain, self.path)
+        sink = (
+            static_sinkage_m(params, soil)
+            if params.sim.initial_sinkage_m is None
+            else params.sim.initial_sinkage_m
         )
-    status = kn.STATUS_NAMES[code]
-    return RunResult(
-        status=status,
-        event=_event(status, summary, length, params),
-        summary=summary,
-        series=series[:n].copy(),
-        path_length_m=length,
-        final_state=final,
-        params=params,
-    )
+        return _placed(params, placement, sink)
+
+    def run(
+        self,
+        params: DynamicsParams,
+        draw: SoilDraw,
+        *,
+        x0: FloatArray | None = None,
+        record_series: bool = True,
+        should_stop: Callable[[], bool] | None = None,
+        slice_steps: int = SLICE_STEPS,
+    ) -> RunResult:
+        if self.soil_map is None:
+            soil = draw if isinstance(draw, SoilParams) else soil_preset(DEFAULT_SOIL_NAME)
+            table_soils: tuple[SoilParams, ...] = (soil,)
+        else:
+            lookup = dict(draw or {}) if not isinstance(draw, SoilParams) else {}
+            table_soils = tuple(lookup.get(n) or soil_preset(n) for n in self.names)
+            name = str(self.start_soil_name)
+            soil = lookup.get(name) or soil_preset(name)
+        if x0 is None:
+            x0 = self._start(params, soil)
+        table, nodes, weights = soil_table(table_soils, params)
+        o = params.outcome
+        max_drive = params.sim.max_drive_s
+        if max_drive is None:
+            max_drive = (
+                o.timeout_factor * self.length_m / params.follower.speed_m_s + o.timeout_margin_s
+            )
+        rows = math.ceil(max_drive * params.sim.output_hz) + 4 if record_series else 0
+        series = np.zeros((rows, kn.N_SERIES))
+        summary = np.zeros(kn.N_SUMMARY)
+        final = np.zeros(kn.N_STATE)
+        d = float(self.terrain.resolution_m)
+        inputs = (params.pack(), table, nodes, weights, self.dem, d, self.classes)
+        x0 = np.ascontiguousarray(x0, dtype=np.float64)
+        path, cum = self.path, self.cum
+        if should_stop is None:
+            n = kn.run_kernel(*inputs, path, cum, x0, float(max_drive), series, summary, final)
+        else:
+            n = _run_in_slices(
+                inputs,
+                path,
+                cum,
+                x0,
+                float(max_drive),
+                series,
+                summary,
+                final,
+                should_stop,
+                max(1, int(slice_steps)),
+            )
+        code = int(summary[kn.U_STATUS])
+        if code == kn.FAILED:
+            raise RuntimeError(
+                f"the simulation became numerically unstable at t = {summary[kn.U_T_EVENT]:.3f} "
+                f"s (dt = {params.sim.dt_s} s); use a smaller --dt-s."
+            )
+        status = kn.STATUS_NAMES[code]
+        return RunResult(
+            status=status,
+            event=_event(status, summary, self.length_m, params),
+            summary=summary,
+            series=series[:n].copy(),
+            path_length_m=self.length_m,
+            final_state=final,
+            params=params,
+        )
+
+
+@lru_cache(maxsize=1024)
+def _static_sinkage_cached(rover: Rover, gravity_m_s2: float, soil: SoilParams) -> float:
+    """:func:`static_sinkage_m` by what it depends on (a soil drawn again costs nothing)."""
+    model = ContactModel(soil=soil, wheel=WheelParams.from_rover(rover), gravity_m_s2=gravity_m_s2)
+    load = rover.mass_kg * gravity_m_s2 / 4.0
+    return float(solve_sinkage(model, load, 0.0, 0.0).sinkage_m)
 
 
 def _run_in_slices(

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from roverpath.dynamics import DynamicsParams, RunResult, simulate_path
+from roverpath.dynamics import DynamicsParams, RunResult, simulate_batch, simulate_path
 from roverpath.errors import InputError
 from roverpath.evaluation import MobilityIndex, Recommendation, mobility_index, recommend
 from roverpath.evaluation.uncertainty import UncertaintySpec, sample_record
@@ -106,31 +106,30 @@ def monte_carlo_samples(
     whole site is firmer or weaker together (the record holds the drawn values of the soil
     under the start). ``should_stop`` is handed to every run (:func:`simulate_path`).
     """
-    out = []
     names = soil_map.soils_in_use if soil_map is not None else ()
     dists = {n: distribution_from_dict(n, uncertainty.spreads) for n in names}
     dist = distribution_from_dict(soil, uncertainty.spreads)
     for i in indices:
         if not 0 <= i < uncertainty.samples:
             raise InputError(f"sample index {i} is outside 0..{uncertainty.samples - 1}.")
+    draws: list[Any] = []  # per sample: its soil, or with a soil map each class's soil
+    recorded: list[SoilParams] = []  # the soil a sample record shows (under the start)
+    for i in indices:
         if soil_map is None:
-            drawn = sample_soil(dist, uncertainty.seed, i)
-            run = simulate_path(terrain, path_xyz_m, params, drawn, should_stop=should_stop)
+            draws.append(sample_soil(dist, uncertainty.seed, i))
+            recorded.append(draws[-1])
         else:
             soils = {n: sample_soil(d, uncertainty.seed, i) for n, d in dists.items()}
-            run = simulate_path(
-                terrain,
-                path_xyz_m,
-                params,
-                soil_map=soil_map,
-                soils=soils,
-                should_stop=should_stop,
-            )
-            drawn = soils[
-                soil_map.soil_name_at_xy(float(path_xyz_m[0, 0]), float(path_xyz_m[0, 1]))
-            ]
-        out.append(sample_record(i, mobility_index(run).to_dict(), varied_values(drawn)))
-    return out
+            draws.append(soils)
+            start = soil_map.soil_name_at_xy(float(path_xyz_m[0, 0]), float(path_xyz_m[0, 1]))
+            recorded.append(soils[start])
+    runs = simulate_batch(
+        terrain, path_xyz_m, params, draws, soil_map=soil_map, should_stop=should_stop
+    )
+    return [
+        sample_record(i, mobility_index(run).to_dict(), varied_values(drawn))
+        for i, run, drawn in zip(indices, runs, recorded, strict=True)
+    ]
 
 
 @dataclass(frozen=True, eq=False)
