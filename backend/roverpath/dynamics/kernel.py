@@ -343,6 +343,10 @@ def _solve6(A: FloatArray, b: FloatArray) -> None:
         b[c] = acc / A[c, c]
 
 
+#: Work space of one step (:func:`step_core`): R, generalised force, implicit matrix, I_world.
+N_SCRATCH = 9 + 6 + 36 + 9
+
+
 @numba.njit(cache=True)
 def step_kernel(
     k: FloatArray,
@@ -358,21 +362,47 @@ def step_kernel(
     diag: FloatArray,
 ) -> None:
     """One step from state ``x`` under control ``u`` into ``xo``; per-wheel values in ``diag``."""
+    scratch = np.empty(N_SCRATCH)
+    step_core(k, soils, nodes, weights, dem, d, soil_classes, x, u, xo, diag, scratch)
+
+
+@numba.njit(cache=True)
+def step_core(
+    k: FloatArray,
+    soils: FloatArray,
+    nodes: FloatArray,
+    weights: FloatArray,
+    dem: FloatArray,
+    d: float,
+    soil_classes: npt.NDArray[np.uint8],
+    x: FloatArray,
+    u: FloatArray,
+    xo: FloatArray,
+    diag: FloatArray,
+    scratch: FloatArray,
+) -> None:
+    """:func:`step_kernel` with its work arrays given (``scratch``, float64[N_SCRATCH], any
+    contents): the run loop allocates them once instead of at every step."""
     dt = k[K_DT]
     m = k[K_MASS]
     g = k[K_GRAVITY]
     r = k[K_RADIUS]
     v_low = k[K_V_LOW]
-    R = np.empty((3, 3))
+    R = scratch[0:9].reshape((3, 3))
     rotation_from_quaternion(x[S_Q : S_Q + 4], R)
     px, py, pz = x[S_P], x[S_P + 1], x[S_P + 2]
     vx0, vy0, vz0 = x[S_V], x[S_V + 1], x[S_V + 2]
     wx0, wy0, wz0 = x[S_W], x[S_W + 1], x[S_W + 2]
     refresh = int(x[S_STEP]) % int(k[K_JAC_EVERY]) == 0
     # generalised force (F, M) and damping matrix of the linearly implicit step
-    gen = np.zeros(6)
+    gen = scratch[9:15]
+    for a_ in range(6):
+        gen[a_] = 0.0
     gen[2] = -m * g
-    A = np.zeros((6, 6))
+    A = scratch[15:51].reshape((6, 6))
+    for a_ in range(6):
+        for b_ in range(6):
+            A[a_, b_] = 0.0
     for i in range(4):
         # --- steering servo: rate-limited position loop ---------------------------------------
         delta = x[S_STEER + i]
@@ -545,7 +575,7 @@ def step_kernel(
         diag[D_CONTACT, i] = 1.0 if h > 0.0 else 0.0
     # --- chassis: inertia in the world, gyroscopic moment, linearly implicit solve -----------
     Ib = (k[K_IXX], k[K_IYY], k[K_IZZ])
-    Iw = np.zeros((3, 3))
+    Iw = scratch[51:60].reshape((3, 3))
     for a_ in range(3):
         for b_ in range(3):
             acc = 0.0
@@ -767,6 +797,7 @@ def run_slice(
     xb = xs[1]
     swapped = False
     R = np.empty((3, 3))
+    scratch = np.empty(N_SCRATCH)
     goal_x, goal_y = path[path.shape[0] - 1, 0], path[path.shape[0] - 1, 1]
     total_len = cum[cum.shape[0] - 1]
     idle = 4.0 * (k[K_DRIVE_MOTOR + M_IDLE] + k[K_STEER_MOTOR + M_IDLE])
@@ -813,7 +844,7 @@ def run_slice(
             tx, ty = point_at(path, cum, progress + k[K_LOOKAHEAD], hint)
             pure_pursuit(k, xa[S_P], xa[S_P + 1], yaw, tx, ty, v_base, u)
         # --- one step of the dynamics -----------------------------------------------------------
-        step_kernel(k, soils, nodes, weights, dem, d, soil_classes, xa, u, xb, diag)
+        step_core(k, soils, nodes, weights, dem, d, soil_classes, xa, u, xb, diag, scratch)
         step += 1
         ok = True
         for a_ in range(N_STATE):
