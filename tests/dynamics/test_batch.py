@@ -90,3 +90,11 @@ def test_one_parameter_set_per_draw_or_one_for_all() -> None:
     with pytest.raises(InputError, match="two points"):
         simulate_batch(TERRAIN, PATH[:1], DynamicsParams(), _draws(1))
     assert simulate_batch(TERRAIN, PATH, DynamicsParams(), []) == []
+
+
+def test_runs_in_threads_are_the_same_runs_in_the_same_order() -> None:
+    soils = _draws(4)
+    serial = simulate_batch(TERRAIN, PATH, DynamicsParams(), soils)
+    threaded = simulate_batch(TERRAIN, PATH, DynamicsParams(), soils, threads=2)
+    assert [r.summary.tobytes() for r in threaded] == [r.summary.tobytes() for r in serial]
+    assert [r.event for r in threaded] == [r.event for r in serial]

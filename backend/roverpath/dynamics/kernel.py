@@ -7,7 +7,9 @@ outcome checks, the energy integral and the 10 Hz recorder, so that a whole cand
 one compiled call; :func:`run_start`, :func:`run_slice` and :func:`run_finish` are the same run
 taken a few thousand steps at a time (the loop's state kept in arrays between slices), for a
 caller that must be able to stop it, with the same numbers bit for bit. All are compiled on
-first use and cached on disk (``cache=True``).
+first use and cached on disk (``cache=True``); the run functions release the GIL
+(``nogil=True``), so runs in several threads of one process go in parallel
+(:func:`roverpath.dynamics.simulate.simulate_batch` with ``threads``).
 
 Packed arrays: ``k`` is :meth:`DynamicsParams.pack` (``K_*`` layout of
 :mod:`roverpath.dynamics.params`); ``soils`` is the soil table ``(n_soils, N_PARAMS)``, one
@@ -730,7 +732,7 @@ I_RING_COUNT, I_HINT, I_STATUS, I_ROWS, I_STEP = range(5)
 N_CARRY_I = 5
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def run_start(
     k: FloatArray,
     x0: FloatArray,
@@ -761,7 +763,7 @@ def run_start(
     return xs, u, diag, ring, filt, fs, ints
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def run_slice(
     k: FloatArray,
     soils: FloatArray,
@@ -978,7 +980,7 @@ def run_slice(
     return status
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def run_finish(
     xs: FloatArray,
     fs: FloatArray,
@@ -999,7 +1001,7 @@ def run_finish(
     return int(ints[I_ROWS])
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def run_kernel(
     k: FloatArray,
     soils: FloatArray,

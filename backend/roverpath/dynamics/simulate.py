@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Any
@@ -207,6 +208,7 @@ def simulate_batch(
     record_series: bool = False,
     should_stop: Callable[[], bool] | None = None,
     slice_steps: int = SLICE_STEPS,
+    threads: int = 1,
 ) -> list[RunResult]:
     """Drive one path once per draw: ``soils[i]`` with ``params`` (one for every draw) or
     ``params[i]`` (per-draw model parameters: rover, motors, soil contact, controller…).
@@ -222,6 +224,11 @@ def simulate_batch(
     The static sinkage and the packed wheel model are cached per distinct soil.
 
     ``should_stop`` is asked between slices of every run (:func:`simulate_path`).
+
+    ``threads`` > 1 runs that many draws at a time in threads of this process (the compiled
+    run releases the GIL); the results are the same, in the order of ``soils``. Use it in a
+    process that has the cores to itself (an in-process study), not in a worker pool whose
+    processes already fill the machine.
     """
     if isinstance(params, DynamicsParams):
         per_draw: Sequence[DynamicsParams] = [params] * len(soils)
@@ -233,16 +240,21 @@ def simulate_batch(
                 "give one DynamicsParams, or one per draw."
             )
     course = _Course.of(terrain, path_xyz_m, soil_map)
-    return [
-        course.run(
-            p,
-            soil,
+
+    def one(draw: tuple[DynamicsParams, SoilDraw]) -> RunResult:
+        return course.run(
+            draw[0],
+            draw[1],
             record_series=record_series,
             should_stop=should_stop,
             slice_steps=slice_steps,
         )
-        for p, soil in zip(per_draw, soils, strict=True)
-    ]
+
+    draws = list(zip(per_draw, soils, strict=True))
+    if threads <= 1 or len(draws) <= 1:
+        return [one(d) for d in draws]
+    with ThreadPoolExecutor(max_workers=int(threads)) as pool:
+        return list(pool.map(one, draws))
 
 
 @dataclass(eq=False)
