@@ -7,8 +7,9 @@
    loop, recording the time series) against :func:`roverpath.dynamics.simulate_batch` (what
    :func:`roverpath.pipeline.monte_carlo_samples` calls now), alternated ``REPEATS`` times in
    this one process, with their ratio and a check that every draw's summary is the same bit
-   for bit; the batch with ``threads=2`` (wall time, same runs); and the batch at the opt-in 8 ms step (``simulation.dt_s = 0.008``) with its
-   largest deviation from the 4 ms runs (status, energy, time);
+   for bit; the batch with ``threads=2`` (wall time, same runs); and the batch at the opt-in
+   8 ms step (``simulation.dt_s = 0.008``) with its largest deviation from the 4 ms runs
+   (status, energy, time);
 2. **through the API**, one Celery worker with two pool processes (the stack of
    :mod:`bench.bench_service`: a private Redis, ``roverpath serve``, the worker, all on this
    machine): the wall time of one plan asking ``"uncertainty": {"samples": 50, "seed": 1}``
