@@ -177,10 +177,13 @@ def test_every_run_over_twelve_demo_terrains_ends_for_a_physical_reason(seed_run
             assert run.summary[kn.U_PROGRESS] <= run.path_length_m, (seed, label)
             assert ev["detail"], (seed, label)
             if run.status not in PHYSICAL_ENDS:
-                # a deviated or timed-out run must say why: how close it came to the goal
+                # a deviated or timed-out run must say why: its cause in numbers, and in the
+                # final approach how close it came to the goal
                 assert ev["closest_goal_m"] is not None, (seed, label, ev)
-                assert "final approach" in ev["detail"] or ev["progress_m"] < (
-                    run.path_length_m - run.params.follower.lookahead_m
-                ), (seed, label, ev)
-                pytest.fail(f"seed {seed} {label} ended {run.status}: {ev['detail']}")
+                cause = "cross-track error" if run.status == "deviated" else "time limit"
+                assert cause in ev["detail"], (seed, label, ev)
+                final = ev["progress_m"] + run.params.follower.lookahead_m >= run.path_length_m
+                assert not final or "final approach" in ev["detail"], (seed, label, ev)
+    # on these twelve terrains no run ends deviated or timed out any more (2 did: seed 6 C, D)
+    assert set(outcomes) <= PHYSICAL_ENDS, outcomes
     assert outcomes.get("reached", 0) >= 30
