@@ -2,7 +2,10 @@
 
 This is the model of docs/dynamics.md written stage by stage with numpy vectors and frozen
 dataclasses; :func:`roverpath.dynamics.kernel.step_kernel` is the same step compiled, and the
-tests hold the two together over a short run. Equation of motion (paper Eq. 6, with the wheel
+tests hold the two together over a short run. At its end, the path follower's geometry
+(:func:`nearest_on_path`, :func:`lookahead_point`) and the goal rule (:func:`goal_outcome`)
+that the compiled run loop uses, held to their compiled twins by
+tests/dynamics/test_goal_approach.py. Equation of motion (paper Eq. 6, with the wheel
 joints split off): the chassis, one rigid body of mass m and inertia I (wheels lumped in),
 obeys m·v̇ = m·g + Σ F_i and I·ω̇ + ω × I·ω = Σ (moments of F_i) − Σ τ_i·a_i, where F_i is the
 soil's force on wheel i and τ_i its drive torque about its axle a_i (the motor's reaction on the
