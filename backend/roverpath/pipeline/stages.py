@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from roverpath.dynamics import DynamicsParams, RunResult, simulate_path
+from roverpath.dynamics import DynamicsParams, RunResult, simulate_batch, simulate_path
 from roverpath.errors import InputError
 from roverpath.evaluation import MobilityIndex, Recommendation, mobility_index, recommend
 from roverpath.evaluation.draws import run_distribution_from_dict, sample_run
@@ -123,23 +123,19 @@ def monte_carlo_samples(
             start_xy = (float(path_xyz_m[0, 0]), float(path_xyz_m[0, 1]))
             recorded = soils[soil_map.soil_name_at_xy(*start_xy)]
         draws.append((i, draw.soil, soils, draw.params, recorded, draw.model_values))
-    # then the runs
-    out = []
-    for i, drawn, soils, drawn_params, recorded, model in draws:
-        if soils is None:
-            run = simulate_path(terrain, path_xyz_m, drawn_params, drawn, should_stop=should_stop)
-        else:
-            run = simulate_path(
-                terrain,
-                path_xyz_m,
-                drawn_params,
-                soil_map=soil_map,
-                soils=soils,
-                should_stop=should_stop,
-            )
-        index = mobility_index(run).to_dict()
-        out.append(sample_record(i, index, varied_values(recorded), model))
-    return out
+    # then the runs, all through one batch (simulate_batch: each run as simulate_path's)
+    runs = simulate_batch(
+        terrain,
+        path_xyz_m,
+        [d[3] for d in draws],
+        [d[1] if d[2] is None else d[2] for d in draws],
+        soil_map=soil_map,
+        should_stop=should_stop,
+    )
+    return [
+        sample_record(i, mobility_index(run).to_dict(), varied_values(recorded), model)
+        for (i, _, _, _, recorded, model), run in zip(draws, runs, strict=True)
+    ]
 
 
 @dataclass(frozen=True, eq=False)
