@@ -366,3 +366,55 @@ def test_exports_of_a_georeferenced_plan_are_in_its_map_frame(
         assert float(row["y_map"]) == pytest.approx(oy + float(row["y_m"]), abs=1e-4)
     doc = json.loads((out / "paths.geojson").read_text())
     assert doc["features"][0]["geometry"]["coordinates"][0][0] == pytest.approx(ox + 1, abs=0.2)
+
+
+def test_progress_counts_every_run_once_in_order(tmp_path: Path) -> None:
+    """``run_pipeline(progress=)`` reports planning, each candidate's run and each chunk of
+    draws; the counts rise to the total and the draws are those of one call for all."""
+    from roverpath.dynamics import DynamicsParams
+    from roverpath.evaluation.uncertainty import UncertaintySpec
+    from roverpath.pipeline.run import PROGRESS_CHUNK, run_pipeline
+    from roverpath.planning import PlannerSpec
+    from roverpath.terrain.fractal import FractalSpec, fractal_terrain
+
+    terrain = fractal_terrain(FractalSpec(size_m=4.0, nodes=26, hurst=0.8, sigma_m=0.05, seed=3))
+    spec = UncertaintySpec(samples=PROGRESS_CHUNK + 2, seed=5)
+    seen: list[tuple[int, int, str]] = []
+    result = run_pipeline(
+        terrain,
+        (0.8, 0.8),
+        (3.0, 3.0),
+        spec=PlannerSpec(max_candidates=1),
+        params=DynamicsParams().with_sim(max_drive_s=3.0),
+        uncertainty=spec,
+        progress=lambda done, total, what: seen.append((done, total, what)),
+    )
+    n = len(result.planning.candidates)
+    total = n * (1 + spec.samples)
+    assert [d for d, _, _ in seen] == sorted(d for d, _, _ in seen)
+    assert {t for _, t, _ in seen} == {total} and seen[-1][0] == total
+    assert len(seen) == 1 + n + 2 * n  # planning, one per run, two chunks of draws each
+    # the chunked draws are the draws of one call
+    from roverpath.pipeline import stages
+
+    cand = result.planning.candidates[0]
+    whole = stages.monte_carlo_samples(
+        terrain, cand.smoothed_xyz_m, result.params, result.soil, spec, range(spec.samples)
+    )
+    assert result.samples is not None and result.samples[cand.label] == whole
+
+
+def test_the_progress_bar_draws_one_line_and_ends_it() -> None:
+    import io
+
+    from roverpath.cli.common import ProgressBar, progress_bar
+
+    out = io.StringIO()
+    bar = ProgressBar(out)
+    for done in range(5):
+        bar(done, 4, f"step {done}")
+    text = out.getvalue()
+    assert text.count("\n") == 1 and text.endswith("\n")
+    assert "[" + "#" * ProgressBar.WIDTH + "] 4/4 runs" in text
+    assert progress_bar(io.StringIO(), None) is None  # not a terminal: no bar unless asked
+    assert progress_bar(io.StringIO(), True) is not None

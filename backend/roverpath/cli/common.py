@@ -8,7 +8,7 @@ import math
 import os
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 from roverpath.errors import InputError
 from roverpath.rover import BODY_GRAVITY_M_S2, ROVER_PRESETS, Rover, rover_preset
@@ -266,3 +266,32 @@ def _check(build: Any, option: str) -> None:
     except InputError as exc:
         where = f" ({exc.field})" if exc.field and exc.field not in str(exc) else ""
         raise InputError(f"{option}{where}: {exc}", field=exc.field) from None
+
+
+class ProgressBar:
+    """``[#####-----]  12/40 runs  what`` on one line of ``stream``, redrawn in place (a
+    carriage return, no cursor codes), ended with a newline once ``done`` reaches ``total``."""
+
+    WIDTH = 30
+
+    def __init__(self, stream: TextIO) -> None:
+        self.stream = stream
+        self.ended = False
+
+    def __call__(self, done: int, total: int, what: str) -> None:
+        if self.ended or total <= 0:
+            return
+        filled = round(self.WIDTH * done / total)
+        bar = "#" * filled + "-" * (self.WIDTH - filled)
+        line = f"[{bar}] {done:>{len(str(total))}}/{total} runs  {what}"
+        self.stream.write("\r" + line[:100].ljust(100))
+        if done >= total:
+            self.stream.write("\n")
+            self.ended = True
+        self.stream.flush()
+
+
+def progress_bar(stream: TextIO, wanted: bool | None) -> ProgressBar | None:
+    """A :class:`ProgressBar` on ``stream`` when ``wanted`` (None: when it is a terminal)."""
+    show = wanted if wanted is not None else stream.isatty()
+    return ProgressBar(stream) if show else None

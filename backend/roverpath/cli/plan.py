@@ -24,6 +24,7 @@ from roverpath.cli.common import (
     add_rover_soil_options,
     add_window_arguments,
     inclination_arg,
+    progress_bar,
     refuse_window_without_dem,
     rover_request,
     soil_request,
@@ -137,6 +138,12 @@ def add_parser(subparsers: Any) -> None:
         "--soil and of the model's uncertain parameters; prints P(least E) and the stability",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the draws (0)")
+    p.add_argument(
+        "--progress",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="a progress bar on stderr while the runs go (default: when stderr is a terminal)",
+    )
     p.add_argument(
         "--min-success",
         type=float,
@@ -299,6 +306,7 @@ def _run_full(
         soil_map=soil_map,
         uncertainty=uncertainty,
         max_inclination=max_inclination,
+        progress=progress_bar(sys.stderr, args.progress),
     )
     payload = result.to_dict()
     operator_paths = []

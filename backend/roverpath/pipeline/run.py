@@ -9,6 +9,7 @@ result document of :mod:`roverpath.pipeline.result`, the one the service's worke
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -63,6 +64,12 @@ class PipelineResult:
         )
 
 
+#: ``progress(done, total, what)``: runs done, runs in all, what was just done
+Progress = Callable[[int, int, str], None]
+#: samples per call between two progress reports
+PROGRESS_CHUNK = 10
+
+
 def run_pipeline(
     terrain: Terrain,
     start_m: tuple[float, float],
@@ -75,6 +82,7 @@ def run_pipeline(
     soil_map: SoilMap | None = None,
     uncertainty: UncertaintySpec | None = None,
     max_inclination: dict[str, Any] | None = None,
+    progress: Progress | None = None,
 ) -> PipelineResult:
     """Plan the candidates, simulate each, compute the mobility indices and recommend one.
 
@@ -84,6 +92,11 @@ def run_pipeline(
     around ``soil`` (or around every class's soil of the map:
     :func:`~roverpath.pipeline.stages.monte_carlo_samples`), and the result carries the
     distributions and the risk-aware recommendation beside the deterministic one.
+
+    ``progress(done, total, what)`` is called once planning is done and after every run
+    (``total``: the candidates' runs plus their samples, known once the candidates are; the
+    samples go in chunks of :data:`PROGRESS_CHUNK`, which changes no draw: a sample's soil and
+    model depend only on its index and the seed).
     """
     rover = rover or Rover()
     spec = spec or PlannerSpec()
@@ -91,27 +104,43 @@ def run_pipeline(
     soil_name = soil if isinstance(soil, str) else soil_params.name
     params = _params_for(params, rover)  # the simulated rover is the planned
     planning = stages.plan(terrain, start_m, goal_m, rover, spec, params, soil_map=soil_map)
-    runs = {
-        cand.label: stages.simulate(
+    labels = [cand.label for cand in planning.candidates]
+    per_candidate = 1 + (uncertainty.samples if uncertainty is not None else 0)
+    total = per_candidate * len(labels)
+    done = 0
+
+    def report(what: str, runs_done: int = 0) -> None:
+        nonlocal done
+        done += runs_done
+        if progress is not None:
+            progress(done, total, what)
+
+    report(f"planned {len(labels)} candidate(s)")
+    runs = {}
+    for cand in planning.candidates:
+        runs[cand.label] = stages.simulate(
             terrain, cand.smoothed_xyz_m, params, soil_params, soil_map=soil_map
         )
-        for cand in planning.candidates
-    }
+        report(f"simulated {cand.label}", 1)
     evaluation = stages.evaluate(runs)
     samples = None
     if uncertainty is not None:
-        samples = {
-            cand.label: stages.monte_carlo_samples(
-                terrain,
-                cand.smoothed_xyz_m,
-                params,
-                soil_params,
-                uncertainty,
-                range(uncertainty.samples),
-                soil_map=soil_map,
-            )
-            for cand in planning.candidates
-        }
+        samples = {}
+        for cand in planning.candidates:
+            records: list[dict[str, Any]] = []
+            for start in range(0, uncertainty.samples, PROGRESS_CHUNK):
+                indices = range(start, min(start + PROGRESS_CHUNK, uncertainty.samples))
+                records += stages.monte_carlo_samples(
+                    terrain,
+                    cand.smoothed_xyz_m,
+                    params,
+                    soil_params,
+                    uncertainty,
+                    indices,
+                    soil_map=soil_map,
+                )
+                report(f"{cand.label}: {indices.stop} of {uncertainty.samples} draws", len(indices))
+            samples[cand.label] = records
     return PipelineResult(
         planning=planning,
         runs=runs,
