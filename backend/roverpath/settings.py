@@ -93,10 +93,16 @@ class Settings(BaseSettings):
     evaluate_soft_time_limit_s: float = Field(default=60.0, gt=0)
     evaluate_time_limit_s: float = Field(default=90.0, gt=0)
     terrain_ttl_s: int = Field(
-        default=7 * 24 * 3600, description="Terrains expire this long after last use.", gt=0
+        default=0,
+        ge=0,
+        description="Terrains (with their soil maps and orthoimages) expire this long after "
+        "their last use; 0 (the default): kept until their owner deletes them.",
     )
     plan_ttl_s: int = Field(
-        default=7 * 24 * 3600, description="Plans expire this long after last change.", gt=0
+        default=0,
+        ge=0,
+        description="Plans (with their results and operator paths) expire this long after "
+        "their last change; 0 (the default): kept until their owner deletes them.",
     )
     worker_heartbeat_s: float = Field(
         default=5.0,

@@ -110,6 +110,11 @@ class Terrain(BaseModel):
         "whole file was read at its own resolution",
     )
     created_at: float
+    expires_at: str | None = Field(
+        None,
+        description="ISO-8601 UTC time this record expires; null: it is kept until its owner "
+        "deletes it (the default: ROVERPATH_TERRAIN_TTL_S is 0)",
+    )
 
 
 class Elevation(BaseModel):
@@ -174,6 +179,11 @@ class SoilMapRecord(BaseModel):
     class_counts: dict[str, int]
     soil_fractions: dict[str, float]
     created_at: float
+    expires_at: str | None = Field(
+        None,
+        description="ISO-8601 UTC time this record expires; null: it is kept until its owner "
+        "deletes it (the default: ROVERPATH_TERRAIN_TTL_S is 0)",
+    )
     classes: list[list[int]] | None = Field(default=None, description="row 0 is the north edge")
     links: dict[str, str]
 
@@ -443,6 +453,11 @@ class Plan(BaseModel):
     status: PlanStatus
     terrain_id: str
     created_at: float
+    expires_at: str | None = Field(
+        None,
+        description="ISO-8601 UTC time this record expires; null: it is kept until its owner "
+        "deletes it (the default: ROVERPATH_PLAN_TTL_S is 0)",
+    )
     updated_at: float
     version: int = Field(description="bumped on every change; the events stream's id")
     progress: Progress
@@ -490,6 +505,11 @@ class OperatorPath(BaseModel):
         default=None, description="points of the densified path that is driven"
     )
     created_at: float
+    expires_at: str | None = Field(
+        None,
+        description="ISO-8601 UTC time this record expires; null: it is kept until its owner "
+        "deletes it (the default: ROVERPATH_PLAN_TTL_S is 0)",
+    )
     smoothed_xyz: list[list[float]] | None = None
     length_m: float | None = None
     simulation: dict[str, Any] | None = None
@@ -519,6 +539,11 @@ class PlanSummary(BaseModel):
     id: str
     status: PlanStatus
     created_at: float
+    expires_at: str | None = Field(
+        None,
+        description="ISO-8601 UTC time this record expires; null: it is kept until its owner "
+        "deletes it (the default: ROVERPATH_PLAN_TTL_S is 0)",
+    )
     updated_at: float
     terrain_id: str
     start_m: tuple[float, float] | None
@@ -606,10 +631,15 @@ class Usage(BaseModel):
     available_bytes: int | None = Field(description="quota minus used; null without a quota")
     counts: UsageCounts
     next_expiry_at: float | None = Field(
-        description="Unix time the first record held expires (if not used before)"
+        description="Unix time the first record held expires (if not used before); null when "
+        "none expires (records are kept until deleted)"
     )
-    terrain_ttl_s: int = Field(description="terrains expire this long after their last use")
-    plan_ttl_s: int = Field(description="plans expire this long after their last change")
+    terrain_ttl_s: int = Field(
+        description="terrains expire this long after their last use; 0: kept until deleted"
+    )
+    plan_ttl_s: int = Field(
+        description="plans expire this long after their last change; 0: kept until deleted"
+    )
 
 
 def _bounds_text(metadata: list[Any]) -> str:

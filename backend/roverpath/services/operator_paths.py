@@ -58,6 +58,7 @@ class OperatorPathService:
             max_paths=MAX_OPERATOR_PATHS,
         )
         if stored is None:
+            self.plans.get(plan_id)  # deleted meanwhile: 404
             raise ConflictError(
                 f"plan {plan_id} already has {MAX_OPERATOR_PATHS} operator paths, the most one "
                 "plan keeps; submit a new plan for more."
@@ -94,7 +95,10 @@ class OperatorPathService:
 
     def list_paths(self, plan_id: str) -> list[dict[str, Any]]:
         self.plans.get(plan_id)
-        return [self.view(p) for p in self.store.operator_paths.of_plan(plan_id)]
+        return [
+            self.with_expiry(plan_id, self.view(p))
+            for p in self.store.operator_paths.of_plan(plan_id)
+        ]
 
     def trajectory(self, plan_id: str, path_id: str) -> dict[str, list[Any]]:
         path = self.get(plan_id, path_id)
@@ -107,6 +111,27 @@ class OperatorPathService:
                 why = f"no trajectory: operator path {path_id} ended as {status!r} without one."
             raise NotFoundError(why)
         return self.plans.in_map_frame(self.plans.get(plan_id).terrain_id, as_columns(data))
+
+    def delete(self, plan_id: str, path_id: str) -> None:
+        """Delete one operator path of the caller's plan and its time series, freeing its
+        storage; ConflictError while it is queued or running (wait for its outcome)."""
+        self.get(plan_id, path_id)
+        outcome = self.store.operator_paths.delete(plan_id, path_id)
+        if outcome == "gone":
+            self.get(plan_id, path_id)  # raises the 404 that names the paths there are
+        elif outcome != "deleted":
+            raise ConflictError(
+                f"operator path {path_id} of plan {plan_id} is {outcome}: it can be deleted "
+                f"once its run has ended; follow {API_PREFIX}/plans/{plan_id}/events or GET "
+                f"{API_PREFIX}/plans/{plan_id}/paths/{path_id} until its status is an outcome."
+            )
+
+    def with_expiry(self, plan_id: str, view: dict[str, Any]) -> dict[str, Any]:
+        """``view`` with ``expires_at``: a path lives as long as its plan."""
+        return {
+            **view,
+            "expires_at": self.store.context.expiries([self.store.keys.plan(plan_id)])[0],
+        }
 
     @staticmethod
     def view(path: dict[str, Any]) -> dict[str, Any]:

@@ -338,6 +338,18 @@ class PlanService:
         self.jobs.revoke_plan(plan_id, list(record.candidates), samples)
         return self.get(plan_id)
 
+    # --- delete -------------------------------------------------------------------------------
+    def delete(self, plan_id: str) -> PlanRecord | None:
+        """DELETE /api/v1/plans/{id}: an active plan is cancelled (its record answered, as
+        :meth:`cancel`); a finished one (succeeded, failed or cancelled) is removed with
+        everything it owns and its storage freed (None)."""
+        record = self.get(plan_id)
+        if not record.terminal:
+            return self.cancel(plan_id)
+        if self.store.plans.delete(plan_id) == 0:
+            raise NotFoundError(unknown_plan(plan_id))
+        return None
+
 
 def summary(record: PlanRecord) -> dict[str, Any]:
     """A plan in a list: enough to pick it, not its result."""
@@ -350,6 +362,7 @@ def summary(record: PlanRecord) -> dict[str, Any]:
         "start_m": record.request.get("start_m"),
         "goal_m": record.request.get("goal_m"),
         "recommended": record.recommended,
+        "expires_at": record.expires_at,
         "links": {"self": f"{API_PREFIX}/plans/{record.id}"},
     }
 
@@ -375,7 +388,7 @@ def too_many_active(limits: PlanLimits) -> str:
         f"this API key already has {limits.max_active_plans} plans queued or running, the most "
         "this service allows at once (ROVERPATH_MAX_ACTIVE_PLANS_PER_KEY); wait until one "
         f"finishes (retry after {limits.active_retry_after_s} s) or cancel one with "
-        "DELETE /api/v1/plans/{id}."
+        "POST /api/v1/plans/{id}/cancel."
     )
 
 
@@ -411,6 +424,7 @@ def plan_view(record: PlanRecord) -> dict[str, Any]:
         },
         "request": record.request,
         "request_id": record.request_id or None,
+        "expires_at": record.expires_at,
         "error": record.error,
         "result": None,
         "links": {
@@ -488,6 +502,7 @@ async def read_status(
 
 def unknown_plan(plan_id: str) -> str:
     return (
-        f"there is no plan {plan_id!r}: it was never submitted or it expired; submit one with "
+        f"there is no plan {plan_id!r}: it was never submitted, was deleted or expired; submit "
+        "one with "
         "POST /api/v1/plans and follow the Location in the answer."
     )

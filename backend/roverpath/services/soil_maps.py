@@ -11,7 +11,7 @@ from __future__ import annotations
 from typing import Any
 
 from roverpath.errors import InputError
-from roverpath.services.errors import NotFoundError
+from roverpath.services.errors import ConflictError, NotFoundError
 from roverpath.services.terrains import TerrainService
 from roverpath.store.keys import ID_PATTERN
 from roverpath.terrain.soil_map import parse_legend, read_soil_map, soil_map_from_regions
@@ -74,14 +74,33 @@ class SoilMapService:
         self.terrains.get(terrain_id)
         return [self.view(r) for r in self.store.terrains.soil_maps(terrain_id)]
 
-    @staticmethod
-    def view(record: dict[str, Any]) -> dict[str, Any]:
+    def delete(self, terrain_id: str, soil_map_id: str) -> None:
+        """Delete one soil map of the caller's terrain, freeing its storage; ConflictError
+        while a plan not finished uses it. Finished plans that used it keep their results."""
+        self.get(terrain_id, soil_map_id)
+        active = self.store.terrains.active_plan_using(terrain_id, soil_map_id)
+        if active is not None:
+            raise ConflictError(
+                f"the soil map {soil_map_id} is in use by plan {active}, which has not "
+                f"finished; cancel it first (POST /api/v1/plans/{active}/cancel) or wait for "
+                "it to finish, then delete the soil map."
+            )
+        if not self.store.terrains.delete_soil_map(terrain_id, soil_map_id):
+            raise NotFoundError(unknown_soil_map(terrain_id, soil_map_id))
+
+    def view(self, record: dict[str, Any]) -> dict[str, Any]:
         base = f"/api/v1/terrains/{record['terrain_id']}/soil-maps/{record['id']}"
-        return {**record, "links": {"self": base, "classes": f"{base}?classes=true"}}
+        expiry = self.store.terrains.soil_map_expires_at(record["terrain_id"], record["id"])
+        return {
+            **record,
+            "expires_at": expiry,
+            "links": {"self": base, "classes": f"{base}?classes=true"},
+        }
 
 
 def unknown_soil_map(terrain_id: str, soil_map_id: str) -> str:
     return (
-        f"terrain {terrain_id} has no soil map {soil_map_id!r}: it was never stored or it "
-        f"expired with the terrain; GET /api/v1/terrains/{terrain_id}/soil-maps lists them."
+        f"terrain {terrain_id} has no soil map {soil_map_id!r}: it was never stored, was "
+        f"deleted or expired with the terrain; GET /api/v1/terrains/{terrain_id}/soil-maps "
+        "lists them."
     )

@@ -26,7 +26,7 @@ from roverpath.isolation import (
     read_upload_isolated,
 )
 from roverpath.services.access import SHARED, Access
-from roverpath.services.errors import NotFoundError, UnavailableError
+from roverpath.services.errors import ConflictError, NotFoundError, UnavailableError
 from roverpath.services.idempotency import Idempotency, fingerprint
 from roverpath.store import Store, TerrainRecord
 from roverpath.store.keys import ID_PATTERN
@@ -240,8 +240,17 @@ class TerrainService:
         return pieces
 
     def delete(self, terrain_id: str) -> None:
-        """Delete the caller's terrain and its soil maps, freeing their storage."""
+        """Delete the caller's terrain and its soil maps, freeing their storage; ConflictError
+        while a plan not finished runs on it (cancel that first). Finished plans on it keep
+        their results."""
         self.get(terrain_id)
+        active = self.store.terrains.active_plan_using(terrain_id)
+        if active is not None:
+            raise ConflictError(
+                f"the terrain {terrain_id} is in use by plan {active}, which has not finished; "
+                f"cancel it first (POST /api/v1/plans/{active}/cancel) or wait for it to "
+                "finish, then delete the terrain."
+            )
         self.store.images.delete_all(terrain_id)  # its orthoimages (services/images.py)
         if not self.store.terrains.delete(terrain_id):
             raise NotFoundError(unknown_terrain(terrain_id))
@@ -253,7 +262,7 @@ class TerrainService:
 
 def unknown_terrain(terrain_id: str) -> str:
     return (
-        f"there is no terrain {terrain_id!r}: it was never uploaded or it expired; upload it "
-        "with POST /api/v1/terrains (or make one with POST /api/v1/terrains/fractal) and use "
-        "the id in the answer."
+        f"there is no terrain {terrain_id!r}: it was never uploaded, was deleted or expired; "
+        "upload it with POST /api/v1/terrains (or make one with POST /api/v1/terrains/fractal) "
+        "and use the id in the answer."
     )

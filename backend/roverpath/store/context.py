@@ -15,14 +15,23 @@ storage ledger first (:meth:`StoreContext.charged`, :mod:`roverpath.store.quota`
 with :class:`~roverpath.store.quota.QuotaExceededError` before anything is written when it
 would take the owner past ``quota_bytes``; a write that then fails has its charge undone.
 
-Owner indexes (:meth:`StoreContext.index`, :meth:`StoreContext.read_index`): an owner's index
-of terrains (plans) lives as long as its newest entry; entries whose record expired are dropped
-when the index is read, and entries older than the TTL plus a day are trimmed on every write.
+Retention: a TTL of 0 (the default of ``terrain_ttl_s`` and ``plan_ttl_s``) keeps records until
+their owner deletes them: writes then set no expiry at all (:meth:`StoreContext.expire`, the
+``ex=`` of :meth:`StoreContext.plan_ex`), and a key written earlier with a TTL keeps the TTL it
+has (nothing is migrated). A TTL > 0 makes every write (re)set that expiry, as before. Never
+``EXPIRE key 0``: Redis deletes the key at once.
+
+Owner indexes (:meth:`StoreContext.index`, :meth:`StoreContext.read_index`): with a TTL, an
+owner's index of terrains (plans) lives as long as its newest entry and entries older than the
+TTL plus a day are trimmed on every write; without one the index has no expiry and nothing is
+trimmed. Either way entries whose record is gone (expired or deleted) are dropped when the
+index is read.
 """
 
 from __future__ import annotations
 
 import contextlib
+import datetime
 import uuid
 from collections.abc import Callable, Iterator, Mapping
 from typing import Any
@@ -44,7 +53,8 @@ Writer = Callable[[Pipeline], None]
 PUBLIC_OWNER = "public"
 #: an index entry this much older than the record TTL is trimmed whatever its record does
 INDEX_SLACK_S = 24 * 3600
-DEFAULT_TTL_S = 7 * 24 * 3600
+#: records are kept until their owner deletes them (no expiry) unless a TTL is configured
+DEFAULT_TTL_S = 0
 
 
 def as_bytes(raw: bytes | str) -> bytes:
@@ -58,6 +68,15 @@ def as_str(raw: bytes | str) -> str:
 def str_mapping(fields: dict[str, str]) -> Mapping[Any, Any]:
     # redis-py's mapping type is invariant in its key; a str → str dict is what it stores
     return fields
+
+
+def expires_at(pttl_ms: int | None) -> str | None:
+    """The ISO-8601 UTC time a key with ``pttl_ms`` left expires (Redis PTTL); None when it has
+    no expiry (-1) or is gone (-2)."""
+    if pttl_ms is None or int(pttl_ms) < 0:
+        return None
+    at = datetime.datetime.now(datetime.UTC) + datetime.timedelta(milliseconds=int(pttl_ms))
+    return at.isoformat(timespec="milliseconds").replace("+00:00", "Z")
 
 
 def new_id() -> str:
@@ -154,13 +173,46 @@ class StoreContext:
             self.quota.undo(owner, record, nbytes)
             raise
 
+    # --- expiry -----------------------------------------------------------------------------
+    @staticmethod
+    def expire(pipe: Pipeline, ttl_s: int, *keys: str) -> None:
+        """Queue a TTL of ``ttl_s`` on each key; nothing when ``ttl_s`` is 0 (kept until deleted:
+        a key that already has a TTL keeps it)."""
+        if ttl_s > 0:
+            for key in keys:
+                pipe.expire(key, ttl_s)
+
+    def expire_plan(self, pipe: Pipeline, *keys: str) -> None:
+        self.expire(pipe, self.plan_ttl_s, *keys)
+
+    def expire_terrain(self, pipe: Pipeline, *keys: str) -> None:
+        self.expire(pipe, self.terrain_ttl_s, *keys)
+
+    @property
+    def plan_ex(self) -> int | None:
+        """The ``ex=`` of a SET of a plan's key: None (no expiry) without a plan TTL."""
+        return self.plan_ttl_s if self.plan_ttl_s > 0 else None
+
+    def expiries(self, keys: list[str]) -> list[str | None]:
+        """:func:`expires_at` of each key (one round trip)."""
+        if not keys:
+            return []
+        with self.redis.pipeline(transaction=False) as pipe:
+            for key in keys:
+                pipe.pttl(key)
+            return [expires_at(int(ms)) for ms in pipe.execute()]
+
     # --- owner indexes ----------------------------------------------------------------------
     @staticmethod
     def index(pipe: Pipeline, index: str, record_id: str, now: float, ttl_s: int) -> None:
-        """Queue on ``pipe`` the entry of ``record_id`` in an owner's index (and the trim)."""
+        """Queue on ``pipe`` the entry of ``record_id`` in an owner's index (and, with a TTL, the
+        trim and the index's expiry; without one the index is kept and nothing is trimmed)."""
         pipe.zadd(index, {record_id: now})
-        pipe.zremrangebyscore(index, "-inf", now - ttl_s - INDEX_SLACK_S)
-        pipe.expire(index, ttl_s + INDEX_SLACK_S)
+        if ttl_s > 0:
+            pipe.zremrangebyscore(index, "-inf", now - ttl_s - INDEX_SLACK_S)
+            pipe.expire(index, ttl_s + INDEX_SLACK_S)
+        else:
+            pipe.persist(index)  # an index written with a TTL before must not drop kept records
 
     def read_index(
         self, index: str, limit: int, read: Callable[[Pipeline, str], Any]

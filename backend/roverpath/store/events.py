@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
 import logging
 from collections import Counter
 from collections.abc import AsyncIterator
@@ -34,6 +35,7 @@ import redis
 import redis.asyncio as aioredis
 from redis.asyncio.client import PubSub
 
+from roverpath.store.context import expires_at
 from roverpath.store.keys import KeyLayout
 from roverpath.store.records import PlanRecord
 
@@ -49,10 +51,12 @@ async def _read(client: aioredis.Redis, keys: KeyLayout, plan_id: str) -> PlanRe
     async with client.pipeline(transaction=True) as pipe:
         pipe.hgetall(keys.plan(plan_id))
         pipe.hgetall(keys.candidates(plan_id))
-        plan, candidates = await pipe.execute()
+        pipe.pttl(keys.plan(plan_id))
+        plan, candidates, pttl = await pipe.execute()
     if not plan:
         return None
-    return PlanRecord.from_hashes(plan_id, plan, candidates)
+    record = PlanRecord.from_hashes(plan_id, plan, candidates)
+    return dataclasses.replace(record, expires_at=expires_at(int(pttl)))
 
 
 async def watch_plan(

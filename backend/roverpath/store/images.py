@@ -9,7 +9,7 @@ with its charge released, when the terrain is deleted (:meth:`ImageRepository.de
 Expiry: an image never outlives its terrain and lives as long as it while it is looked at: it
 is stored with the terrain's remaining TTL, and every read of the terrain's images sets theirs
 to the terrain's again (a plan renews the terrain, and the viewer lists the images of every
-terrain it shows).
+terrain it shows). A terrain kept without expiry (``terrain_ttl_s`` 0) keeps its images so too.
 """
 
 from __future__ import annotations
@@ -65,9 +65,10 @@ class ImageRepository:
         )
         with charge, ctx.redis.pipeline(transaction=True) as pipe:
             pipe.hset(key, mapping=fields)  # type: ignore[arg-type]
-            pipe.pexpire(key, ttl_ms)
             pipe.sadd(index, image_id)
-            pipe.pexpire(index, ttl_ms)
+            if ttl_ms > 0:  # else kept like its terrain (no expiry)
+                pipe.pexpire(key, ttl_ms)
+                pipe.pexpire(index, ttl_ms)
             pipe.execute()
         return record
 

@@ -41,7 +41,7 @@ class JobRepository:
                 px=max(1, int(ttl_s * 1000)),
             )
             pipe.hset(jkey, job, repr(now))
-            pipe.expire(jkey, self.ctx.plan_ttl_s)
+            self.ctx.expire_plan(pipe, jkey)
             pipe.execute()
 
     _RENEW = (
@@ -157,8 +157,7 @@ class JobRepository:
                 }
                 pipe.hset(key, mapping=str_mapping(fields))
                 pipe.hincrby(key, "version", 1)
-                for k in self.ctx.keys.plan_keys(plan_id, labels):
-                    pipe.expire(k, self.ctx.plan_ttl_s)
+                self.ctx.expire_plan(pipe, *self.ctx.keys.plan_keys(plan_id, labels))
                 pipe.zrem(self.ctx.keys.active_plans, plan_id)
                 pipe.publish(self.ctx.keys.events(plan_id), "changed")
                 pipe.execute()

@@ -3,8 +3,11 @@
 Keys (:mod:`roverpath.store.keys`): the hash ``P:plan:{pid}:paths`` (path id ``op-N`` → its
 compressed JSON record; field ``next`` counts the ids given out) and each path's time series at
 ``P:plan:{pid}:trajectory:{path id}``. They are written whatever the plan's status (a finished
-plan takes them), charged to the plan's owner, and every write renews the plan's ``plan_ttl_s``
-and publishes on its events channel.
+plan takes them), charged to the plan's owner (the bytes charged for each path are counted in
+the hash's field ``charged:{path id}``, so deleting the path frees exactly them), and every
+write renews the plan's ``plan_ttl_s`` (when one is set) and publishes on its events channel.
+A write happens only while the plan and the path still exist (WATCH), so a deleted plan or path
+is never written back.
 """
 
 from __future__ import annotations
@@ -27,9 +30,14 @@ from roverpath.store.context import (
     str_mapping,
 )
 from roverpath.store.quota import QuotaExceededError
-from roverpath.store.records import CANDIDATE_FAILED
+from roverpath.store.records import CANDIDATE_FAILED, CANDIDATE_PENDING
 
 log = logging.getLogger(__name__)
+
+
+def charged_field(path_id: str) -> str:
+    """The paths hash's field counting the bytes charged for one path (freed on its delete)."""
+    return f"charged:{path_id}"
 
 
 class OperatorPathRepository:
@@ -54,9 +62,9 @@ class OperatorPathRepository:
         ):
             while True:
                 try:
-                    pipe.watch(key)
+                    pipe.watch(key, self.ctx.keys.plan(plan_id))
                     count = int(pipe.hget(key, "next") or 0)
-                    if count >= max_paths:
+                    if count >= max_paths or not pipe.exists(self.ctx.keys.plan(plan_id)):
                         pipe.unwatch()
                         self.ctx.quota.undo(owner, f"plan:{plan_id}", nbytes)
                         return None
@@ -65,8 +73,8 @@ class OperatorPathRepository:
                     pipe.multi()
                     pipe.hset(key, mapping=str_mapping({"next": str(count + 1)}))
                     pipe.hset(key, path_id, codec.pack_json(stored))
-                    pipe.expire(key, self.ctx.plan_ttl_s)
-                    pipe.expire(self.ctx.keys.plan(plan_id), self.ctx.plan_ttl_s)
+                    pipe.hincrby(key, charged_field(path_id), nbytes)
+                    self.ctx.expire_plan(pipe, key, self.ctx.keys.plan(plan_id))
                     pipe.publish(self.ctx.keys.events(plan_id), "changed")
                     pipe.execute()
                     return stored
@@ -79,7 +87,11 @@ class OperatorPathRepository:
 
     def of_plan(self, plan_id: str) -> list[dict[str, Any]]:
         raw = self.ctx.redis.hgetall(self.ctx.keys.operator_paths(plan_id))
-        out = [dict(codec.unpack_json(as_bytes(v))) for k, v in raw.items() if as_str(k) != "next"]
+        out = [
+            dict(codec.unpack_json(as_bytes(v)))
+            for k, v in raw.items()
+            if as_str(k).startswith("op-")  # not ``next`` nor the ``charged:`` counts
+        ]
         return sorted(out, key=lambda r: int(str(r["id"]).split("-")[1]))
 
     def update(
@@ -98,22 +110,33 @@ class OperatorPathRepository:
         grown = len(packed) - len(codec.pack_json(current)) + stored_bytes(packed_trajectory)
         owner_raw = self.ctx.redis.hget(self.ctx.keys.plan(plan_id), "owner")
         owner = as_str(owner_raw) if owner_raw else PUBLIC_OWNER
+        charge = max(0, grown)
         try:
             with (
-                self.ctx.charged(owner, f"plan:{plan_id}", max(0, grown), what="operator path"),
+                self.ctx.charged(owner, f"plan:{plan_id}", charge, what="operator path"),
                 self.ctx.redis.pipeline(transaction=True) as pipe,
             ):
+                # only while the plan and the path are still there: a plan or path deleted
+                # meanwhile gets no keys back (nothing orphaned; the charge is undone)
+                pipe.watch(key, self.ctx.keys.plan(plan_id))
+                if not pipe.exists(self.ctx.keys.plan(plan_id)) or not pipe.hexists(key, path_id):
+                    pipe.unwatch()
+                    self.ctx.quota.undo(owner, f"plan:{plan_id}", charge)
+                    return False
+                pipe.multi()
                 pipe.hset(key, path_id, packed)
+                pipe.hincrby(key, charged_field(path_id), charge)
                 if packed_trajectory is not None:
                     pipe.set(
                         self.ctx.keys.trajectory(plan_id, path_id),
                         packed_trajectory,
-                        ex=self.ctx.plan_ttl_s,
+                        ex=self.ctx.plan_ex,
                     )
-                pipe.expire(key, self.ctx.plan_ttl_s)
-                pipe.expire(self.ctx.keys.plan(plan_id), self.ctx.plan_ttl_s)
+                self.ctx.expire_plan(pipe, key, self.ctx.keys.plan(plan_id))
                 pipe.publish(self.ctx.keys.events(plan_id), "changed")
                 pipe.execute()
+        except redis.WatchError:  # the plan or its paths changed meanwhile: look again
+            return self.update(plan_id, path_id, changes, trajectory)
         except (QuotaExceededError, redis.exceptions.OutOfMemoryError) as exc:
             log.warning("plan %s: operator path %s not stored (%s)", plan_id, path_id, exc)
             failed = {
@@ -125,3 +148,35 @@ class OperatorPathRepository:
                 self.ctx.redis.hset(key, path_id, codec.pack_json(failed))
                 self.ctx.redis.publish(self.ctx.keys.events(plan_id), "changed")
         return True
+
+    def delete(self, plan_id: str, path_id: str) -> str:
+        """Delete one operator path and its time series and free its bytes from the plan's
+        storage. Answers ``deleted``, ``gone`` (no such path) or the path's status when it is
+        still ``queued`` or ``running`` (nothing deleted: its job would write it again)."""
+        key = self.ctx.keys.operator_paths(plan_id)
+        with self.ctx.redis.pipeline(transaction=True) as pipe:
+            while True:
+                try:
+                    pipe.watch(key)
+                    raw = pipe.hget(key, path_id)
+                    if raw is None:
+                        pipe.unwatch()
+                        return "gone"
+                    status = str(codec.unpack_json(as_bytes(raw)).get("status", ""))
+                    if status in CANDIDATE_PENDING:
+                        pipe.unwatch()
+                        return status
+                    charged = int(pipe.hget(key, charged_field(path_id)) or 0)
+                    owner_raw = pipe.hget(self.ctx.keys.plan(plan_id), "owner")
+                    pipe.multi()
+                    pipe.hdel(key, path_id, charged_field(path_id))
+                    pipe.delete(self.ctx.keys.trajectory(plan_id, path_id))
+                    pipe.publish(self.ctx.keys.events(plan_id), "changed")
+                    pipe.execute()
+                    break
+                except redis.WatchError:
+                    continue
+        owner = as_str(owner_raw) if owner_raw else PUBLIC_OWNER
+        if charged > 0:
+            self.ctx.quota.free(owner, f"plan:{plan_id}", charged)
+        return "deleted"

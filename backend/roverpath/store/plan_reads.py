@@ -14,12 +14,13 @@ revalidation needs to answer 304.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import redis.asyncio as aioredis
 
 from roverpath.store import codec
-from roverpath.store.context import as_bytes, as_str
+from roverpath.store.context import as_bytes, as_str, expires_at
 from roverpath.store.keys import KeyLayout
 from roverpath.store.records import SUCCEEDED, PlanRecord
 
@@ -77,6 +78,7 @@ class PlanReads:
         async with self.redis.pipeline(transaction=True) as pipe:
             pipe.hgetall(self.keys.plan(plan_id))
             pipe.hgetall(self.keys.candidates(plan_id))
+            pipe.pttl(self.keys.plan(plan_id))
             if with_result:
                 pipe.get(self.keys.result(plan_id))
             replies = await pipe.execute()
@@ -84,7 +86,8 @@ class PlanReads:
         if not plan:
             return None, None
         record = PlanRecord.from_hashes(plan_id, plan, candidates)
-        raw = replies[2] if with_result else None
+        record = dataclasses.replace(record, expires_at=expires_at(int(replies[2])))
+        raw = replies[3] if with_result else None
         if raw is None or record.status != SUCCEEDED:
             return record, None
         return record, codec.unpack_json_text(as_bytes(raw))

@@ -27,6 +27,7 @@ A store with a decode cache (a worker's) keeps decoded planning documents
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import time
@@ -42,6 +43,7 @@ from roverpath.store.context import (
     Writer,
     as_bytes,
     as_str,
+    expires_at,
     new_id,
     storage_problem,
     stored_bytes,
@@ -59,6 +61,31 @@ from roverpath.store.records import (
 from roverpath.store.terrains import TerrainRepository
 
 log = logging.getLogger(__name__)
+
+#: delete a finished plan's keys in one step (:meth:`PlanRepository.delete`): KEYS[1] the plan,
+#: KEYS[2] its operator paths, KEYS[3..5] the owner's index, the active index, the owner's
+#: active slots, KEYS[6..] every other key of the plan. ARGV[1] the plan id, ARGV[2] the paths
+#: hash's ``next`` as read before (the path ids, hence trajectory keys, that KEYS holds),
+#: ARGV[3] the finished statuses. Answers 1 deleted, 0 gone, -1 a path was added meanwhile
+#: (read again), -2 the plan is not finished. A script, not MULTI: DEL is its first write, so
+#: it runs when Redis is full (deleting is how space is freed).
+_DELETE_PLAN = """
+local status = redis.call('HGET', KEYS[1], 'status')
+if not status then return 0 end
+local finished = false
+for s in string.gmatch(ARGV[3], '[^,]+') do
+  if s == status then finished = true end
+end
+if not finished then return -2 end
+local nxt = redis.call('HGET', KEYS[2], 'next') or ''
+if nxt ~= ARGV[2] then return -1 end
+redis.call('DEL', unpack(KEYS, 6))
+redis.call('DEL', KEYS[1], KEYS[2])
+redis.call('ZREM', KEYS[3], ARGV[1])
+redis.call('ZREM', KEYS[4], ARGV[1])
+redis.call('ZREM', KEYS[5], ARGV[1])
+return 1
+"""
 
 
 class PlanRepository:
@@ -109,7 +136,7 @@ class PlanRepository:
         soil_map_ids = self.terrains.soil_map_ids(terrain_id)
         with charge, self.ctx.redis.pipeline(transaction=True) as pipe:
             pipe.hset(key, mapping=str_mapping(fields))
-            pipe.expire(key, self.ctx.plan_ttl_s)
+            self.ctx.expire_plan(pipe, key)
             # the plan uses the terrain: it and every soil map of it live a full TTL from now
             self.terrains.renew(pipe, terrain_id, soil_map_ids)
             pipe.zadd(self.ctx.keys.active_plans, {plan_id: now})
@@ -126,10 +153,12 @@ class PlanRepository:
         with self.ctx.redis.pipeline(transaction=True) as pipe:
             pipe.hgetall(self.ctx.keys.plan(plan_id))
             pipe.hgetall(self.ctx.keys.candidates(plan_id))
-            plan, candidates = pipe.execute()
+            pipe.pttl(self.ctx.keys.plan(plan_id))
+            plan, candidates, pttl = pipe.execute()
         if not plan:
             return None
-        return PlanRecord.from_hashes(plan_id, plan, candidates)
+        record = PlanRecord.from_hashes(plan_id, plan, candidates)
+        return dataclasses.replace(record, expires_at=expires_at(int(pttl)))
 
     def request_id(self, plan_id: str) -> str:
         """The X-Request-ID of the request that created the plan ("" when none was stored)."""
@@ -144,7 +173,11 @@ class PlanRepository:
             limit,
             lambda pipe, pid: pipe.hgetall(self.ctx.keys.plan(pid)),
         )
-        return [PlanRecord.from_hashes(pid, row, {}) for pid, row in zip(ids, rows, strict=True)]
+        expiries = self.ctx.expiries([self.ctx.keys.plan(pid) for pid in ids])
+        return [
+            dataclasses.replace(PlanRecord.from_hashes(pid, row, {}), expires_at=expiry)
+            for pid, row, expiry in zip(ids, rows, expiries, strict=True)
+        ]
 
     def get_planning(self, plan_id: str) -> dict[str, Any] | None:
         """The plan's planning document; None when there is none (yet, or any more).
@@ -230,8 +263,7 @@ class PlanRepository:
                         if touch_labels is not None
                         else [key]
                     )
-                    for k in keys:
-                        pipe.expire(k, self.ctx.plan_ttl_s)
+                    self.ctx.expire_plan(pipe, *keys)
                     if fields.get("status") in TERMINAL_STATUSES:
                         pipe.zrem(self.ctx.keys.active_plans, plan_id)
                         pipe.hincrby(self.ctx.keys.plan_counts, fields["status"], 1)
@@ -316,7 +348,7 @@ class PlanRepository:
 
             def writer(pipe: Pipeline) -> None:
                 pipe.hset(ckey, mapping=str_mapping(candidates))
-                pipe.expire(ckey, self.ctx.plan_ttl_s)
+                self.ctx.expire_plan(pipe, ckey)
 
         return self._write_if_active(plan_id, fields, writer)
 
@@ -339,11 +371,11 @@ class PlanRepository:
         packed = codec.pack_json(planning)
 
         def writer(pipe: Pipeline) -> None:
-            pipe.set(pkey, packed, ex=self.ctx.plan_ttl_s)
+            pipe.set(pkey, packed, ex=self.ctx.plan_ex)
             pipe.delete(ckey)
             if candidates:
                 pipe.hset(ckey, mapping=str_mapping(candidates))
-                pipe.expire(ckey, self.ctx.plan_ttl_s)
+                self.ctx.expire_plan(pipe, ckey)
 
         fields = {
             "status": status,
@@ -375,7 +407,7 @@ class PlanRepository:
 
         def writer(pipe: Pipeline) -> None:
             pipe.hset(key, name, packed)
-            pipe.expire(key, self.ctx.plan_ttl_s)
+            self.ctx.expire_plan(pipe, key)
             if first_time:
                 pipe.hincrby(pkey, "samples_done", len(samples))
 
@@ -415,11 +447,11 @@ class PlanRepository:
 
         def writer(pipe: Pipeline) -> None:
             pipe.hset(skey, label, summary_json)
-            pipe.expire(skey, self.ctx.plan_ttl_s)
+            self.ctx.expire_plan(pipe, skey)
             pipe.hset(ckey, label, candidate_status)
-            pipe.expire(ckey, self.ctx.plan_ttl_s)
+            self.ctx.expire_plan(pipe, ckey)
             if packed is not None:
-                pipe.set(tkey, packed, ex=self.ctx.plan_ttl_s)
+                pipe.set(tkey, packed, ex=self.ctx.plan_ex)
 
         fields: dict[str, str] = {}
         if fraction is not None:
@@ -436,7 +468,7 @@ class PlanRepository:
         labels = [str(c["label"]) for c in result.get("candidates", [])]
 
         def writer(pipe: Pipeline) -> None:
-            pipe.set(rkey, packed, ex=self.ctx.plan_ttl_s)
+            pipe.set(rkey, packed, ex=self.ctx.plan_ex)
 
         fields = {
             "status": SUCCEEDED,
@@ -485,3 +517,51 @@ class PlanRepository:
 
     def labels(self, plan_id: str) -> list[str]:
         return sorted(self.candidate_statuses(plan_id))
+
+    # --- deleting a finished plan -------------------------------------------------------------
+    def delete(self, plan_id: str) -> int:
+        """Delete a finished plan and everything it owns (record, candidates, planning document,
+        simulations, samples, trajectories, result, operator paths and theirs, its jobs hash,
+        its entries in the owner's and the active indexes) and release its storage. Answers 1
+        deleted, 0 when it is gone, -2 when it is not finished (nothing is deleted: cancel it
+        first). A worker that writes afterwards finds the plan gone and writes nothing (its
+        writes are conditional on the plan: :meth:`_write_if_active`, and the operator paths'
+        WATCH), so nothing is left behind and its charge is undone."""
+        ctx = self.ctx
+        keys = ctx.keys
+        while True:
+            owner_raw, status = ctx.redis.hmget(keys.plan(plan_id), ["owner", "status"])
+            if status is None:
+                return 0
+            owner = as_str(owner_raw) if owner_raw else PUBLIC_OWNER
+            paths = {as_str(k) for k in ctx.redis.hkeys(keys.operator_paths(plan_id))}
+            nxt = as_str(ctx.redis.hget(keys.operator_paths(plan_id), "next") or "")
+            path_ids = sorted(p for p in paths if p.startswith("op-"))
+            labels = [*self.labels(plan_id), *path_ids]
+            own = [
+                k
+                for k in keys.plan_keys(plan_id, labels)
+                if k not in (keys.plan(plan_id), keys.operator_paths(plan_id))
+            ]
+            done = int(
+                ctx.redis.eval(
+                    _DELETE_PLAN,
+                    5 + len(own),
+                    keys.plan(plan_id),
+                    keys.operator_paths(plan_id),
+                    keys.owner_plans(owner),
+                    keys.active_plans,
+                    keys.owner_active(owner),
+                    *own,
+                    plan_id,
+                    nxt,
+                    ",".join(sorted(TERMINAL_STATUSES)),
+                )
+            )
+            if done == -1:
+                continue  # an operator path was added meanwhile: its keys too
+            if done == 1:
+                ctx.quota.release(owner, [f"plan:{plan_id}"])
+                if ctx.cache is not None:
+                    ctx.cache.discard(keys.planning(plan_id))
+            return done

@@ -58,7 +58,7 @@ log = logging.getLogger(__name__)
 TOTAL = "*total"
 #: a new record's first look comes this long after its charge (its write is done by then)
 GRACE_S = 60.0
-#: a record without an expiry (none is written so; a hand-made one) is looked at again daily
+#: a record without an expiry (kept until deleted: the default) is looked at again daily
 NO_EXPIRY_RECHECK_S = 24 * 3600.0
 
 _CHARGE = """
@@ -230,12 +230,22 @@ class QuotaExceededError(Exception):
             if when is not None
             else "nothing held expires soon enough on its own"
         )
+        if self.terrain_ttl_s > 0 or self.plan_ttl_s > 0:
+            expiry = (
+                f"or wait for records to expire: terrains {_kept(self.terrain_ttl_s)}, plans "
+                f"{_kept(self.plan_ttl_s, 'change')}; {wait}."
+            )
+        else:
+            expiry = "records are kept until deleted on this service."
         return head + (
             f"this key holds {_size(self.used)} already (GET /api/v1/usage lists it). Free "
-            "space by deleting terrains you no longer need (DELETE /api/v1/terrains/{id}) or "
-            f"wait for records to expire: terrains {_duration(self.terrain_ttl_s)} after their "
-            f"last use, plans {_duration(self.plan_ttl_s)} after their last change; {wait}."
+            "space by deleting terrains, soil maps or finished plans you no longer need "
+            "(DELETE /api/v1/terrains/{id}, DELETE /api/v1/plans/{id}) " + expiry
         )
+
+
+def _kept(ttl_s: int, what: str = "use") -> str:
+    return f"{_duration(ttl_s)} after their last {what}" if ttl_s > 0 else "are kept"
 
 
 def _size(n: int) -> str:
@@ -293,7 +303,8 @@ class StorageLedger:
                 int(nbytes),
                 int(self.quota_bytes),
                 int(expected),
-                repr(time.time() + min(GRACE_S, ttl_s)),
+                # a record kept without expiry (ttl_s 0) gets the grace alone
+                repr(time.time() + (min(GRACE_S, ttl_s) if ttl_s > 0 else GRACE_S)),
                 TOTAL,
             ],
         )
@@ -318,6 +329,11 @@ class StorageLedger:
             self._undo(keys=self._ledger(owner), args=[record, int(nbytes), TOTAL])
         except redis.RedisError as exc:
             log.warning("could not undo the storage charge of %s (%s)", record, exc)
+
+    def free(self, owner: str, record: str, nbytes: int) -> int:
+        """Take ``nbytes`` off ``record``'s count (part of it was deleted, e.g. an operator path
+        of a plan), never below 0; the bytes taken off."""
+        return int(self._undo(keys=self._ledger(owner), args=[record, int(nbytes), TOTAL]))
 
     def release(self, owner: str, records: list[str]) -> int:
         """Drop records from the owner's ledger (they were deleted or expired); bytes freed."""

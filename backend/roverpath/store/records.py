@@ -69,6 +69,8 @@ class PlanRecord:
     recommended: str | None = None
     #: the X-Request-ID of the request that created the plan ("" for plans stored before)
     request_id: str = ""
+    #: ISO-8601 UTC time the plan expires (None: kept until its owner deletes it, or unknown)
+    expires_at: str | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -121,6 +123,8 @@ class TerrainRecord:
     id: str
     record: dict[str, Any]
     owner: str = ""
+    #: ISO-8601 UTC time the terrain expires (None: kept until its owner deletes it)
+    expires_at: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        return {"id": self.id, **self.record}
+        return {"id": self.id, **self.record, "expires_at": self.expires_at}

@@ -13,8 +13,11 @@ terrain's own shape and frame (the start/goal check, a simulation's corridor),
 :meth:`TerrainRepository.elevation_npy` the ``.npy`` bytes a band at a time; each fetches only
 the tiles it touches, counted in :attr:`TerrainRepository.tiles_fetched`.
 
-A terrain and its soil maps expire together, ``terrain_ttl_s`` after the terrain was stored,
-last given a soil map or last used by a plan (:meth:`TerrainRepository.renew`).
+A terrain and its soil maps are kept until their owner deletes them (``terrain_ttl_s`` 0, the
+default), or expire together ``terrain_ttl_s`` after the terrain was stored, last given a soil
+map or last used by a plan (:meth:`TerrainRepository.renew`). A soil map can be deleted on its
+own (:meth:`TerrainRepository.delete_soil_map`), and neither while an active plan uses it
+(:meth:`TerrainRepository.active_plan_using`).
 
 A store with a decode cache (a worker's) keeps decoded terrains and tiles: a cached one is
 answered only after the terrain's ``owner`` field, read first, finds it still stored and still
@@ -42,10 +45,11 @@ from roverpath.store.context import (
     StoreContext,
     as_bytes,
     as_str,
+    expires_at,
     new_id,
     stored_bytes,
 )
-from roverpath.store.records import TerrainRecord
+from roverpath.store.records import TERMINAL_STATUSES, TerrainRecord
 from roverpath.store.tiles import (
     TILE_CELLS,
     TILE_CODEC,
@@ -136,7 +140,10 @@ class TerrainRepository:
                 with ctx.redis.pipeline(transaction=True) as pipe:
                     pipe.rename(staging, key)
                     pipe.hset(key, mapping=fields)  # type: ignore[arg-type]
-                    pipe.expire(key, ctx.terrain_ttl_s)
+                    if ctx.terrain_ttl_s > 0:
+                        pipe.expire(key, ctx.terrain_ttl_s)
+                    else:  # RENAME carried the staging hash's hour: keep the terrain instead
+                        pipe.persist(key)
                     ctx.index(
                         pipe, ctx.keys.owner_terrains(owner), terrain_id, now, ctx.terrain_ttl_s
                     )
@@ -145,7 +152,9 @@ class TerrainRepository:
                 with contextlib.suppress(redis.RedisError):
                     ctx.redis.delete(staging, key)
                 raise
-        return TerrainRecord(id=terrain_id, record=record, owner=owner)
+        return TerrainRecord(
+            id=terrain_id, record=record, owner=owner, expires_at=ctx.expiries([key])[0]
+        )
 
     def _write_staging(self, staging: str, tiles: dict[str, bytes]) -> None:
         batch: dict[str, bytes] = {}
@@ -196,11 +205,18 @@ class TerrainRepository:
         return bool(deleted)
 
     def get_record(self, terrain_id: str) -> TerrainRecord | None:
-        raw, owner = self.ctx.redis.hmget(self.ctx.keys.terrain(terrain_id), ["record", "owner"])
+        key = self.ctx.keys.terrain(terrain_id)
+        with self.ctx.redis.pipeline(transaction=True) as pipe:
+            pipe.hmget(key, ["record", "owner"])
+            pipe.pttl(key)
+            (raw, owner), pttl = pipe.execute()
         if raw is None:
             return None
         return TerrainRecord(
-            id=terrain_id, record=json.loads(raw), owner=as_str(owner) if owner else PUBLIC_OWNER
+            id=terrain_id,
+            record=json.loads(raw),
+            owner=as_str(owner) if owner else PUBLIC_OWNER,
+            expires_at=expires_at(int(pttl)),
         )
 
     def owned(self, owner: str, limit: int) -> list[TerrainRecord]:
@@ -212,9 +228,12 @@ class TerrainRepository:
             lambda pipe, tid: pipe.hmget(keys.terrain(tid), ["record"]),
         )
         out = []
-        for tid, (raw,) in zip(ids, rows, strict=True):
+        expiries = self.ctx.expiries([keys.terrain(tid) for tid in ids])
+        for tid, (raw,), expiry in zip(ids, rows, expiries, strict=True):
             if raw is not None:
-                out.append(TerrainRecord(id=tid, record=json.loads(raw), owner=owner))
+                out.append(
+                    TerrainRecord(id=tid, record=json.loads(raw), owner=owner, expires_at=expiry)
+                )
         return out
 
     def grid(self, terrain_id: str) -> dict[str, Any] | None:
@@ -516,7 +535,7 @@ class TerrainRepository:
             keys.images(terrain_id),
             *(keys.image(terrain_id, iid) for iid in image_ids),
         ):
-            pipe.expire(k, self.ctx.terrain_ttl_s)
+            self.ctx.expire_terrain(pipe, k)
 
     def soil_map_ids(self, terrain_id: str) -> list[str]:
         """The ids of the terrain's soil maps, sorted."""
@@ -584,3 +603,45 @@ class TerrainRepository:
         ids = self.soil_map_ids(terrain_id)
         records = [self.get_soil_map_record(terrain_id, i) for i in ids]
         return sorted((r for r in records if r), key=lambda r: float(r["created_at"]))
+
+    def soil_map_expires_at(self, terrain_id: str, soil_map_id: str) -> str | None:
+        """When the soil map expires (ISO-8601 UTC); None when it is kept (or gone)."""
+        return self.ctx.expiries([self.ctx.keys.soil_map(terrain_id, soil_map_id)])[0]
+
+    def delete_soil_map(self, terrain_id: str, soil_map_id: str) -> bool:
+        """Delete one soil map of the terrain and release its storage; False when it is gone.
+        Plans that used it keep their results. The caller checks first that no active plan
+        uses it (:meth:`active_plan_using`)."""
+        ctx = self.ctx
+        owner_raw = ctx.redis.hget(ctx.keys.terrain(terrain_id), "owner")
+        # DEL first and alone (allowed when Redis is full; it frees memory), then the index
+        deleted = ctx.redis.delete(ctx.keys.soil_map(terrain_id, soil_map_id))
+        ctx.redis.srem(ctx.keys.soil_maps(terrain_id), soil_map_id)
+        if owner_raw is not None:
+            ctx.quota.release(as_str(owner_raw), [f"terrain:{terrain_id}:soilmap:{soil_map_id}"])
+        return bool(deleted)
+
+    def active_plan_using(self, terrain_id: str, soil_map_id: str | None = None) -> str | None:
+        """The id of a plan not finished (queued, planning, simulating) on the terrain (with
+        ``soil_map_id``: one that uses that soil map); None when there is none. Reads the
+        active index (:attr:`~roverpath.store.keys.KeyLayout.active_plans`): O(active plans)."""
+        ctx = self.ctx
+        members: list[Any] = list(ctx.redis.zrange(ctx.keys.active_plans, 0, -1))
+        ids = [as_str(m) for m in members]
+        if not ids:
+            return None
+        with ctx.redis.pipeline(transaction=False) as pipe:
+            for pid in ids:
+                pipe.hmget(ctx.keys.plan(pid), ["status", "terrain_id", "request"])
+            rows = pipe.execute()
+        for pid, (status, tid, request) in zip(ids, rows, strict=True):
+            if status is None or as_str(status) in TERMINAL_STATUSES:
+                continue
+            if tid is None or as_str(tid) != terrain_id:
+                continue
+            if soil_map_id is None:
+                return pid
+            uses = json.loads(request or "{}").get("soil_map_id")
+            if uses == soil_map_id:
+                return pid
+        return None

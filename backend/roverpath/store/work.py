@@ -92,7 +92,10 @@ class ActivePlans:
     @classmethod
     def of(cls, store: Any) -> ActivePlans:
         """The slots kept in a :class:`~roverpath.store.Store`'s Redis."""
-        return cls(store.redis, store.keys, ttl_s=int(store.context.plan_ttl_s))
+        # bookkeeping, not a record: it needs an expiry even where plans are kept (TTL 0 would
+        # make the script's EXPIRE delete the set at once)
+        ttl_s = int(store.context.plan_ttl_s) or 7 * 24 * 3600
+        return cls(store.redis, store.keys, ttl_s=ttl_s)
 
     def reserve(self, owner: str, cap: int) -> Reservation:
         """Take one of ``owner``'s ``cap`` slots for a plan about to be stored."""

@@ -1,4 +1,5 @@
-"""/api/v1/plans: submit (202 + Location), follow (GET, server-sent events), cancel, results."""
+"""/api/v1/plans: submit (202 + Location), follow (GET, server-sent events), cancel, delete,
+results."""
 
 from __future__ import annotations
 
@@ -72,7 +73,7 @@ def submit_plan(
     response_model=PlanList,
     summary="The caller's plans",
     description="The plans this API key submitted (all plans when the service runs without "
-    "keys), newest first, as summaries without results; expired ones drop out.",
+    "keys), newest first, as summaries without results; deleted (and expired) ones drop out.",
 )
 def list_plans(service: PlanServiceDep, limit: ListLimit = 50) -> dict[str, Any]:
     items = service.owned(limit)
@@ -112,10 +113,35 @@ async def get_plan(
 @router.delete(
     "/{plan_id}",
     response_model=Plan,
-    summary="Cancel a plan",
+    summary="Cancel an active plan, or delete a finished one",
+    description="DELETE cancels an active plan; DELETE a finished plan to remove it; POST "
+    "`/api/v1/plans/{id}/cancel` only cancels. An active plan (queued, planning or simulating) "
+    "has its jobs stopped (running ones are terminated, queued ones never run), is marked "
+    "cancelled and is answered (200), as before. A finished plan (succeeded, failed or "
+    "cancelled) is removed with everything it owns: its result, trajectories, soil samples, "
+    "operator paths and their time series, and its storage is freed (GET /api/v1/usage); the "
+    "answer is 204 and a second DELETE is 404. Its terrain and soil map stay.",
+    responses={
+        200: {"description": "the plan was active: it is cancelled (it is kept)"},
+        204: {"description": "the plan had finished: it and all it owns are deleted"},
+        404: _PROBLEM,
+        409: _PROBLEM,
+    },
+)
+def delete_plan(service: PlanServiceDep, plan_id: str) -> Any:
+    record = service.delete(plan_id)
+    if record is None:
+        return Response(status_code=204)
+    return service.view(record)
+
+
+@router.post(
+    "/{plan_id}/cancel",
+    response_model=Plan,
+    summary="Cancel a plan (never deletes)",
     description="Stops the plan's jobs (running ones are terminated, queued ones never run) "
-    "and marks it cancelled. Cancelling a cancelled plan answers the same; a finished plan "
-    "answers 409.",
+    "and marks it cancelled; the plan and its progress are kept. Cancelling a cancelled plan "
+    "answers the same; a plan that succeeded or failed answers 409.",
     responses={404: _PROBLEM, 409: _PROBLEM},
 )
 def cancel_plan(service: PlanServiceDep, plan_id: str) -> dict[str, Any]:
@@ -245,7 +271,7 @@ def submit_operator_path(
 ) -> dict[str, Any]:
     path = service.submit(plan_id, body.name, [list(p) for p in body.waypoints_m])
     response.headers["Location"] = path["links"]["self"]
-    return path
+    return service.with_expiry(plan_id, path)
 
 
 @router.post(
@@ -289,7 +315,22 @@ def list_operator_paths(service: OperatorPathServiceDep, plan_id: str) -> list[d
 def get_operator_path(
     service: OperatorPathServiceDep, plan_id: str, path_id: str
 ) -> dict[str, Any]:
-    return service.view(service.get(plan_id, path_id))
+    return service.with_expiry(plan_id, service.view(service.get(plan_id, path_id)))
+
+
+@router.delete(
+    "/{plan_id}/paths/{path_id}",
+    status_code=204,
+    summary="Delete an operator path",
+    description="Deletes the operator path and its time series and frees their storage (GET "
+    "/api/v1/usage). A path still queued or running answers 409: delete it once its status is "
+    "an outcome. The plan stays.",
+    responses={404: _PROBLEM, 409: _PROBLEM},
+    response_class=Response,
+)
+def delete_operator_path(service: OperatorPathServiceDep, plan_id: str, path_id: str) -> Response:
+    service.delete(plan_id, path_id)
+    return Response(status_code=204)
 
 
 @router.get(

@@ -59,7 +59,7 @@ def _created(response: Response, terrain_id: str, replayed: bool) -> None:
     response_model=TerrainList,
     summary="The caller's terrains",
     description="The terrains this API key made (all terrains when the service runs without "
-    "keys), newest first; expired ones drop out.",
+    "keys), newest first; deleted (and expired) ones drop out.",
 )
 def list_terrains(service: TerrainServiceDep, limit: ListLimit = 50) -> dict[str, Any]:
     items = [record.to_dict() for record in service.owned(limit)]
@@ -173,10 +173,11 @@ def get_terrain(service: TerrainServiceDep, terrain_id: str) -> dict[str, Any]:
     "/{terrain_id}",
     status_code=204,
     summary="Delete a terrain",
-    description="Deletes the terrain and its soil maps and frees their storage "
-    "(GET /api/v1/usage). Plans made on it keep their results; one still running fails as "
-    "terrain-gone.",
-    responses={404: _PROBLEM},
+    description="Deletes the terrain with its soil maps and orthoimages and frees their storage "
+    "(GET /api/v1/usage). Finished plans made on it keep their results. While a plan on it "
+    "has not finished the answer is 409 naming that plan: cancel it first (POST "
+    "/api/v1/plans/{id}/cancel) or wait for it.",
+    responses={404: _PROBLEM, 409: _PROBLEM},
 )
 def delete_terrain(service: TerrainServiceDep, terrain_id: str) -> Response:
     service.delete(terrain_id)
@@ -311,6 +312,22 @@ def get_soil_map(
     classes: Annotated[bool, Query(description="include the class grid")] = False,
 ) -> dict[str, Any]:
     return service.get(terrain_id, soil_map_id, classes=classes)
+
+
+@router.delete(
+    "/{terrain_id}/soil-maps/{soil_map_id}",
+    status_code=204,
+    summary="Delete a soil map",
+    description="Deletes the soil map and frees its storage (GET /api/v1/usage); the terrain "
+    "and its other soil maps stay, and finished plans that used it keep their results. While "
+    "a plan that uses it has not finished the answer is 409 naming that plan: cancel it first "
+    "(POST /api/v1/plans/{id}/cancel) or wait for it.",
+    responses={404: _PROBLEM, 409: _PROBLEM},
+    response_class=Response,
+)
+def delete_soil_map(service: SoilMapServiceDep, terrain_id: str, soil_map_id: str) -> Response:
+    service.delete(terrain_id, soil_map_id)
+    return Response(status_code=204)
 
 
 # --- orthoimages (services/images.py) -------------------------------------------------------
