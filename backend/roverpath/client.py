@@ -388,7 +388,26 @@ class RoverpathClient:
         return cast(PlanRecord, self._json("GET", f"/api/v1/plans/{plan_id}"))
 
     def cancel_plan(self, plan_id: str) -> PlanRecord:
-        return cast(PlanRecord, self._json("DELETE", f"/api/v1/plans/{plan_id}"))
+        """Cancel the plan (POST …/cancel: never deletes it); the cancelled record."""
+        return cast(PlanRecord, self._json("POST", f"/api/v1/plans/{plan_id}/cancel"))
+
+    def delete_plan(self, plan_id: str) -> PlanRecord | None:
+        """DELETE the plan: a finished one is removed with all it owns (None); an active one
+        is cancelled instead, as the API does, and its cancelled record answered."""
+        response = self._request("DELETE", f"/api/v1/plans/{plan_id}")
+        return None if response.status_code == 204 else cast(PlanRecord, response.json())
+
+    def delete_terrain(self, terrain_id: str) -> None:
+        """Delete the terrain with its soil maps and orthoimages (409 while a plan on it runs)."""
+        self._request("DELETE", f"/api/v1/terrains/{terrain_id}")
+
+    def delete_soil_map(self, terrain_id: str, soil_map_id: str) -> None:
+        """Delete one soil map of a terrain (409 while an active plan uses it)."""
+        self._request("DELETE", f"/api/v1/terrains/{terrain_id}/soil-maps/{soil_map_id}")
+
+    def delete_operator_path(self, plan_id: str, path_id: str) -> None:
+        """Delete one operator path and its time series (409 while it is queued or running)."""
+        self._request("DELETE", f"/api/v1/plans/{plan_id}/paths/{path_id}")
 
     def wait(
         self,

@@ -1,4 +1,4 @@
-"""``roverpath plans list | show | wait | cancel | export``: the caller's plans on the HTTP API.
+"""``roverpath plans list | show | wait | cancel | delete | export``: the caller's plans on the HTTP API.
 
 Beside ``roverpath submit`` (which queues a plan), for the scripts and people that follow plans
 afterwards. Every sub-command talks to ``--api`` with ``--api-key`` (ROVERPATH_API_URL,
@@ -27,9 +27,9 @@ from roverpath.exports import waypoints_csv
 def add_parser(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "plans",
-        help="list, show, wait for, cancel or export plans on the HTTP API",
+        help="list, show, wait for, cancel, delete or export plans on the HTTP API",
         description="The caller's plans on the service: list them, show or wait for one, "
-        "cancel one, or export a finished one's files.",
+        "cancel or delete one, or export a finished one's files.",
     )
     verbs = p.add_subparsers(dest="verb", required=True, metavar="VERB")
 
@@ -40,7 +40,15 @@ def add_parser(subparsers: Any) -> None:
     _verb(verbs, "show", "one plan: its status, candidates and recommendation", _show, out=True)
     wait = _verb(verbs, "wait", "follow a plan until it finishes", _wait, out=True)
     wait.add_argument("--timeout-s", type=float, default=600.0, help="give up after (600)")
-    _verb(verbs, "cancel", "cancel a queued or running plan", _cancel)
+    _verb(verbs, "cancel", "cancel a queued or running plan (it is kept)", _cancel)
+    _verb(
+        verbs,
+        "delete",
+        "delete a finished plan with its results, trajectories and operator paths, freeing "
+        "their storage (a plan still queued or running is cancelled instead; delete it again "
+        "once it has stopped)",
+        _delete,
+    )
     export = _verb(
         verbs,
         "export",
@@ -130,6 +138,18 @@ def _wait(api: RoverpathClient, args: argparse.Namespace) -> int:
 def _cancel(api: RoverpathClient, args: argparse.Namespace) -> int:
     plan = api.cancel_plan(args.plan_id)
     print(f"plan {plan['id']}: {plan['status']}")
+    return 0
+
+
+def _delete(api: RoverpathClient, args: argparse.Namespace) -> int:
+    plan = api.delete_plan(args.plan_id)
+    if plan is None:
+        print(f"plan {args.plan_id}: deleted")
+    else:
+        print(
+            f"plan {plan['id']}: {plan['status']} (it was still active, so it was cancelled; "
+            f"run `roverpath plans delete {plan['id']}` again to remove it)"
+        )
     return 0
 
 
