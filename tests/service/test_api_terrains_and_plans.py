@@ -240,7 +240,8 @@ def test_cancel_stops_the_running_job_and_the_queued_one_never_runs(
         r = http.delete(f"/api/v1/plans/{pid}")
         assert r.status_code == 200, r.text
         assert r.json()["status"] == "cancelled"
-        again = http.delete(f"/api/v1/plans/{pid}")  # cancelling twice is harmless
+        # cancelling twice is harmless (POST …/cancel: a DELETE now would remove the plan)
+        again = http.post(f"/api/v1/plans/{pid}/cancel")
         assert again.status_code == 200 and again.json()["status"] == "cancelled"
 
     # the running job was terminated: no task of the plan stays active on the worker
@@ -262,9 +263,12 @@ def test_cancel_stops_the_running_job_and_the_queued_one_never_runs(
         assert body["status"] == "cancelled" and body["result"] is None
         assert body["progress"]["stage"] == "cancelled"
         assert stack.store.plans.get_planning(pid) is None, "a cancelled plan must not be planned"
-    r = http.delete(f"/api/v1/plans/{other_id}")
+    r = http.post(f"/api/v1/plans/{other_id}/cancel")
     assert r.status_code == 409
     assert "already succeeded" in r.json()["detail"]
+    # DELETE of a finished plan removes it (tests/service/test_retention.py in full)
+    assert http.delete(f"/api/v1/plans/{other_id}").status_code == 204
+    assert http.get(f"/api/v1/plans/{other_id}").status_code == 404
 
 
 def test_readyz_sees_the_worker_and_healthz_answers(http: httpx.Client, stack: Any) -> None:

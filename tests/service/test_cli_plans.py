@@ -1,5 +1,5 @@
-"""``roverpath plans list | show | wait | cancel | export`` against the running service, and the
-exit status of a plan that finds no path (3, as ``roverpath plan``'s)."""
+"""``roverpath plans list | show | wait | cancel | delete | export`` against the running service,
+and the exit status of a plan that finds no path (3, as ``roverpath plan``'s)."""
 
 from __future__ import annotations
 
@@ -83,7 +83,7 @@ def test_export_writes_what_the_api_serves(
 def test_refusals_exit_2_with_the_apis_sentence(
     stack: Any, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    for verb in ("show", "wait", "cancel"):
+    for verb in ("show", "wait", "cancel", "delete"):
         assert main(_cli(stack, verb, "pl-doesnotexist")) == 2
         assert "pl-doesnotexist" in capsys.readouterr().err
     assert main(["plans", "list", "--api", "http://127.0.0.1:9"]) == 1
@@ -133,3 +133,17 @@ def test_a_plan_without_a_path_exits_3_with_the_reason(
     assert plan["status"] == "succeeded" and plan["result"]["candidates"] == []
     assert plan["result"]["no_path"]["reason"] in captured.err
     assert main(_cli(stack, "wait", plan["id"])) == 3
+
+
+def test_delete_removes_a_finished_plan_and_a_second_is_refused(
+    stack: Any, finished: dict[str, Any], capsys: pytest.CaptureFixture[str]
+) -> None:
+    with RoverpathClient(stack.base_url) as api:
+        plan = api.submit_plan(finished["terrain_id"], SMALL_START_M, SMALL_GOAL_M)
+        api.wait(plan["id"], timeout_s=300)  # finished (whichever way): DELETE removes it
+    assert main(_cli(stack, "delete", plan["id"])) == 0
+    assert capsys.readouterr().out.strip() == f"plan {plan['id']}: deleted"
+    assert main(_cli(stack, "delete", plan["id"])) == 2
+    err = capsys.readouterr().err
+    assert plan["id"] in err and "submit" in err  # the problem's detail, on stderr
+    assert stack.store.plans.get(plan["id"]) is None

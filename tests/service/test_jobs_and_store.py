@@ -158,8 +158,18 @@ def test_writes_after_a_cancel_change_nothing(stack: Any) -> None:
     assert set(record.candidates.values()) == {"cancelled"}
 
 
-def test_every_plan_key_expires(stack: Any) -> None:
+def test_every_plan_key_expires_when_a_ttl_is_configured(stack: Any) -> None:
     store = stack.store
+    # records are kept by default (TTL 0, tests/service/test_retention.py); with TTLs set,
+    # every key of a plan expires
+    store.context.plan_ttl_s, store.context.terrain_ttl_s = 7 * 24 * 3600, 7 * 24 * 3600
+    try:
+        _every_plan_key_expires(store)
+    finally:
+        store.context.plan_ttl_s, store.context.terrain_ttl_s = 0, 0
+
+
+def _every_plan_key_expires(store: Any) -> None:
     plan_id, labels = planned(store)
     for label in labels:
         steps.run_simulation(store, plan_id, label, simulator=fake_simulator({}))

@@ -104,7 +104,7 @@ def test_usage_counts_what_is_stored_and_is_documented(redis_url: str, prefix: s
         # the terrain's elevations alone are packed bytes of 40 × 40 float64
         assert usage["used_bytes"] > 1000
         assert usage["available_bytes"] == usage["quota_bytes"] - usage["used_bytes"]
-        assert usage["next_expiry_at"] > time.time()
+        assert usage["next_expiry_at"] is None  # kept until deleted: nothing expires
         schema = client.get("/openapi.json").json()
         op = schema["paths"]["/api/v1/usage"]["get"]
         assert op["responses"]["200"]["content"]["application/json"]["schema"]["$ref"].endswith(

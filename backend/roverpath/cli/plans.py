@@ -1,4 +1,5 @@
-"""``roverpath plans list | show | wait | cancel | delete | export``: the caller's plans on the HTTP API.
+"""``roverpath plans list | show | wait | cancel | delete | export``: the caller's plans on the
+HTTP API.
 
 Beside ``roverpath submit`` (which queues a plan), for the scripts and people that follow plans
 afterwards. Every sub-command talks to ``--api`` with ``--api-key`` (ROVERPATH_API_URL,
