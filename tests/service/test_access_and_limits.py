@@ -195,6 +195,7 @@ def test_lists_are_newest_first_bounded_and_small(http: httpx.Client, terrain_id
         "start_m",
         "goal_m",
         "recommended",
+        "expires_at",
         "links",
     }
     assert first["terrain_id"] == made[-1] and first["start_m"] == list(SMALL_START_M)

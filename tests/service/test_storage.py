@@ -116,7 +116,9 @@ def test_a_terrain_past_the_quota_is_refused_with_429_and_nothing_is_stored(
     redis_url: str, prefix: str
 ) -> None:
     one = stored_size(redis_url, prefix, **SMALL_FRACTAL)
-    with app(redis_url, prefix, storage_quota_bytes=int(one * 1.5)) as client:
+    week = 7 * 86400  # records expire here (they are kept by default: then no Retry-After)
+    quota = {"storage_quota_bytes": int(one * 1.5), "terrain_ttl_s": week, "plan_ttl_s": week}
+    with app(redis_url, prefix, **quota) as client:
         first = client.post("/api/v1/terrains/fractal", json=SMALL_FRACTAL)
         assert first.status_code == 201
         store = client.app.state.store  # type: ignore[attr-defined]
@@ -131,6 +133,21 @@ def test_a_terrain_past_the_quota_is_refused_with_429_and_nothing_is_stored(
         assert 6 * 86400 < int(second.headers["Retry-After"]) <= 7 * 86400
         assert store.fingerprint() == before
         assert client.get("/api/v1/usage").json()["counts"]["terrains"] == 1
+
+
+def test_with_records_kept_a_refusal_says_deleting_frees_space_and_it_does(
+    redis_url: str, prefix: str
+) -> None:
+    one = stored_size(redis_url, prefix, **SMALL_FRACTAL)
+    with app(redis_url, prefix, storage_quota_bytes=int(one * 1.5)) as client:  # TTLs 0: kept
+        first = client.post("/api/v1/terrains/fractal", json=SMALL_FRACTAL).json()
+        second = client.post("/api/v1/terrains/fractal", json=SMALL_FRACTAL)
+        problem = problem_of(second, 429, "storage-quota-exceeded")
+        assert "kept until deleted" in problem["detail"]
+        assert "DELETE /api/v1/terrains/{id}" in problem["detail"]
+        assert "Retry-After" not in second.headers  # nothing expires: no wait helps
+        assert client.delete(f"/api/v1/terrains/{first['id']}").status_code == 204
+        assert client.post("/api/v1/terrains/fractal", json=SMALL_FRACTAL).status_code == 201
 
 
 def test_a_terrain_larger_than_the_whole_quota_is_413_without_retry_after(

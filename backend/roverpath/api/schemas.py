@@ -685,4 +685,9 @@ class OrthoimageRecord(BaseModel):
     coverage: float = Field(description="share of the terrain's cells the image covers")
     source: dict[str, Any] = Field(description="the file's pixels, bands, type and CRS")
     created_at: float
+    expires_at: str | None = Field(
+        None,
+        description="ISO-8601 UTC time this image expires (with its terrain); null: it is kept "
+        "until its terrain is deleted (the default: ROVERPATH_TERRAIN_TTL_S is 0)",
+    )
     links: dict[str, str]

@@ -88,11 +88,12 @@ class ImageService:
         step = decimation_step(int(record["rows"]), int(record["cols"]), max_side)
         return fit_rgba(rgba, step), step
 
-    @staticmethod
-    def view(record: dict[str, Any]) -> dict[str, Any]:
+    def view(self, record: dict[str, Any]) -> dict[str, Any]:
         base = f"/api/v1/terrains/{record['terrain_id']}/images/{record['id']}"
+        key = self.store.keys.image(record["terrain_id"], record["id"])
         return {
             **record,
+            "expires_at": self.store.context.expiries([key])[0],
             "links": {"self": base, "png": f"{base}/pixels", "npy": f"{base}/pixels?format=npy"},
         }
 

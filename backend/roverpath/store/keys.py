@@ -42,7 +42,9 @@ key                                        type    holds
 ``P:plan:{pid}:paths``                     hash    operator path id (``op-1``, ``op-2`` ...) →
                                                    zlib JSON record: name, waypoints, status,
                                                    the evaluated path and its simulation block;
-                                                   field ``next`` counts the ids given out
+                                                   field ``next`` counts the ids given out,
+                                                   ``charged:{path id}`` the bytes charged for
+                                                   that path (freed when it is deleted)
 ``P:plan:{pid}:trajectory:{path id}``      string  an operator path's time series, as above
 ``P:plan:{pid}:jobs``                      hash    job (``plan``, ``simulate-A``, ``evaluate``)
                                                    → last time it was seen alive, while it runs
@@ -68,6 +70,10 @@ key                                        type    holds
                                                    ``bucket``: an owner id or ``ip-`` and a hash
                                                    of the client address; :func:`safe_segment`)
 =========================================  ======  ===============================================
+
+No key of a record has an expiry unless ``terrain_ttl_s`` / ``plan_ttl_s`` set one (they are 0 by
+default: kept until the owner deletes them); the short-lived ones above (staging, leases, locks,
+heartbeats, rate counters, Idempotency-Key entries) keep their own.
 
 ``oid`` is the owner id: a hash of the API key that made the record (never the key itself), or
 ``public`` when the service runs without keys. Terrain and plan hashes carry it as ``owner``.

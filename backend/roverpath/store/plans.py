@@ -3,10 +3,12 @@ samples, trajectories, the result, progress and cancelling.
 
 Keys (:mod:`roverpath.store.keys`): ``P:plan:{pid}`` and its ``:candidates``, ``:planning``,
 ``:simulation``, ``:samples``, ``:trajectory:{label}`` and ``:result``, the owner's index
-``P:owner:{oid}:plans`` and the active index ``P:plans:active``. Every key of a plan expires
-``plan_ttl_s`` after the plan's last change (each write sets the TTL of what it writes, and the
-final write re-sets it on all the plan's keys together); a plan renews its terrain's TTL and its
-soil maps' when it is stored (:meth:`roverpath.store.terrains.TerrainRepository.renew`).
+``P:owner:{oid}:plans`` and the active index ``P:plans:active``. With ``plan_ttl_s`` 0 (the
+default) a plan's keys have no expiry: they stay until the owner deletes the finished plan
+(:meth:`PlanRepository.delete`). With a TTL every key of a plan expires ``plan_ttl_s`` after the
+plan's last change (each write sets the TTL of what it writes, and the final write re-sets it on
+all the plan's keys together); a plan renews its terrain's TTL and its soil maps' when it is
+stored (:meth:`roverpath.store.terrains.TerrainRepository.renew`).
 
 Writes that move a plan forward (stage, candidate results, the result) are conditional: they
 happen only while the plan is still active (not succeeded, failed or cancelled), checked and

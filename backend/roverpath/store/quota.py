@@ -27,9 +27,10 @@ write and every touch of a record sets its full TTL again (an expiry only ever m
 Every charge first looks at the owner's records that are due (PTTL of each key): a key that is
 gone is released (bytes off the total, entry dropped; the script releases an entry once even
 when two processes race), a key still there gets its real expiry as its new due time. So each
-record is looked at about once per TTL it lives through. :meth:`StorageLedger.usage` looks at
-all of the owner's records (for ``GET /api/v1/usage`` and the refusal's numbers). Records
-deleted by the store (:meth:`TerrainRepository.delete
+record is looked at about once per TTL it lives through; a record kept without expiry (the
+default, TTL 0) once a day (:data:`NO_EXPIRY_RECHECK_S`), and at once when it is deleted.
+:meth:`StorageLedger.usage` looks at all of the owner's records (for ``GET /api/v1/usage`` and
+the refusal's numbers). Records deleted by the store (:meth:`TerrainRepository.delete
 <roverpath.store.terrains.TerrainRepository.delete>`) are released in the same call.
 
 Why not the alternatives: measuring with MEMORY USAGE after a write cannot refuse before it;

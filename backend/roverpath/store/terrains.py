@@ -206,7 +206,8 @@ class TerrainRepository:
 
     def get_record(self, terrain_id: str) -> TerrainRecord | None:
         key = self.ctx.keys.terrain(terrain_id)
-        with self.ctx.redis.pipeline(transaction=True) as pipe:
+        # not MULTI: Redis refuses every MULTI while it is full, and reads must keep working
+        with self.ctx.redis.pipeline(transaction=False) as pipe:
             pipe.hmget(key, ["record", "owner"])
             pipe.pttl(key)
             (raw, owner), pttl = pipe.execute()
