@@ -227,7 +227,7 @@ def probe_work(service: Service) -> None:
                 f"{answer.status_code}, Retry-After {answer.headers.get('retry-after')}"
             )
         for plan_id in accepted:
-            a.delete(f"/api/v1/plans/{plan_id}")
+            a.post(f"/api/v1/plans/{plan_id}/cancel")
         long_plans = [
             a.post("/api/v1/plans", json={"terrain_id": ta, **body, **LONG_PLAN}).json()["id"]
             for _ in range(2)
@@ -248,7 +248,7 @@ def probe_work(service: Service) -> None:
         busy = _pool_cpu_over(worker_pid, 1.0)
         cancelled = time.monotonic()
         for plan_id in long_plans:
-            a.delete(f"/api/v1/plans/{plan_id}")
+            a.post(f"/api/v1/plans/{plan_id}/cancel")
         quiet_after = None
         while time.monotonic() - cancelled < 30:
             if _pool_cpu_over(worker_pid, 0.25) < 0.05:

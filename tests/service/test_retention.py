@@ -12,6 +12,7 @@ their own that no worker serves.
 from __future__ import annotations
 
 import datetime
+import threading
 import time
 import uuid
 import warnings
@@ -25,6 +26,7 @@ from roverpath.api.app import create_app
 from roverpath.services.access import owner_of_key
 from roverpath.settings import Settings
 from roverpath.store import Store
+from roverpath.terrain.fractal import fractal_terrain
 
 with warnings.catch_warnings():
     warnings.simplefilter("ignore")
@@ -300,3 +302,56 @@ def test_records_without_a_ttl_by_default_and_with_one_when_configured(redis_url
         assert client.delete(f"/api/v1/plans/{pid}", headers=alice).status_code == 204
         assert client.delete(f"/api/v1/terrains/{tid}", headers=alice).status_code == 204
         assert _used(client, alice) == 0
+
+
+def test_deleting_a_plan_while_workers_write_leaves_no_keys_and_no_charge(redis_url: str) -> None:
+    """A finished plan deleted while its jobs still write (a late simulation of a cancelled
+    plan, an operator path's run) keeps nothing: every late write is conditional on the plan
+    (and the path) and undoes its charge, so no key comes back and the ledger ends exactly where
+    it was before the plan, never below."""
+    store = Store.from_url(redis_url, key_prefix=f"retention-race-{uuid.uuid4().hex[:10]}")
+    try:
+        owner = "race-owner"
+        terrain = store.terrains.save(fractal_terrain(SMALL_SPEC), owner=owner)
+        before = store.quota.used(owner)
+        request = {"terrain_id": terrain.id, "start_m": [1, 1], "goal_m": [3, 3]}
+        pid = store.plans.create(terrain.id, request, owner=owner).id
+        assert store.plans.save_planning(
+            pid,
+            {"candidates": []},
+            status="simulating",
+            stage="simulating",
+            fraction=0.3,
+            message="m",
+            candidates={"A": "queued"},
+        )
+        path = store.operator_paths.create(pid, {"plan_id": pid, "status": "queued"}, max_paths=5)
+        assert path is not None
+        assert store.plans.cancel(pid)
+        series = {"columns": {"t_s": list(range(200))}}
+        stop = threading.Event()
+
+        def late_jobs() -> None:
+            i = 0
+            while not stop.is_set():
+                i += 1
+                store.plans.save_simulation(pid, "A", {"i": i}, series, candidate_status="reached")
+                store.operator_paths.update(pid, path["id"], {"status": "reached", "i": i}, series)
+
+        workers = [threading.Thread(target=late_jobs) for _ in range(3)]
+        for t in workers:
+            t.start()
+        time.sleep(0.3)
+        assert store.redis.exists(store.keys.trajectory(pid, path["id"]))  # they are writing
+        assert store.plans.delete(pid) == 1
+        time.sleep(0.3)
+        stop.set()
+        for t in workers:
+            t.join(timeout=30)
+        assert _plan_keys(store, pid) == []
+        assert store.redis.hget(store.keys.owner_usage(owner), f"plan:{pid}") is None
+        assert store.quota.used(owner) == before
+        assert store.quota.usage(owner).used_bytes == before
+    finally:
+        store.purge()
+        store.close()
