@@ -19,6 +19,8 @@ from dataclasses import dataclass, field
 from functools import partial
 from typing import Any
 
+import anyio.to_thread
+
 from roverpath.dynamics import DynamicsParams
 from roverpath.errors import InputError, PlacementError
 from roverpath.exports import with_map_columns
@@ -32,6 +34,7 @@ from roverpath.pipeline.inputs import (
     endpoint_frame,
     planning_inputs,
 )
+from roverpath.pipeline.result import with_operator_paths
 from roverpath.planning.planner import cell_of_point
 from roverpath.planning.sweep import MAX_SWEEP_POINTS
 from roverpath.services.access import SHARED, Access
@@ -267,13 +270,28 @@ class PlanService:
         """The plan as GET /api/v1/plans/{id} shows it."""
         out = plan_view(record)
         if with_result and record.status == SUCCEEDED:
-            out["result"] = self.store.plans.get_result(record.id)
+            out["result"] = self.result(record)
         return out
 
-    def view_json(self, record: PlanRecord) -> bytes:
+    def result(self, record: PlanRecord) -> dict[str, Any] | None:
+        """The stored result with the plan's driven operator paths merged in
+        (:func:`merged_result`)."""
+        return merged_result(self.store, record)
+
+    def paths_version(self, record: PlanRecord) -> int | None:
+        """For a succeeded plan, the version of its operator paths (None without any, or
+        before success): its result is merged with them, so its ETag follows it too."""
+        if record.status != SUCCEEDED:
+            return None
+        return self.store.operator_paths.version(record.id)
+
+    def view_json(self, record: PlanRecord, paths_version: int | None = None) -> bytes:
         """:meth:`view` as JSON bytes, the stored result spliced in as stored (GET is the
         endpoint clients poll: parsing and re-serialising the result each time is the cost
-        this avoids)."""
+        this avoids). A plan with operator paths (``paths_version`` not None) is answered by
+        :meth:`view`: its result is merged with them."""
+        if record.status == SUCCEEDED and paths_version is not None:
+            return json.dumps(self.view(record), separators=(",", ":"), allow_nan=False).encode()
         raw = self.store.plans.get_result_json(record.id) if record.status == SUCCEEDED else None
         return plan_view_json(record, raw)
 
@@ -402,6 +420,25 @@ def not_queued_problem() -> dict[str, Any]:
     }
 
 
+def merged_result(store: Store, record: PlanRecord) -> dict[str, Any] | None:
+    """The stored result with the plan's driven operator paths merged in
+    (:func:`roverpath.pipeline.result.with_operator_paths`: they join the Pareto view and,
+    driven on the same draws, compete in ``p_least_energy``)."""
+    result = store.plans.get_result(record.id)
+    if result is None or store.operator_paths.version(record.id) is None:
+        return result
+    paths = store.operator_paths.of_plan(record.id)
+    inputs = planning_inputs(record.request)
+    samples = store.plans.get_samples(record.id) if inputs.uncertainty else None
+    return with_operator_paths(
+        result,
+        paths,
+        soil=inputs.soil_ref,
+        uncertainty=inputs.uncertainty,
+        samples=samples,
+    )
+
+
 def plan_view(record: PlanRecord) -> dict[str, Any]:
     """The plan as GET /api/v1/plans/{id} shows it, with ``result`` None."""
     return {
@@ -454,9 +491,15 @@ class StatusAnswer:
     body: bytes | None
 
 
-def plan_etag(plan_id: str, version: int, *, with_result: bool) -> str:
-    """The strong ETag of a plan's view: its id and version (``.s``: the view without result)."""
-    return f'"{plan_id}.{version}{"" if with_result else ".s"}"'
+def plan_etag(
+    plan_id: str, version: int, *, with_result: bool, paths_version: int | None = None
+) -> str:
+    """The strong ETag of a plan's view: its id and version (``.s``: the view without result;
+    ``.pN``: a succeeded plan's result merged with its operator paths at their version N)."""
+    tag = ("" if with_result else ".s") + (
+        f".p{paths_version}" if paths_version is not None else ""
+    )
+    return f'"{plan_id}.{version}{tag}"'
 
 
 def etag_matches(if_none_match: str, etag: str) -> bool:
@@ -467,6 +510,7 @@ def etag_matches(if_none_match: str, etag: str) -> bool:
 
 async def read_status(
     reads: PlanReads,
+    store: Store,
     access: Access,
     plan_id: str,
     *,
@@ -477,8 +521,10 @@ async def read_status(
 
     With ``If-None-Match`` the plan's version is read first (one small round trip) and a match
     answers 304 without reading the record; otherwise the record and the stored result come in
-    one round trip and the result is spliced in as stored. A plan that does not exist or is
-    another key's is a :class:`NotFoundError`, the same for both.
+    one round trip and the result is spliced in as stored. A succeeded plan with operator paths
+    has its result merged with them (:func:`merged_result`, on the blocking ``store`` in the
+    thread pool: those plans are few). A plan that does not exist or is another key's is a
+    :class:`NotFoundError`, the same for both.
     """
     if not ID_PATTERN.match(plan_id):
         raise NotFoundError(unknown_plan(plan_id))
@@ -486,18 +532,25 @@ async def read_status(
         version = await reads.version(plan_id)
         if version is None or not access.can_see(version.owner):
             raise NotFoundError(unknown_plan(plan_id))
-        etag = plan_etag(plan_id, version.version, with_result=with_result)
+        paths = version.paths_version if with_result and version.status == SUCCEEDED else None
+        etag = plan_etag(plan_id, version.version, with_result=with_result, paths_version=paths)
         if etag_matches(if_none_match, etag):
             return StatusAnswer(etag, None)
-    record, raw = await reads.record_and_result(plan_id, with_result=with_result)
+    read = await reads.record_and_result(plan_id, with_result=with_result)
+    record = read.record
     if record is None or not access.can_see(record.owner):
         raise NotFoundError(unknown_plan(plan_id))
-    etag = plan_etag(plan_id, record.version, with_result=with_result)
+    paths = read.paths_version if with_result and record.status == SUCCEEDED else None
+    etag = plan_etag(plan_id, record.version, with_result=with_result, paths_version=paths)
     if if_none_match is not None and etag_matches(if_none_match, etag):
         return StatusAnswer(etag, None)  # it changed back between the two reads: still a match
-    if with_result:
-        return StatusAnswer(etag, plan_view_json(record, raw))
-    return StatusAnswer(etag, json.dumps(plan_view(record), separators=(",", ":")).encode())
+    if not with_result:
+        return StatusAnswer(etag, json.dumps(plan_view(record), separators=(",", ":")).encode())
+    if paths is not None:
+        merged = await anyio.to_thread.run_sync(merged_result, store, record)
+        view = {**plan_view(record), "result": merged}
+        return StatusAnswer(etag, json.dumps(view, separators=(",", ":"), allow_nan=False).encode())
+    return StatusAnswer(etag, plan_view_json(record, read.result_json))
 
 
 def unknown_plan(plan_id: str) -> str:

@@ -1,13 +1,13 @@
 """Operator paths: routes an operator drew on a plan, each evaluated by a worker.
 
 Keys (:mod:`roverpath.store.keys`): the hash ``P:plan:{pid}:paths`` (path id ``op-N`` → its
-compressed JSON record; field ``next`` counts the ids given out) and each path's time series at
-``P:plan:{pid}:trajectory:{path id}``. They are written whatever the plan's status (a finished
-plan takes them), charged to the plan's owner (the bytes charged for each path are counted in
-the hash's field ``charged:{path id}``, so deleting the path frees exactly them), and every
-write renews the plan's ``plan_ttl_s`` (when one is set) and publishes on its events channel.
-A write happens only while the plan and the path still exist (WATCH), so a deleted plan or path
-is never written back.
+compressed JSON record; field ``next`` counts the ids given out, ``version`` the writes) and
+each path's time series at ``P:plan:{pid}:trajectory:{path id}``. They are written whatever the
+plan's status (a finished plan takes them), charged to the plan's owner (the bytes charged for
+each path are counted in the hash's field ``charged:{path id}``, so deleting the path frees
+exactly them), and every write renews the plan's ``plan_ttl_s`` (when one is set) and publishes
+on its events channel. A write happens only while the plan and the path still exist (WATCH), so
+a deleted plan or path is never written back.
 """
 
 from __future__ import annotations
@@ -33,6 +33,9 @@ from roverpath.store.quota import QuotaExceededError
 from roverpath.store.records import CANDIDATE_FAILED, CANDIDATE_PENDING
 
 log = logging.getLogger(__name__)
+
+#: The field of the paths hash counting its writes (besides ``next``, the ids given out).
+VERSION_FIELD = "version"
 
 
 def charged_field(path_id: str) -> str:
@@ -74,12 +77,24 @@ class OperatorPathRepository:
                     pipe.hset(key, mapping=str_mapping({"next": str(count + 1)}))
                     pipe.hset(key, path_id, codec.pack_json(stored))
                     pipe.hincrby(key, charged_field(path_id), nbytes)
+                    pipe.hincrby(key, VERSION_FIELD, 1)
                     self.ctx.expire_plan(pipe, key, self.ctx.keys.plan(plan_id))
                     pipe.publish(self.ctx.keys.events(plan_id), "changed")
                     pipe.execute()
                     return stored
                 except redis.WatchError:
                     continue
+
+    def version(self, plan_id: str) -> int | None:
+        """How many times the plan's operator paths were written (a new path, a driven one);
+        None when the plan has none. One round trip: the plan's ETag and its merged result
+        (:meth:`roverpath.services.plans.PlanService.result`) follow it."""
+        key = self.ctx.keys.operator_paths(plan_id)
+        with self.ctx.redis.pipeline(transaction=False) as pipe:
+            pipe.exists(key)
+            pipe.hget(key, VERSION_FIELD)
+            exists, version = pipe.execute()
+        return int(version or 0) if exists else None
 
     def get(self, plan_id: str, path_id: str) -> dict[str, Any] | None:
         raw = self.ctx.redis.hget(self.ctx.keys.operator_paths(plan_id), path_id)
@@ -90,7 +105,7 @@ class OperatorPathRepository:
         out = [
             dict(codec.unpack_json(as_bytes(v)))
             for k, v in raw.items()
-            if as_str(k).startswith("op-")  # not ``next`` nor the ``charged:`` counts
+            if as_str(k).startswith("op-")  # not ``next``, ``version`` nor ``charged:``
         ]
         return sorted(out, key=lambda r: int(str(r["id"]).split("-")[1]))
 
@@ -126,6 +141,7 @@ class OperatorPathRepository:
                 pipe.multi()
                 pipe.hset(key, path_id, packed)
                 pipe.hincrby(key, charged_field(path_id), charge)
+                pipe.hincrby(key, VERSION_FIELD, 1)
                 if packed_trajectory is not None:
                     pipe.set(
                         self.ctx.keys.trajectory(plan_id, path_id),
@@ -146,6 +162,7 @@ class OperatorPathRepository:
             }
             with contextlib.suppress(redis.RedisError):
                 self.ctx.redis.hset(key, path_id, codec.pack_json(failed))
+                self.ctx.redis.hincrby(key, VERSION_FIELD, 1)
                 self.ctx.redis.publish(self.ctx.keys.events(plan_id), "changed")
         return True
 
@@ -170,6 +187,7 @@ class OperatorPathRepository:
                     owner_raw = pipe.hget(self.ctx.keys.plan(plan_id), "owner")
                     pipe.multi()
                     pipe.hdel(key, path_id, charged_field(path_id))
+                    pipe.hincrby(key, VERSION_FIELD, 1)  # the plan's ETag and result follow it
                     pipe.delete(self.ctx.keys.trajectory(plan_id, path_id))
                     pipe.publish(self.ctx.keys.events(plan_id), "changed")
                     pipe.execute()

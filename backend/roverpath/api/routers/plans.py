@@ -19,6 +19,7 @@ from roverpath.api.deps import (
     PlanReadsDep,
     PlanServiceDep,
     SettingsDep,
+    StoreDep,
 )
 from roverpath.api.routers.terrains import IDEMPOTENCY_TEXT, ListLimit
 from roverpath.api.schemas import (
@@ -85,7 +86,8 @@ def list_plans(service: PlanServiceDep, limit: ListLimit = 50) -> dict[str, Any]
     response_model=Plan,
     summary="A plan and its progress",
     description="Answers carry an `ETag` (the plan's id and version; every change bumps the "
-    "version): send it back as `If-None-Match` and an unchanged plan answers `304 Not "
+    "version; a succeeded plan with operator paths adds their write count, its result merging "
+    "the driven ones): send it back as `If-None-Match` and an unchanged plan answers `304 Not "
     "Modified` without a body. `result=false` leaves the result out (`null`) for a cheap "
     "status read.",
     responses={
@@ -96,13 +98,14 @@ def list_plans(service: PlanServiceDep, limit: ListLimit = 50) -> dict[str, Any]
 async def get_plan(
     access: AccessDep,
     reads: PlanReadsDep,
+    store: StoreDep,
     plan_id: str,
     if_none_match: Annotated[str | None, Header()] = None,
     result: Annotated[bool, Query(description="include the result (default true)")] = True,
 ) -> Response:
     # awaited on the event loop, not in the thread pool: the endpoint every client polls
     answer = await read_status(
-        reads, access, plan_id, with_result=result, if_none_match=if_none_match
+        reads, store, access, plan_id, with_result=result, if_none_match=if_none_match
     )
     headers = {"ETag": answer.etag, "Cache-Control": "no-cache"}
     if answer.body is None:
