@@ -14,13 +14,14 @@ revalidation needs to answer 304.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
 import redis.asyncio as aioredis
 
 from roverpath.store import codec
-from roverpath.store.context import as_bytes, as_str
+from roverpath.store.context import as_bytes, as_str, expires_at
 from roverpath.store.keys import KeyLayout
 from roverpath.store.operator_paths import VERSION_FIELD
 from roverpath.store.records import SUCCEEDED, PlanRecord
@@ -102,12 +103,14 @@ class PlanReads:
             self._paths_version(pipe, plan_id)
             if with_result:
                 pipe.get(self.keys.result(plan_id))
+            pipe.pttl(self.keys.plan(plan_id))  # the record's expires_at (last: added after)
             replies = await pipe.execute()
         plan, candidates = replies[0], replies[1]
         raw = replies[4] if with_result else None
         if not plan:
             return PlanRead(None, None, None)
         record = PlanRecord.from_hashes(plan_id, plan, candidates)
+        record = dataclasses.replace(record, expires_at=expires_at(int(replies[-1])))
         paths_version = self._paths_version_of(replies[2:4])
         if not with_result or raw is None or record.status != SUCCEEDED:
             return PlanRead(record, None, paths_version)
