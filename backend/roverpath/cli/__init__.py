@@ -14,10 +14,21 @@ import traceback
 from collections.abc import Sequence
 
 from roverpath import __version__
-from roverpath.cli import health, plan, plans, serve, submit, terrain, viewer, wheel, worker
+from roverpath.cli import (
+    health,
+    plan,
+    plans,
+    sensitivity,
+    serve,
+    submit,
+    terrain,
+    viewer,
+    wheel,
+    worker,
+)
 from roverpath.errors import InputError
 
-SUBCOMMANDS = [terrain, plan, wheel, serve, worker, submit, plans, viewer, health]
+SUBCOMMANDS = [terrain, plan, sensitivity, wheel, serve, worker, submit, plans, viewer, health]
 
 
 #: top-level modules of each optional extra (pyproject.toml), for the message when one is missing
