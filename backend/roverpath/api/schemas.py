@@ -7,6 +7,11 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, FiniteFloat
 
+from roverpath.evaluation.model_parameters import PARAMETER_NAMES
+from roverpath.evaluation.sensitivity import (
+    MAX_RUNS_PER_CANDIDATE,
+    SOBOL_MIN_SAMPLES,
+)
 from roverpath.evaluation.uncertainty import (
     DEFAULT_ENERGY_PERCENTILE,
     DEFAULT_MIN_SUCCESS_PROBABILITY,
@@ -302,6 +307,109 @@ class UncertaintyOptions(BaseModel):
     )
 
 
+class SensitivityOptions(BaseModel):
+    """Global sensitivity of the energy ranking (docs/uncertainty.md, "Sensitivity"): every
+    candidate is also driven on each row of a Sobol' or Morris design over the uncertain soil
+    and model parameters, and the result's ``sensitivity`` block gives, per output (each
+    candidate's energy, the energy gap of the two best), each parameter's indices."""
+
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={
+            "examples": [
+                {"samples": 64, "seed": 0},
+                {"samples": 8, "method": "morris", "parameters": ["kc", "kphi", "cohesion_pa"]},
+            ]
+        },
+    )
+
+    samples: int = Field(
+        ge=2,
+        le=MAX_RUNS_PER_CANDIDATE,
+        description=f"Sobol' base samples N (a power of two; N (D + 2) runs per candidate for D "
+        f"parameters) or Morris trajectories (N (D + 1) runs); at most "
+        f"{MAX_RUNS_PER_CANDIDATE} runs per candidate in all",
+    )
+    seed: int = Field(
+        default=0, ge=0, le=2**32 - 1, description="seed of the design and the bootstrap"
+    )
+    method: Literal["auto", "sobol", "morris"] = Field(
+        default="auto",
+        description=f"auto: Sobol' from {SOBOL_MIN_SAMPLES} samples on, Morris below",
+    )
+    parameters: list[str] | None = Field(
+        default=None,
+        max_length=len(PARAMETER_NAMES),
+        description="the parameters to vary (absent: every one with a default interval): "
+        + ", ".join(PARAMETER_NAMES),
+    )
+
+
+class SensitivityIndices(BaseModel):
+    """One parameter's indices for one output: Sobol' (S1, ST with their 95 % bootstrap
+    half-widths) or Morris (μ, μ*, its 95 % half-width, σ; in the output's unit)."""
+
+    S1: float | None = Field(default=None, description="first-order Sobol' index")
+    S1_conf: float | None = Field(default=None, description="95 % half-width of S1")
+    ST: float | None = Field(default=None, description="total-order Sobol' index")
+    ST_conf: float | None = Field(default=None, description="95 % half-width of ST")
+    mu: float | None = Field(default=None, description="Morris mean elementary effect")
+    mu_star: float | None = Field(default=None, description="Morris mean |elementary effect|")
+    mu_star_conf: float | None = Field(default=None, description="95 % half-width of μ*")
+    sigma: float | None = Field(default=None, description="Morris std of the effects")
+
+
+class SensitivityOutput(BaseModel):
+    """The indices of one output of the sensitivity analysis."""
+
+    output: Literal["energy_wh", "energy_gap_wh"] = Field(
+        description="a candidate's energy, or E(second) − E(best) of the two least-energy "
+        "candidates by nominal energy among those that reached"
+    )
+    candidate: str | None = Field(default=None, description="the candidate (energy_wh)")
+    best: str | None = Field(default=None, description="the best candidate (energy_gap_wh)")
+    second: str | None = Field(default=None, description="the second (energy_gap_wh)")
+    ranking_swaps: int | None = Field(
+        default=None, description="runs in which the gap was negative (the two swapped)"
+    )
+    method: Literal["sobol", "morris"]
+    samples_used: int = Field(
+        description="complete Sobol' blocks (D + 2 runs) or Morris trajectories (D + 1) used"
+    )
+    excluded_groups: int = Field(
+        description="blocks or trajectories left out because one of their runs did not reach"
+    )
+    excluded_runs: int = Field(description="runs that did not reach (or did not run)")
+    indices: dict[str, SensitivityIndices] | None = Field(
+        description="parameter → indices; None with fewer than 2 complete groups"
+    )
+    ranking: list[str] = Field(description="the parameters by ST (Morris: μ*), largest first")
+    deciding: list[str] | None = Field(
+        default=None, description="energy_gap_wh: the parameters deciding the ranking"
+    )
+    reason: str | None = Field(default=None, description="why there are no indices")
+
+
+class SensitivityResult(BaseModel):
+    """The ``sensitivity`` block of a finished plan's result."""
+
+    samples: int
+    seed: int
+    method: str = Field(description="as asked (auto, sobol, morris)")
+    resolved_method: Literal["sobol", "morris"]
+    parameters: list[dict[str, Any]] = Field(
+        description="each varied parameter: name, unit, nominal, low, high (uniform interval)"
+    )
+    held_fixed: list[str] = Field(description="asked for but with a zero-width interval")
+    runs_per_candidate: int
+    outputs: list[SensitivityOutput]
+    deciding: list[str] = Field(
+        description="the parameters with ST ≥ 0.1 of the gap (Morris: μ* ≥ 10 % of the "
+        "largest), largest first; [] when fewer than two candidates reached nominally"
+    )
+    rule: str = Field(description="the intervals and the exclusion rule, in words")
+
+
 class SimulationOptions(BaseModel):
     """Options of each candidate's dynamic simulation; every one bounded.
 
@@ -382,6 +490,11 @@ class PlanRequest(BaseModel):
     )
     uncertainty: UncertaintyOptions | None = Field(
         default=None, description="soil-uncertainty Monte Carlo (absent: none)"
+    )
+    sensitivity: SensitivityOptions | None = Field(
+        default=None,
+        description="global sensitivity of the energy ranking (absent: none); the result's "
+        "sensitivity block follows SensitivityResult",
     )
     soil_map_id: str | None = Field(
         default=None,

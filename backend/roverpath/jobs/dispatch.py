@@ -33,7 +33,9 @@ from roverpath.jobs.names import (
 class JobQueue(Protocol):
     def submit_plan(self, plan_id: str, priority: int | None = None) -> None: ...
 
-    def revoke_plan(self, plan_id: str, labels: list[str], samples: int = 0) -> None: ...
+    def revoke_plan(
+        self, plan_id: str, labels: list[str], samples: int = 0, *, sensitivity_runs: int = 0
+    ) -> None: ...
 
     def submit_operator_path(self, plan_id: str, path_id: str) -> None: ...
 
@@ -66,12 +68,16 @@ class CeleryJobQueue:
             task_id=operator_path_task_id(plan_id, path_id),
         )
 
-    def revoke_plan(self, plan_id: str, labels: list[str], samples: int = 0) -> None:
+    def revoke_plan(
+        self, plan_id: str, labels: list[str], samples: int = 0, *, sensitivity_runs: int = 0
+    ) -> None:
         # terminate: a job already running is stopped (its process is replaced), not only the
         # queued ones; the plan's record is already "cancelled", so nothing it might still
         # write would land
         self.app.control.revoke(
-            plan_task_ids(plan_id, labels, samples), terminate=True, signal="SIGTERM"
+            plan_task_ids(plan_id, labels, samples, sensitivity_runs),
+            terminate=True,
+            signal="SIGTERM",
         )
 
     def resume_plan(

@@ -32,6 +32,24 @@ def monte_carlo_chunks(samples: int) -> list[tuple[int, int]]:
     return [(a, min(a + MC_CHUNK_SAMPLES, samples)) for a in range(0, samples, MC_CHUNK_SAMPLES)]
 
 
+#: Sensitivity design rows run by one job. A sensitivity chunk goes through the Monte Carlo
+#: machinery (task, task id, lease, store, reaper) under the candidate label with this prefix:
+#: design row ``i`` of candidate ``A`` is "sample" ``i`` of ``sensitivity.A``.
+SENSITIVITY_CHUNK_RUNS = 32
+SENSITIVITY_PREFIX = "sensitivity."
+
+
+def sensitivity_chunks(runs: int) -> list[tuple[int, int]]:
+    """The (start, stop) design-row ranges of the sensitivity jobs of one candidate."""
+    step = SENSITIVITY_CHUNK_RUNS
+    return [(a, min(a + step, runs)) for a in range(0, runs, step)]
+
+
+def sensitivity_label(label: str) -> str:
+    """The Monte Carlo label a candidate's sensitivity chunks run and are stored under."""
+    return SENSITIVITY_PREFIX + label
+
+
 def monte_carlo_task_id(plan_id: str, label: str, start: int) -> str:
     return f"{plan_id}-mc-{label}-{start}"
 
@@ -44,7 +62,9 @@ def evaluate_task_id(plan_id: str) -> str:
     return f"{plan_id}-evaluate"
 
 
-def plan_task_ids(plan_id: str, labels: list[str], samples: int = 0) -> list[str]:
+def plan_task_ids(
+    plan_id: str, labels: list[str], samples: int = 0, sensitivity_runs: int = 0
+) -> list[str]:
     return [
         plan_task_id(plan_id),
         *(simulate_task_id(plan_id, label) for label in labels),
@@ -52,6 +72,11 @@ def plan_task_ids(plan_id: str, labels: list[str], samples: int = 0) -> list[str
             monte_carlo_task_id(plan_id, label, start)
             for label in labels
             for start, _ in monte_carlo_chunks(samples)
+        ),
+        *(
+            monte_carlo_task_id(plan_id, sensitivity_label(label), start)
+            for label in labels
+            for start, _ in sensitivity_chunks(sensitivity_runs)
         ),
         evaluate_task_id(plan_id),
     ]

@@ -39,7 +39,12 @@ from roverpath.jobs.failures import (
     job_crashed,
     problem,
 )
-from roverpath.jobs.names import monte_carlo_chunks
+from roverpath.jobs.names import (
+    SENSITIVITY_PREFIX,
+    monte_carlo_chunks,
+    sensitivity_chunks,
+    sensitivity_label,
+)
 from roverpath.pipeline import stages, work
 from roverpath.pipeline.corridor import Corridor, corridor_windows, margin_m
 from roverpath.pipeline.inputs import PlanningInputs, candidate_path, planning_inputs
@@ -49,6 +54,7 @@ from roverpath.pipeline.result import (
     recommend_blocks,
     result_document,
 )
+from roverpath.pipeline.sensitivity import sensitivity_block, sensitivity_candidate
 from roverpath.store import Store
 from roverpath.store.records import (
     CANDIDATE_FAILED,
@@ -221,7 +227,8 @@ def _plan(
     )
     if budget is not None:
         lengths = [c.length_m for c in result.candidates]
-        work.check(work.planned(params, lengths, inputs.samples), budget, params)
+        runs = inputs.samples + inputs.sensitivity_runs
+        work.check(work.planned(params, lengths, runs), budget, params)
     # save
     labels = [c.label for c in result.candidates]
     message = (
@@ -237,7 +244,7 @@ def _plan(
         fraction=PLANNING_DONE_FRACTION,
         message=message,
         candidates={label: CANDIDATE_QUEUED for label in labels},
-        samples_total=inputs.samples * len(labels),
+        samples_total=(inputs.samples + inputs.sensitivity_runs) * len(labels),
     )
     return labels if saved else None
 
@@ -246,15 +253,16 @@ def monte_carlo_jobs(store: Store, plan_id: str, labels: list[str]) -> list[tupl
     """The (label, start, stop) Monte Carlo jobs of a plan whose request asks for them, those
     already stored left out (a redelivered planning job queues only what is missing)."""
     job = load_plan(store, plan_id)
-    spec = job.inputs.uncertainty if job is not None else None
-    if spec is None:
+    if job is None:
         return []
-    return [
-        (label, a, b)
+    chunks = [(label, a, b) for label in labels for a, b in monte_carlo_chunks(job.inputs.samples)]
+    # the sensitivity design's rows ride the same machinery, under their own labels
+    chunks += [
+        (sensitivity_label(label), a, b)
         for label in labels
-        for a, b in monte_carlo_chunks(spec.samples)
-        if not store.plans.has_samples(plan_id, label, a)
+        for a, b in sensitivity_chunks(job.inputs.sensitivity_runs)
     ]
+    return [(lb, a, b) for lb, a, b in chunks if not store.plans.has_samples(plan_id, lb, a)]
 
 
 # --- soil uncertainty -------------------------------------------------------------------------
@@ -282,7 +290,10 @@ def run_monte_carlo(
 ) -> int | None:
     """Drive one candidate on soil samples ``start``..``stop - 1``; the count stored, or None
     when there was nothing to do (plan finished, chunk already stored) or it was stopped.
-    A chunk that fails stores its samples as failed, with why."""
+    A chunk that fails stores its samples as failed, with why. A label ``sensitivity.A`` is a
+    chunk of candidate A's sensitivity design rows (:func:`run_sensitivity_chunk`)."""
+    if label.startswith(SENSITIVITY_PREFIX):
+        return run_sensitivity_chunk(store, plan_id, label, start, stop, should_stop=should_stop)
     # load
     job = load_plan(store, plan_id)
     if job is None or store.plans.has_samples(plan_id, label, start):
@@ -317,6 +328,51 @@ def run_monte_carlo(
     # save
     store.plans.save_samples(
         plan_id, label, start, records, message=f"candidate {label}: samples {start}–{stop - 1}"
+    )
+    return len(records)
+
+
+def run_sensitivity_chunk(
+    store: Store,
+    plan_id: str,
+    label: str,
+    start: int,
+    stop: int,
+    *,
+    runner: MonteCarloRunner = sensitivity_candidate,
+    should_stop: StopCheck | None = None,
+) -> int | None:
+    """Drive one candidate (``label`` = ``sensitivity.`` + its label) on design rows
+    ``start``..``stop - 1``, stored as that label's samples; as :func:`run_monte_carlo`."""
+    job = load_plan(store, plan_id)
+    if job is None or store.plans.has_samples(plan_id, label, start):
+        return None
+    record, inputs = job.record, job.inputs
+    candidate = _candidate(store, plan_id, label.removeprefix(SENSITIVITY_PREFIX))
+    if candidate is None or inputs.sensitivity is None:
+        return None
+    terrain = store.terrains.load(record.terrain_id)
+    indices = range(start, stop)
+    if terrain is None:
+        records = _failed_samples(indices, "the terrain expired before the design rows ran")
+    else:
+        with guarded(f"plan {plan_id}: sensitivity of {label}") as outcome:
+            records = runner(
+                terrain,
+                candidate,
+                inputs.rover_name,
+                inputs.soil_name,
+                inputs.simulation_options,
+                inputs.sensitivity.to_dict(),
+                indices,
+                should_stop=should_stop,
+            )
+        if outcome.stopped:
+            return None
+        if outcome.failure is not None:
+            records = _failed_samples(indices, _samples_failure(outcome.failure))
+    store.plans.save_samples(
+        plan_id, label, start, records, message=f"{label}: design rows {start}–{stop - 1}"
     )
     return len(records)
 
@@ -550,7 +606,16 @@ def _evaluate(store: Store, plan_id: str) -> bool:
         message="evaluating the runs",
     )
     simulations = store.plans.get_simulations(plan_id)
-    samples = store.plans.get_samples(plan_id) if inputs.uncertainty is not None else None
+    stored = (
+        store.plans.get_samples(plan_id)
+        if inputs.uncertainty is not None or inputs.sensitivity is not None
+        else {}
+    )
+    samples = (
+        {k: v for k, v in stored.items() if not k.startswith(SENSITIVITY_PREFIX)}
+        if inputs.uncertainty is not None
+        else None
+    )
     # stage: the recommendation from what the runs stored, the document as the CLI builds it
     blocks = {
         c["label"]: simulations.get(c["label"]) or dict(MISSING_SIMULATION)
@@ -565,5 +630,14 @@ def _evaluate(store: Store, plan_id: str) -> bool:
         uncertainty=inputs.uncertainty,
         samples=samples,
     )
+    if inputs.sensitivity is not None and blocks:
+        result["sensitivity"] = sensitivity_block(
+            inputs.sensitivity,
+            inputs.rover_name,
+            inputs.soil_name,
+            inputs.simulation_options,
+            {lb: stored.get(sensitivity_label(lb), []) for lb in blocks},
+            blocks,
+        )
     # save
     return store.plans.finish(plan_id, result, message=recommendation.explanation)

@@ -27,6 +27,8 @@ from numpy.typing import NDArray
 
 from roverpath.dynamics import DynamicsParams
 from roverpath.errors import InputError, PlacementError
+from roverpath.evaluation.model_parameters import nominal_values
+from roverpath.evaluation.sensitivity import SensitivitySpec, design
 from roverpath.evaluation.uncertainty import UncertaintySpec
 from roverpath.planning import PlannerSpec, SweepSpec
 from roverpath.planning.planner import DEFAULT_MAX_CANDIDATES, MAX_CANDIDATES_LIMIT, cell_of_point
@@ -106,6 +108,9 @@ class PlanningInputs:
     simulation_options: dict[str, Any]
     uncertainty: UncertaintySpec | None = None
     soil_map_id: str | None = None
+    sensitivity: SensitivitySpec | None = None
+    #: The rows of the sensitivity design (runs per candidate; 0 without a sensitivity).
+    sensitivity_runs: int = 0
 
     @property
     def samples(self) -> int:
@@ -146,6 +151,7 @@ def planning_inputs(request: dict[str, Any]) -> PlanningInputs:
     if request.get("uncertainty") is not None:
         uncertainty = UncertaintySpec.from_dict(dict(request["uncertainty"]))
         distribution_from_dict(soil_name, uncertainty.spreads)  # refuse bad spreads up front
+    sensitivity, sensitivity_runs = _sensitivity(request, rover, soil_name)
     if endpoint_frame(request) != "dem":
         raise InputError(
             "the start and goal are not in the DEM frame; convert the request with "
@@ -164,7 +170,28 @@ def planning_inputs(request: dict[str, Any]) -> PlanningInputs:
         simulation_options=dict(request.get("simulation") or {}),
         uncertainty=uncertainty,
         soil_map_id=request.get("soil_map_id"),
+        sensitivity=sensitivity,
+        sensitivity_runs=sensitivity_runs,
     )
+
+
+def _sensitivity(
+    request: dict[str, Any], rover: Rover, soil_name: str
+) -> tuple[SensitivitySpec | None, int]:
+    """The request's sensitivity analysis and its design's rows per candidate (checked: the
+    design is built once here, so a bad one is refused before anything is stored)."""
+    if request.get("sensitivity") is None:
+        return None, 0
+    spec = SensitivitySpec.from_dict(request["sensitivity"])
+    if request.get("soil_map_id") is not None:
+        raise InputError(
+            "a sensitivity analysis varies one soil; it cannot be combined with a soil map "
+            "(soil_map_id) yet.",
+            field="sensitivity",
+        )
+    params = simulation_params(rover, dict(request.get("simulation") or {}))
+    rows = design(spec, nominal_values(soil_preset(soil_name), params))
+    return spec, len(rows)
 
 
 #: The frames a request may give its start and goal in: frame → (start field, goal field).

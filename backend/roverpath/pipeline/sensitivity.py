@@ -153,3 +153,28 @@ def run_sensitivity(
             runs.setdefault(k, []).extend(recs)
     block = summarise(spec, nominal, rows, runs, nominal_runs)
     return SensitivityRun(planning, nominal_runs, runs, block)
+
+
+def sensitivity_block(
+    spec: SensitivitySpec,
+    rover: str | Rover,
+    soil: str | None,
+    options: dict[str, Any] | None,
+    records: Mapping[str, Sequence[Mapping[str, Any]]],
+    nominal_runs: Mapping[str, Mapping[str, Any]],
+) -> dict[str, Any]:
+    """The result's ``sensitivity`` block from the stored design runs (label → records with
+    ``index``, any order; a row no job stored counts as a run that did not reach, status
+    ``missing``) and the candidates' nominal ``simulation`` blocks."""
+    soil_params = soil_preset(soil or DEFAULT_SOIL_NAME)
+    params = simulation_params(rover if isinstance(rover, Rover) else rover_preset(rover), options)
+    nominal = nominal_values(soil_params, params)
+    rows = design(spec, nominal)
+    runs: dict[str, list[dict[str, Any]]] = {}
+    for label in nominal_runs:
+        by_index = {int(r["index"]): r for r in records.get(label, [])}
+        runs[label] = [
+            dict(by_index.get(i, {"status": "missing", "energy_wh": None}))
+            for i in range(len(rows))
+        ]
+    return summarise(spec, nominal, rows, runs, nominal_runs)

@@ -217,7 +217,8 @@ class PlanService:
     def _check_work(self, inputs: PlanningInputs, params: DynamicsParams) -> None:
         """The work budget (:mod:`roverpath.pipeline.work`): WorkBudgetError when over."""
         straight_m = math.dist(inputs.start_m, inputs.goal_m)
-        estimate = work.estimate(params, inputs.spec.max_candidates, inputs.samples, straight_m)
+        runs = inputs.samples + inputs.sensitivity_runs  # extra runs per candidate
+        estimate = work.estimate(params, inputs.spec.max_candidates, runs, straight_m)
         work.check(estimate, self.limits.budget, params)
 
     def _priority(self, owner: str, plan_id: str) -> int | None:
@@ -365,8 +366,16 @@ class PlanService:
                     f"plan {plan_id} has already {record.status}; there is nothing to cancel."
                 )
             return record
-        samples = self.inputs(record).samples
-        self.jobs.revoke_plan(plan_id, list(record.candidates), samples)
+        inputs = self.inputs(record)
+        if inputs.sensitivity_runs:  # the sensitivity chunks' task ids too
+            self.jobs.revoke_plan(
+                plan_id,
+                list(record.candidates),
+                inputs.samples,
+                sensitivity_runs=inputs.sensitivity_runs,
+            )
+        else:
+            self.jobs.revoke_plan(plan_id, list(record.candidates), inputs.samples)
         return self.get(plan_id)
 
 
