@@ -10,7 +10,9 @@ Past the paper (docs/uncertainty.md, docs/comparison.md): a second, transposed t
 column per path and the rows "Pareto-optimal" and, when the plan ran the soil Monte Carlo,
 "P(reach goal)" (with Wilson's 95 % interval), "energy p50 Wh" and "energy p90 Wh"; the
 risk-aware recommendation beside the deterministic one; a box per candidate of its energy over
-the soil samples; and the Pareto scatter (energy against max tilt).
+the soil samples; the Pareto scatter (energy against max tilt); and, when the plan ran a
+sensitivity analysis, a bar chart of each parameter's total- and first-order Sobol' index (or
+Morris μ* and σ) for the energy gap between the two best candidates.
 
 Everything here reads the plan result of ``GET /api/v1/plans/{id}`` as the API sends it; a
 candidate without a ``simulation`` block, or whose status is ``not-simulated``, shows
@@ -47,6 +49,7 @@ ATTITUDE_HEIGHT_PX = 380
 POWER_HEIGHT_PX = 250
 ENERGY_HEIGHT_PX = 300
 PARETO_HEIGHT_PX = 340
+SENSITIVITY_HEIGHT_PX = 320
 SIMULATED_OUTCOMES = ("reached", "stuck", "rollover", "deviated", "timeout")
 
 # (heading, key in simulation, decimals): the paper's Table 2 plus mean power
@@ -417,6 +420,69 @@ def energy_figure(result: dict[str, Any]) -> go.Figure | None:
         title={"text": "energy over the soil samples (box p10–p90, whiskers min–max)", "x": 0.5},
         yaxis_title="Wh (runs that reached the goal)",
         showlegend=False,
+    )
+    return fig
+
+
+def gap_sensitivity(result: dict[str, Any]) -> dict[str, Any] | None:
+    """The gap output of the result's ``sensitivity`` block when it has indices, else None."""
+    block = result.get("sensitivity")
+    if not isinstance(block, dict):
+        return None
+    for out in block.get("outputs") or []:
+        if out.get("output") == "energy_gap_wh" and out.get("indices"):
+            return dict(out)
+    return None
+
+
+def sensitivity_figure(result: dict[str, Any]) -> go.Figure | None:
+    """Bars per parameter for the energy gap of the two best candidates, largest first: ST and
+    S1 with their 95 % half-widths (Sobol'), or μ* (with its half-width) and σ (Morris). None
+    without a sensitivity analysis that gave the gap indices."""
+    gap = gap_sensitivity(result)
+    if gap is None:
+        return None
+    names = list(gap["ranking"])
+    idx = gap["indices"]
+    sobol = gap.get("method") == "sobol"
+    bars = (
+        (
+            ("ST", "ST_conf", "total order ST", "#1f3c88"),
+            ("S1", "S1_conf", "first order S1", "#7fa7e6"),
+        )
+        if sobol
+        else (
+            ("mu_star", "mu_star_conf", "μ* (Wh)", "#1f3c88"),
+            ("sigma", None, "σ (Wh)", "#7fa7e6"),
+        )
+    )
+    fig = go.Figure()
+    for key, conf, name, colour in bars:
+        errors = [idx[n].get(conf) or 0.0 for n in names] if conf else None
+        fig.add_trace(
+            go.Bar(
+                name=name,
+                x=names,
+                y=[idx[n].get(key) for n in names],
+                marker_color=colour,
+                error_y={"type": "data", "array": errors, "visible": True} if errors else None,
+            )
+        )
+    deciding = ", ".join(gap.get("deciding") or []) or "none"
+    fig.update_layout(
+        barmode="group",
+        margin={"l": 45, "r": 10, "t": 60, "b": 110},
+        height=SENSITIVITY_HEIGHT_PX,
+        title={
+            "text": f"what decides {gap.get('second')} − {gap.get('best')} (energy gap): "
+            f"{deciding}<br><sup>{gap.get('samples_used')} "
+            f"{'blocks' if sobol else 'trajectories'} used, {gap.get('excluded_groups')} "
+            f"excluded; ranking swapped in {gap.get('ranking_swaps')} runs</sup>",
+            "x": 0.5,
+        },
+        yaxis_title="Sobol' index" if sobol else "Wh over the interval",
+        xaxis_tickangle=-40,
+        legend={"orientation": "h", "y": 1.02, "x": 1, "xanchor": "right", "yanchor": "bottom"},
     )
     return fig
 

@@ -32,6 +32,7 @@ class ComparisonPanel:
             self.risk_md = gui.add_markdown("")
             self.energy_plot = self._plot(go.Figure(), cmp.ENERGY_HEIGHT_PX)
             self.pareto_plot = self._plot(go.Figure(), cmp.PARETO_HEIGHT_PX)
+            self.sensitivity_plot = self._plot(go.Figure(), cmp.SENSITIVITY_HEIGHT_PX)
             attitude, power = cmp.charts({}, [])
             self.attitude_plot = self._plot(attitude, cmp.ATTITUDE_HEIGHT_PX)
             self.power_plot = self._plot(power, cmp.POWER_HEIGHT_PX)
@@ -49,6 +50,7 @@ class ComparisonPanel:
         self.risk_md.content = ""
         self.energy_plot.visible = False
         self.pareto_plot.visible = False
+        self.sensitivity_plot.visible = False
         self.recommend_md.content = NO_PLAN_TEXT
         self.table_md.content = ""
         self.attitude_plot.visible = False
@@ -60,7 +62,7 @@ class ComparisonPanel:
         self.recommend_md.content = cmp.recommendation_markdown(result)
 
     def show_figures(self, result: dict[str, Any]) -> None:
-        """The energy and Pareto charts, where the result has what they need."""
+        """The energy, Pareto and sensitivity charts, where the result has what they need."""
         energy = cmp.energy_figure(result)
         if energy is not None:
             self.energy_plot.figure = energy
@@ -69,6 +71,10 @@ class ComparisonPanel:
         if pareto is not None:
             self.pareto_plot.figure = pareto
             self.pareto_plot.visible = True
+        sensitivity = cmp.sensitivity_figure(result)
+        if sensitivity is not None:
+            self.sensitivity_plot.figure = sensitivity
+            self.sensitivity_plot.visible = True
 
     def say_not_simulated(self) -> None:
         self.charts_md.content = (
