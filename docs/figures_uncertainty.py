@@ -1,15 +1,27 @@
-"""Figure of docs/uncertainty.md: the default demo's candidates under soil uncertainty.
+"""Figures of docs/uncertainty.md: the default demo's candidates under soil uncertainty, and
+which parameters decide their energy ranking.
 
 Run with ``make docs`` (or ``python -m docs.figures_uncertainty``). Writes
 ``uncertainty_energy.png``: per candidate, the energy of each of 50 soil samples (seed 1) that
 reached the goal with their box, the deterministic run's energy, and the probability of
 reaching the goal with its Wilson 95 % interval. Prints the per-candidate table quoted in the
 doc.
+
+:func:`sensitivity` (``python -m docs.figures_uncertainty sensitivity``, also run by ``make
+docs``) writes ``sensitivity_gap.png``: the default sensitivity analysis of the demo (Sobol',
+N = :data:`SENSITIVITY_SAMPLES`, seed 0; the run ``roverpath sensitivity`` makes), each
+parameter's total-order index of every candidate's energy and the first- and total-order
+indices of the energy gap between the two best candidates. It drives N (D + 2) runs per
+candidate; ``sensitivity FILE.json`` redraws it from the JSON of ``roverpath sensitivity
+--out FILE.json`` instead.
 """
 
 from __future__ import annotations
 
+import json
+import sys
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -17,8 +29,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from roverpath.evaluation.sensitivity import SensitivitySpec
 from roverpath.evaluation.uncertainty import UncertaintySpec
 from roverpath.pipeline import run_pipeline
+from roverpath.pipeline.sensitivity import run_sensitivity
 from roverpath.terrain.fractal import (
     DEFAULT_DEMO_GOAL_M,
     DEFAULT_DEMO_START_M,
@@ -91,5 +105,87 @@ def main() -> None:
     print("pareto:", d["pareto"]["front"], d["pareto"]["dominated_by"])
 
 
+#: Sobol' base samples of the docs' sensitivity figure: 64 × (14 + 2) = 1024 runs per candidate.
+SENSITIVITY_SAMPLES = 64
+
+
+def sensitivity(from_json: str | None = None) -> None:
+    """``sensitivity_gap.png`` from the demo's default analysis (or a saved CLI result)."""
+    if from_json is not None:
+        block: dict[str, Any] = json.loads(Path(from_json).read_text())["sensitivity"]
+    else:
+        block = run_sensitivity(
+            default_demo_terrain(),
+            DEFAULT_DEMO_START_M,
+            DEFAULT_DEMO_GOAL_M,
+            SensitivitySpec(SENSITIVITY_SAMPLES, seed=0),
+        ).sensitivity
+    outputs = block["outputs"]
+    energies = [o for o in outputs if o["output"] == "energy_wh" and o["indices"]]
+    gap = next((o for o in outputs if o["output"] == "energy_gap_wh" and o["indices"]), None)
+    order = gap["ranking"] if gap is not None else energies[0]["ranking"]
+    sobol = block["resolved_method"] == "sobol"
+    key, conf, other = ("ST", "ST_conf", "S1") if sobol else ("mu_star", "mu_star_conf", "sigma")
+    fig, (ax_e, ax_g) = plt.subplots(1, 2, figsize=(11, 4.6), sharey=True)
+    y = np.arange(len(order))
+    width = 0.8 / max(len(energies), 1)
+    for i, o in enumerate(energies):
+        ax_e.barh(
+            y - 0.4 + (i + 0.5) * width,
+            [o["indices"][n][key] or 0.0 for n in order],
+            height=width,
+            xerr=[o["indices"][n][conf] or 0.0 for n in order],
+            color=COLOURS[i % len(COLOURS)],
+            label=f"Path {o['candidate']}",
+            error_kw={"lw": 0.6},
+        )
+    ax_e.set_yticks(y, order)
+    ax_e.invert_yaxis()
+    ax_e.set_xlabel("total-order index ST" if sobol else "μ* (Wh)")
+    ax_e.set_title("each candidate's energy", fontsize=9)
+    ax_e.legend(fontsize=8)
+    if gap is not None:
+        ax_g.barh(
+            y - 0.2,
+            [gap["indices"][n][key] or 0.0 for n in order],
+            height=0.4,
+            xerr=[gap["indices"][n][conf] or 0.0 for n in order],
+            color="#1f3c88",
+            label=key,
+        )
+        second = [gap["indices"][n][other] or 0.0 for n in order]
+        s1_conf = [gap["indices"][n].get("S1_conf") or 0.0 for n in order] if sobol else None
+        ax_g.barh(y + 0.2, second, height=0.4, xerr=s1_conf, color="#7fa7e6", label=other)
+        ax_g.set_title(
+            f"energy gap {gap['second']} − {gap['best']}: {gap['samples_used']} blocks, "
+            f"{gap['excluded_groups']} excluded, swapped in {gap['ranking_swaps']} runs",
+            fontsize=9,
+        )
+        ax_g.legend(fontsize=8)
+    ax_g.set_xlabel("Sobol' index (95 % bootstrap half-widths)" if sobol else "Wh")
+    fig.suptitle(
+        f"sensitivity of the demo ({block['resolved_method']}, N = {block['samples']}, "
+        f"{block['runs_per_candidate']} runs per candidate): deciding "
+        f"{', '.join(block['deciding']) or 'none'}"
+    )
+    fig.tight_layout()
+    OUT.mkdir(exist_ok=True)
+    fig.savefig(OUT / "sensitivity_gap.png", dpi=110)
+    plt.close(fig)
+    for o in outputs:
+        what = f"E {o['candidate']}" if o["output"] == "energy_wh" else "gap"
+        if not o["indices"]:
+            print(f"{what}: no indices ({o.get('reason')})")
+            continue
+        top = ", ".join(
+            f"{n} {o['indices'][n][key]:.3f}±{o['indices'][n][conf]:.3f}" for n in o["ranking"][:4]
+        )
+        print(f"{what}: {top}; excluded groups {o['excluded_groups']}")
+    print("deciding:", block["deciding"])
+
+
 if __name__ == "__main__":
-    main()
+    if sys.argv[1:2] == ["sensitivity"]:
+        sensitivity(sys.argv[2] if len(sys.argv) > 2 else None)
+    else:
+        main()

@@ -19,6 +19,8 @@ def main() -> None:
     ):
         print(f"{module.__name__} ...", flush=True)
         module.main()
+    print("docs.figures_uncertainty.sensitivity ...", flush=True)
+    figures_uncertainty.sensitivity()
 
 
 if __name__ == "__main__":
