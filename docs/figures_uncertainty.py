@@ -105,8 +105,9 @@ def main() -> None:
     print("pareto:", d["pareto"]["front"], d["pareto"]["dominated_by"])
 
 
-#: Sobol' base samples of the docs' sensitivity figure: 64 × (14 + 2) = 1024 runs per candidate.
-SENSITIVITY_SAMPLES = 64
+#: Sobol' base samples of the docs' figure: 16 × (14 + 2) = 256 runs per candidate (the CLI
+#: default is 64; 16 keeps `make docs` short on a shared machine).
+SENSITIVITY_SAMPLES = 16
 
 
 def sensitivity(from_json: str | None = None) -> None:
