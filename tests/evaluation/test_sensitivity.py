@@ -164,3 +164,13 @@ def test_from_dict_refuses_unknown_options_and_round_trips() -> None:
     spec = sa.SensitivitySpec.from_dict({"samples": 32, "seed": 4, "parameters": ["kc", "kphi"]})
     assert sa.SensitivitySpec.from_dict(spec.to_dict()) == spec
     assert spec.runs_per_candidate == 32 * 4
+
+
+@pytest.mark.parametrize("kwargs", [{"samples": 16}, {"samples": 4}, {"samples": 8, "seed": 3}])
+def test_design_size_is_the_designs_row_count_without_building_it(kwargs) -> None:
+    spec = sa.SensitivitySpec(**kwargs)
+    nominal = {**NOMINAL, "cohesion_pa": 0.0}  # one parameter held fixed
+    rows = sa.design(spec, nominal)
+    assert sa.design_size(spec, nominal) == len(rows)
+    assert all("cohesion_pa" not in r for r in rows)
+    assert sa.design(spec, nominal) == rows  # the same spec, the same rows

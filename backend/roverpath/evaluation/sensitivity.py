@@ -51,6 +51,7 @@ two best candidates by nominal energy among those whose nominal run reached,
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 from collections.abc import Mapping, Sequence
@@ -276,19 +277,36 @@ def _problem(ranges: Mapping[str, tuple[float, float]]) -> dict[str, Any]:
 def design(spec: SensitivitySpec, nominal: Mapping[str, float]) -> list[dict[str, float]]:
     """The parameter values of every run: Sobol' (scrambled, ``seed``) or Morris rows, each a
     mapping over the varied parameters (in draw order), for
-    :func:`roverpath.evaluation.model_parameters.apply_values`."""
+    :func:`roverpath.evaluation.model_parameters.apply_values`. The same spec and intervals
+    give the same rows (memoised: every job of a plan rebuilds its design)."""
     ranges = input_ranges(spec, nominal)
-    problem = _problem(ranges)
-    if spec.resolved_method == "sobol":
+    bounds = tuple((n, lo, hi) for n, (lo, hi) in ranges.items())
+    names = [n for n, _, _ in bounds]
+    x = _sample(spec.resolved_method, spec.samples, spec.seed, bounds)
+    return [{n: float(v) for n, v in zip(names, row, strict=True)} for row in x]
+
+
+@functools.lru_cache(maxsize=16)
+def _sample(
+    method: str, samples: int, seed: int, bounds: tuple[tuple[str, float, float], ...]
+) -> tuple[tuple[float, ...], ...]:
+    problem = _problem({n: (lo, hi) for n, lo, hi in bounds})
+    if method == "sobol":
         from SALib.sample import sobol as sobol_sample
 
-        x = sobol_sample.sample(problem, spec.samples, calc_second_order=False, seed=spec.seed)
+        x = sobol_sample.sample(problem, samples, calc_second_order=False, seed=seed)
     else:
         from SALib.sample import morris as morris_sample
 
-        x = morris_sample.sample(problem, spec.samples, num_levels=MORRIS_LEVELS, seed=spec.seed)
-    names = list(ranges)
-    return [{n: float(v) for n, v in zip(names, row, strict=True)} for row in x]
+        x = morris_sample.sample(problem, samples, num_levels=MORRIS_LEVELS, seed=seed)
+    return tuple(tuple(float(v) for v in row) for row in x)
+
+
+def design_size(spec: SensitivitySpec, nominal: Mapping[str, float]) -> int:
+    """The rows :func:`design` gives (``N (D + 2)`` Sobol', ``N (D + 1)`` Morris, D the
+    parameters that can vary), without building it."""
+    d = len(input_ranges(spec, nominal))
+    return spec.samples * _group_size(spec.resolved_method, d)
 
 
 def _group_size(method: str, d: int) -> int:

@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 from roverpath.dynamics import DynamicsParams
 from roverpath.errors import InputError, PlacementError
 from roverpath.evaluation.model_parameters import nominal_values
-from roverpath.evaluation.sensitivity import SensitivitySpec, design
+from roverpath.evaluation.sensitivity import SensitivitySpec, design_size
 from roverpath.evaluation.uncertainty import UncertaintySpec
 from roverpath.planning import PlannerSpec, SweepSpec
 from roverpath.planning.planner import DEFAULT_MAX_CANDIDATES, MAX_CANDIDATES_LIMIT, cell_of_point
@@ -178,8 +178,8 @@ def planning_inputs(request: dict[str, Any]) -> PlanningInputs:
 def _sensitivity(
     request: dict[str, Any], rover: Rover, soil_name: str
 ) -> tuple[SensitivitySpec | None, int]:
-    """The request's sensitivity analysis and its design's rows per candidate (checked: the
-    design is built once here, so a bad one is refused before anything is stored)."""
+    """The request's sensitivity analysis and its design's rows per candidate (its intervals
+    checked here, so a bad one is refused before anything is stored)."""
     if request.get("sensitivity") is None:
         return None, 0
     spec = SensitivitySpec.from_dict(request["sensitivity"])
@@ -190,8 +190,7 @@ def _sensitivity(
             field="sensitivity",
         )
     params = simulation_params(rover, dict(request.get("simulation") or {}))
-    rows = design(spec, nominal_values(soil_preset(soil_name), params))
-    return spec, len(rows)
+    return spec, design_size(spec, nominal_values(soil_preset(soil_name), params))
 
 
 #: The frames a request may give its start and goal in: frame → (start field, goal field).
