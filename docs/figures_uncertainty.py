@@ -143,8 +143,13 @@ def sensitivity(from_json: str | None = None) -> None:
     ax_e.set_yticks(y, order)
     ax_e.invert_yaxis()
     ax_e.set_xlabel("total-order index ST" if sobol else "μ* (Wh)")
-    ax_e.set_title("each candidate's energy", fontsize=9)
-    ax_e.legend(fontsize=8)
+    missing = [o["candidate"] for o in outputs if o["output"] == "energy_wh" and not o["indices"]]
+    ax_e.set_title(
+        "each candidate's energy"
+        + (f" ({', '.join(missing)}: no indices, no complete block)" if missing else ""),
+        fontsize=9,
+    )
+    ax_e.legend(fontsize=8, loc="lower right")
     if gap is not None:
         ax_g.barh(
             y - 0.2,
@@ -162,12 +167,13 @@ def sensitivity(from_json: str | None = None) -> None:
             f"{gap['excluded_groups']} excluded, swapped in {gap['ranking_swaps']} runs",
             fontsize=9,
         )
-        ax_g.legend(fontsize=8)
+        ax_g.legend(fontsize=8, loc="lower right")
     ax_g.set_xlabel("Sobol' index (95 % bootstrap half-widths)" if sobol else "Wh")
     fig.suptitle(
         f"sensitivity of the demo ({block['resolved_method']}, N = {block['samples']}, "
-        f"{block['runs_per_candidate']} runs per candidate): deciding "
-        f"{', '.join(block['deciding']) or 'none'}"
+        f"{block['runs_per_candidate']} runs per candidate)\ndeciding the ranking (ST of the "
+        f"gap ≥ 0.1): {', '.join(block['deciding']) or 'none'}",
+        fontsize=10,
     )
     fig.tight_layout()
     OUT.mkdir(exist_ok=True)
