@@ -50,6 +50,7 @@ def test_a_small_morris_analysis_prints_its_table_and_writes_the_pipelines_block
     block = payload["sensitivity"]
     assert block["resolved_method"] == "morris" and block["runs_per_candidate"] == 6
     assert [p["name"] for p in block["parameters"]] == ["kphi", "drive_gear_efficiency"]
+    assert {k: len(v) for k, v in payload["runs"].items()} == {k: 6 for k in payload["nominal"]}
     terrain = read_dem(str(dem), resolution_m=4.0 / 25)
     local = run_sensitivity(
         terrain,

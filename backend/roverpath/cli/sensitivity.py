@@ -187,6 +187,9 @@ def run_sensitivity_command(args: argparse.Namespace) -> int:
         **planning_document(result.planning),
         "nominal": result.nominal,
         "sensitivity": block,
+        # every design run (status, energy_wh, elapsed_s), in design order: the analysis can
+        # be redone from these and the design, which the spec rebuilds
+        "runs": result.runs,
     }
     write_json(payload, args.out, to_stdout=args.json)
     if not args.json:
