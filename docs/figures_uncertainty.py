@@ -105,9 +105,11 @@ def main() -> None:
     print("pareto:", d["pareto"]["front"], d["pareto"]["dominated_by"])
 
 
-#: Sobol' base samples of the docs' figure: 16 × (14 + 2) = 256 runs per candidate (the CLI
-#: default is 64; 16 keeps `make docs` short on a shared machine).
-SENSITIVITY_SAMPLES = 16
+#: Sobol' base samples of the docs' figure, the CLI's default: 64 × (14 + 2) = 1024 runs per
+#: candidate (about 14 CPU minutes for the demo's 4 candidates). The block it gave is kept in
+#: docs/figures/sensitivity_demo.json: ``sensitivity docs/figures/sensitivity_demo.json``
+#: redraws the figure from it without driving.
+SENSITIVITY_SAMPLES = 64
 
 
 def sensitivity(from_json: str | None = None) -> None:
