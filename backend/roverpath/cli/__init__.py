@@ -15,6 +15,7 @@ from collections.abc import Sequence
 
 from roverpath import __version__
 from roverpath.cli import (
+    calibrate,
     health,
     plan,
     plans,
@@ -28,7 +29,19 @@ from roverpath.cli import (
 )
 from roverpath.errors import InputError
 
-SUBCOMMANDS = [terrain, plan, sensitivity, wheel, serve, worker, submit, plans, viewer, health]
+SUBCOMMANDS = [
+    terrain,
+    plan,
+    sensitivity,
+    wheel,
+    calibrate,
+    serve,
+    worker,
+    submit,
+    plans,
+    viewer,
+    health,
+]
 
 
 #: top-level modules of each optional extra (pyproject.toml), for the message when one is missing

@@ -21,13 +21,18 @@ from typing import Any
 from roverpath.cli.common import (
     EXIT_NO_PATH,
     add_endpoint_options,
+    add_rover_soil_options,
     add_window_arguments,
+    inclination_arg,
     refuse_window_without_dem,
+    rover_request,
+    soil_request,
     table,
     write_json,
 )
 from roverpath.dynamics import DynamicsParams
 from roverpath.errors import InputError
+from roverpath.evaluation.result import add_comparisons
 from roverpath.evaluation.uncertainty import (
     DEFAULT_ENERGY_PERCENTILE,
     DEFAULT_MIN_SUCCESS_PROBABILITY,
@@ -40,12 +45,23 @@ from roverpath.exports import (
     waypoints_csv,
     with_map_columns,
 )
-from roverpath.pipeline import PipelineResult, evaluate_operator_path, run_pipeline
-from roverpath.pipeline.inputs import PLANNER_OPTIONS, dem_frame_request, endpoint_fields
+from roverpath.pipeline import (
+    PipelineResult,
+    evaluate_operator_path,
+    monte_carlo_candidate,
+    run_pipeline,
+)
+from roverpath.pipeline.inputs import (
+    PLANNER_OPTIONS,
+    dem_frame_request,
+    endpoint_fields,
+    max_inclination_dict,
+    resolve_max_inclination,
+)
 from roverpath.pipeline.result import planning_document
 from roverpath.planning import PlannerSpec, PlanningResult, SweepSpec, plan_candidates
 from roverpath.planning.operator_path import read_waypoints
-from roverpath.rover import Rover, rover_preset
+from roverpath.rover import Rover, resolve_rover
 from roverpath.terrain.fractal import (
     DEFAULT_DEMO_GOAL_M,
     DEFAULT_DEMO_START_M,
@@ -55,7 +71,7 @@ from roverpath.terrain.frames import map_xy_of_dem
 from roverpath.terrain.io import read_dem
 from roverpath.terrain.model import Terrain
 from roverpath.terrain.soil_map import SoilMap, parse_legend, read_soil_map
-from roverpath.terramechanics import soil_preset
+from roverpath.terramechanics.soil import SoilParams, resolve_soil
 
 #: The largest DEM ``roverpath plan`` reads: 8192² cells, planned coarse-to-fine beyond 4096²
 #: (``--planner-mode auto``, docs/planning.md "Planning at scale").
@@ -63,8 +79,8 @@ CLI_MAX_CELLS = 8192 * 8192
 
 #: The planner options ``roverpath plan`` takes (``--w-b`` …), their defaults and help from
 #: :data:`roverpath.pipeline.inputs.PLANNER_OPTIONS`, the API schema's too.
-PLANNER_ARGS: dict[str, type] = {
-    "max_inclination_deg": float,
+PLANNER_ARGS: dict[str, Any] = {
+    "max_inclination_deg": inclination_arg,
     "w_b": float,
     "w_l_min": float,
     "w_l_max": float,
@@ -88,8 +104,7 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("--z-scale-m", type=float, help="metres per grey level (PNG height maps)")
     add_window_arguments(p)
     add_endpoint_options(p)
-    p.add_argument("--rover", default="default", help="rover preset (default: default)")
-    p.add_argument("--soil", help="soil preset (used by the simulation)")
+    add_rover_soil_options(p, default_rover="default")
     p.add_argument(
         "--soil-map",
         help="soil-class raster beside the DEM, same grid (.npy, GeoTIFF, CSV, 8-bit PNG)",
@@ -118,9 +133,10 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument(
         "--samples",
         type=int,
-        help="soil-uncertainty Monte Carlo: drive each candidate on N soils drawn around --soil",
+        help="Monte Carlo: drive each candidate (and --path) on N draws of the soil around "
+        "--soil and of the model's uncertain parameters; prints P(least E) and the stability",
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of the soil draws (0)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the draws (0)")
     p.add_argument(
         "--min-success",
         type=float,
@@ -157,8 +173,11 @@ def _demo_terrain(args: argparse.Namespace) -> Terrain:
 
 
 def run_plan(args: argparse.Namespace) -> int:
-    if args.soil is not None:
-        soil_preset(args.soil)  # refuse an unknown soil before planning
+    # rover and soil first: a bad preset or file is refused before the DEM is read
+    rover = resolve_rover(rover_request(args))
+    soil = resolve_soil(soil_request(args))
+    rover, climb = resolve_max_inclination(rover, soil, args.max_inclination_deg)
+    max_inclination = max_inclination_dict(rover, climb)
     terrain = (
         read_dem(
             args.dem,
@@ -173,9 +192,6 @@ def run_plan(args: argparse.Namespace) -> int:
     )
     start, goal = _endpoints_m(args, terrain)
     soil_map = _soil_map(args, terrain)
-    rover = rover_preset(args.rover)
-    if args.max_inclination_deg is not None:
-        rover = rover.with_overrides(max_inclination_deg=args.max_inclination_deg)
     spec = PlannerSpec(
         sweep=SweepSpec(
             w_b=args.w_b,
@@ -190,9 +206,9 @@ def run_plan(args: argparse.Namespace) -> int:
         mode=args.planner_mode,
     )
     if not args.plan_only:
-        return _run_full(args, terrain, start, goal, rover, spec, soil_map)
+        return _run_full(args, terrain, start, goal, rover, spec, soil, soil_map, max_inclination)
     result = plan_candidates(terrain, start, goal, rover, spec, soil_map=soil_map)
-    payload = planning_document(result)
+    payload = planning_document(result, max_inclination)
     write_json(payload, args.out, to_stdout=args.json)
     if not args.json:
         print(format_plan(result))
@@ -254,9 +270,11 @@ def _run_full(
     goal: tuple[float, float],
     rover: Rover,
     spec: PlannerSpec,
+    soil: SoilParams,
     soil_map: SoilMap | None = None,
+    max_inclination: dict[str, Any] | None = None,
 ) -> int:
-    params = DynamicsParams(rover=rover)
+    params = DynamicsParams.for_rover(rover)
     if args.dt_s is not None:
         params = params.with_sim(dt_s=args.dt_s)
     if args.speed_m_s is not None:
@@ -276,28 +294,46 @@ def _run_full(
         goal,
         rover,
         spec,
-        soil=args.soil,
+        soil=soil,
         params=params,
         soil_map=soil_map,
         uncertainty=uncertainty,
+        max_inclination=max_inclination,
     )
     payload = result.to_dict()
     operator_paths = []
     operator_trajectories: dict[str, dict[str, list[float]]] = {}
+    operator_samples: dict[str, list[dict[str, Any]]] = {}
+    options = {"dt_s": params.sim.dt_s, "speed_m_s": params.follower.speed_m_s}
+    taken = {str(c["label"]) for c in payload["candidates"]}
     for name, pts in operator:
-        evaluated = evaluate_operator_path(
-            terrain,
-            pts,
-            rover,
-            args.soil,
-            {"dt_s": params.sim.dt_s, "speed_m_s": params.follower.speed_m_s},
-            soil_map=soil_map,
-        )
+        if name in taken:
+            raise InputError(
+                f"the operator path {name!r} (its file's name) is already a candidate's or "
+                "another path's label; rename the file.",
+                field="path",
+            )
+        taken.add(name)
+        evaluated = evaluate_operator_path(terrain, pts, rover, soil, options, soil_map=soil_map)
         trajectory = evaluated["simulation"].pop("trajectory")
         operator_paths.append({"label": name, "source": "operator", **evaluated})
         operator_trajectories[name] = trajectory
+        if uncertainty is not None:  # the candidates' draws, so the samples compare
+            operator_samples[name] = monte_carlo_candidate(
+                terrain,
+                evaluated,
+                rover,
+                soil,
+                options,
+                uncertainty.to_dict(),
+                range(uncertainty.samples),
+                soil_map=soil_map,
+            )
     if operator_paths:
         payload["operator_paths"] = operator_paths
+        # they join the Pareto view and, with samples, compete for the least energy per draw
+        samples = {**(result.samples or {}), **operator_samples} if uncertainty else None
+        add_comparisons(payload, samples, uncertainty, soil=soil)
     if args.export:
         written = export_result(payload, result, operator_trajectories, terrain, Path(args.export))
         print(f"roverpath: wrote {len(written)} files to {args.export}", file=sys.stderr)
@@ -376,23 +412,34 @@ def format_uncertainty(payload: dict[str, Any]) -> str:
     q = f"p{u['energy_percentile']}"
     stats = ["mean", "std", "p10", "p50", "p90"] + ([q] if q not in ("p10", "p50", "p90") else [])
     rows = []
-    for c in payload["candidates"]:
+    paths = [(f"Path {c['label']}", c) for c in payload["candidates"]]
+    paths += [(f"operator {p['label']}", p) for p in payload.get("operator_paths", [])]
+    for name, c in paths:
         b = c.get("uncertainty") or {}
         e, t = b.get("energy_wh") or {}, b.get("elapsed_s") or {}
         rows.append(
             [
-                f"Path {c['label']}",
+                name,
                 f"{b.get('success_probability', 0):.0%}",
+                f"{b['p_least_energy']:.0%}" if "p_least_energy" in b else "–",
                 *(f"{e[k]:.3f}" if k in e else "–" for k in stats),
                 f"{t['p50']:.1f}" if "p50" in t else "–",
             ]
         )
-    head = ["path", "P(reach)", *(f"E {k}" for k in stats), "t p50 s"]
+    head = ["path", "P(reach)", "P(least E)", *(f"E {k}" for k in stats), "t p50 s"]
+    stability = u.get("recommendation_stability")
+    stability_line = (
+        f"recommendation stability: {stability:.0%} — {u['recommendation_stability_explanation']}"
+        if stability is not None
+        else f"recommendation stability: none — {u.get('recommendation_stability_explanation')}"
+    )
     return "\n".join(
         [
-            f"Soil uncertainty: {u['samples']} samples of {u['distribution']['soil']}, seed "
-            f"{u['seed']} (energies in Wh over the runs that reached)",
+            f"Uncertainty: {u['samples']} draws of the soil ({u['distribution']['soil']}) and "
+            f"the model parameters, seed {u['seed']} (energies in Wh over the runs that "
+            "reached; P(least E): share of draws in which the path used the least energy)",
             table(head, rows),
+            stability_line,
             f"risk-aware: {u['recommended'] or 'none'} — {u['recommendation']}",
         ]
     )
@@ -400,7 +447,8 @@ def format_uncertainty(payload: dict[str, Any]) -> str:
 
 def format_pareto(payload: dict[str, Any]) -> str:
     p = payload.get("pareto") or {}
-    front = ", ".join(p.get("front", [])) or "none"
+    ops = set(p.get("operator_paths") or [])
+    front = ", ".join(f"{k} (operator)" if k in ops else k for k in p.get("front", [])) or "none"
     dominated = "; ".join(
         f"{k} by {', '.join(v)}" for k, v in (p.get("dominated_by") or {}).items() if v
     )

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from roverpath.errors import InputError
+from roverpath.evaluation.uncertainty import summarise_samples
 from roverpath.jobs.failures import (
     CRASHED,
     TIMED_OUT,
@@ -53,6 +54,7 @@ from roverpath.pipeline.result import (
     planning_document,
     recommend_blocks,
     result_document,
+    simulation_settings,
 )
 from roverpath.pipeline.sensitivity import sensitivity_block, sensitivity_candidate
 from roverpath.store import Store
@@ -238,7 +240,7 @@ def _plan(
     )
     saved = store.plans.save_planning(
         plan_id,
-        planning_document(result),
+        planning_document(result, inputs.max_inclination_dict()),
         status=SIMULATING,
         stage="simulating" if labels else "evaluating",
         fraction=PLANNING_DONE_FRACTION,
@@ -314,8 +316,8 @@ def run_monte_carlo(
             records = runner(
                 terrain,
                 candidate,
-                inputs.rover_name,
-                inputs.soil_name,
+                inputs.rover_ref,
+                inputs.soil_ref,
                 inputs.simulation_options,
                 inputs.uncertainty.to_dict(),
                 indices,
@@ -360,8 +362,8 @@ def run_sensitivity_chunk(
             records = runner(
                 terrain,
                 candidate,
-                inputs.rover_name,
-                inputs.soil_name,
+                inputs.rover_ref,
+                inputs.soil_ref,
                 inputs.simulation_options,
                 inputs.sensitivity.to_dict(),
                 indices,
@@ -478,7 +480,7 @@ def run_simulation(
         # stage
         with guarded(f"plan {plan_id}: simulation of {label}") as outcome:
             extra = _soil_map_extra(store, record, inputs, should_stop)
-            args = (candidate, inputs.rover_name, inputs.soil_name, inputs.simulation_options)
+            args = (candidate, inputs.rover_ref, inputs.soil_ref, inputs.simulation_options)
             summary = _drive_in_corridor(
                 store,
                 record.terrain_id,
@@ -530,8 +532,14 @@ def run_operator_path(
     path_id: str,
     *,
     runner: OperatorPathRunner = stages.evaluate_operator_path,
+    mc_runner: MonteCarloRunner = stages.monte_carlo_candidate,
 ) -> str | None:
-    """Drive an operator path of a plan; its status, or None when there was nothing to do."""
+    """Drive an operator path of a plan; its status, or None when there was nothing to do.
+
+    When the plan asks for uncertainty, the path is also driven on the plan's draws (same
+    seed, same indices as the candidates', in the chunks of
+    :func:`~roverpath.jobs.names.monte_carlo_chunks`), and its record keeps the ``samples``
+    and their ``uncertainty`` summary; a chunk that fails records its samples as failed."""
     # load
     job = load_plan(store, plan_id, finished_too=True)  # paths are added to finished plans
     path = store.operator_paths.get(plan_id, path_id)
@@ -557,8 +565,8 @@ def run_operator_path(
         out = runner(
             terrain,
             path["waypoints_m"],
-            inputs.rover_name,
-            inputs.soil_name,
+            inputs.rover_ref,
+            inputs.soil_ref,
             inputs.simulation_options,
             **_soil_map_extra(store, record, inputs, None),
         )
@@ -570,12 +578,41 @@ def run_operator_path(
     simulation = dict(out["simulation"])
     trajectory = simulation.pop("trajectory", None)
     status = str(simulation.get("status", CANDIDATE_FAILED))
-    changes = {
+    changes: dict[str, Any] = {
         "status": status,
         "smoothed_xyz": out["smoothed_xyz"],
         "length_m": out["length_m"],
         "simulation": simulation,
     }
+    spec = inputs.uncertainty
+    if spec is not None:
+        records: list[dict[str, Any]] = []
+        extra = _soil_map_extra(store, record, inputs, None)
+        timed_out: str | None = None  # past the soft limit: the rest fail, the path is stored
+        for a, b in monte_carlo_chunks(spec.samples):
+            indices = range(a, b)
+            if timed_out is not None:
+                records += _failed_samples(indices, timed_out)
+                continue
+            with guarded(f"plan {plan_id}: Monte Carlo of operator path {path_id}") as mc:
+                chunk = mc_runner(
+                    terrain,
+                    {"smoothed_xyz": out["smoothed_xyz"]},
+                    inputs.rover_ref,
+                    inputs.soil_ref,
+                    inputs.simulation_options,
+                    spec.to_dict(),
+                    indices,
+                    **extra,
+                )
+            if not mc.ok:
+                why = _samples_failure(mc.failure) if mc.failure else "stopped"
+                chunk = _failed_samples(indices, why)
+                if mc.failure is not None and mc.failure.kind == TIMED_OUT:
+                    timed_out = why
+            records += chunk
+        changes["samples"] = records
+        changes["uncertainty"] = summarise_samples(records, spec.energy_percentile)
     store.operator_paths.update(plan_id, path_id, changes, trajectory)
     return status
 
@@ -627,14 +664,16 @@ def _evaluate(store: Store, plan_id: str) -> bool:
         blocks,
         recommendation,
         soil_name=inputs.soil_name,
+        soil=inputs.soil,
+        settings=simulation_settings(inputs.soil_name, inputs.dynamics_params()),
         uncertainty=inputs.uncertainty,
         samples=samples,
     )
     if inputs.sensitivity is not None and blocks:
         result["sensitivity"] = sensitivity_block(
             inputs.sensitivity,
-            inputs.rover_name,
-            inputs.soil_name,
+            inputs.rover_ref,
+            inputs.soil_ref,
             inputs.simulation_options,
             {lb: stored.get(sensitivity_label(lb), []) for lb in blocks},
             blocks,

@@ -29,7 +29,8 @@ from roverpath.pipeline.inputs import candidate_path, simulation_params
 from roverpath.planning import PlannerSpec, PlanningResult
 from roverpath.rover import Rover, rover_preset
 from roverpath.terrain.model import Terrain
-from roverpath.terramechanics import DEFAULT_SOIL_NAME, SoilParams, soil_preset
+from roverpath.terramechanics import SoilParams
+from roverpath.terramechanics.soil import resolve_soil
 
 StopCheck = Callable[[], bool]
 
@@ -67,7 +68,7 @@ def sensitivity_candidate(
     terrain: Terrain,
     candidate: dict[str, Any],
     rover: str | Rover,
-    soil: str | None,
+    soil: str | SoilParams | None,
     options: dict[str, Any] | None,
     sensitivity: dict[str, Any],
     indices: range | list[int],
@@ -76,7 +77,7 @@ def sensitivity_candidate(
     """Design rows ``indices`` for one candidate of a planning result's JSON; each record
     carries its row's ``index``."""
     spec = SensitivitySpec.from_dict(sensitivity)
-    soil_params = soil_preset(soil or DEFAULT_SOIL_NAME)
+    soil_params = resolve_soil(soil)
     params = simulation_params(rover if isinstance(rover, Rover) else rover_preset(rover), options)
     rows = design_of(spec, soil_params, params)
     for i in indices:
@@ -117,7 +118,7 @@ def run_sensitivity(
     rover: Rover | None = None,
     planner: PlannerSpec | None = None,
     *,
-    soil: str | None = None,
+    soil: str | SoilParams | None = None,
     params: DynamicsParams | None = None,
     processes: int = 1,
 ) -> SensitivityRun:
@@ -127,7 +128,7 @@ def run_sensitivity(
     rows in the same order as a serial run: the result does not depend on it).
     """
     rover = rover or Rover()
-    soil_params = soil_preset(soil or DEFAULT_SOIL_NAME)
+    soil_params = resolve_soil(soil)
     params = replace(params or DynamicsParams(), rover=rover)
     nominal = nominal_values(soil_params, params)
     rows = design(spec, nominal)  # bad specs refused before planning
@@ -158,7 +159,7 @@ def run_sensitivity(
 def sensitivity_block(
     spec: SensitivitySpec,
     rover: str | Rover,
-    soil: str | None,
+    soil: str | SoilParams | None,
     options: dict[str, Any] | None,
     records: Mapping[str, Sequence[Mapping[str, Any]]],
     nominal_runs: Mapping[str, Mapping[str, Any]],
@@ -166,7 +167,7 @@ def sensitivity_block(
     """The result's ``sensitivity`` block from the stored design runs (label → records with
     ``index``, any order; a row no job stored counts as a run that did not reach, status
     ``missing``) and the candidates' nominal ``simulation`` blocks."""
-    soil_params = soil_preset(soil or DEFAULT_SOIL_NAME)
+    soil_params = resolve_soil(soil)
     params = simulation_params(rover if isinstance(rover, Rover) else rover_preset(rover), options)
     nominal = nominal_values(soil_params, params)
     rows = design(spec, nominal)

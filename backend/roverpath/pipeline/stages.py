@@ -24,9 +24,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from roverpath.dynamics import DynamicsParams, RunResult, simulate_path
+from roverpath.dynamics import DynamicsParams, RunResult, simulate_batch, simulate_path
 from roverpath.errors import InputError
 from roverpath.evaluation import MobilityIndex, Recommendation, mobility_index, recommend
+from roverpath.evaluation.draws import run_distribution_from_dict, sample_run
 from roverpath.evaluation.uncertainty import UncertaintySpec, sample_record
 from roverpath.pipeline.inputs import candidate_path, simulation_params
 from roverpath.pipeline.result import operator_path_document, simulation_block
@@ -35,12 +36,9 @@ from roverpath.planning.operator_path import prepare_operator_path
 from roverpath.rover import Rover, rover_preset
 from roverpath.terrain.model import Terrain
 from roverpath.terrain.soil_map import SoilMap
-from roverpath.terramechanics import DEFAULT_SOIL_NAME, SoilParams, soil_preset
-from roverpath.terramechanics.uncertainty import (
-    distribution_from_dict,
-    sample_soil,
-    varied_values,
-)
+from roverpath.terramechanics import SoilParams
+from roverpath.terramechanics.soil import resolve_soil
+from roverpath.terramechanics.uncertainty import sample_soil, varied_values
 
 StopCheck = Callable[[], bool]
 
@@ -74,14 +72,14 @@ def simulate(
     terrain: Terrain,
     path_xyz_m: NDArray[np.float64],
     params: DynamicsParams,
-    soil: str | None = None,
+    soil: str | SoilParams | None = None,
     *,
     soil_map: SoilMap | None = None,
     should_stop: StopCheck | None = None,
 ) -> RunResult:
-    """One run along ``path_xyz_m`` on the ``soil`` preset (default: the default soil), or
-    with ``soil_map`` on the soil of the map's class under each wheel."""
-    soil_params = soil_preset(soil or DEFAULT_SOIL_NAME)
+    """One run along ``path_xyz_m`` on ``soil`` (a preset name or a soil; default: the default
+    soil), or with ``soil_map`` on the soil of the map's class under each wheel."""
+    soil_params = resolve_soil(soil)
     return simulate_path(
         terrain, path_xyz_m, params, soil_params, soil_map=soil_map, should_stop=should_stop
     )
@@ -98,39 +96,46 @@ def monte_carlo_samples(
     soil_map: SoilMap | None = None,
     should_stop: StopCheck | None = None,
 ) -> list[dict[str, Any]]:
-    """Drive ``path_xyz_m`` once on each soil sample ``indices`` of ``uncertainty.seed``.
+    """Drive ``path_xyz_m`` once on each draw ``indices`` of ``uncertainty.seed``.
 
-    Returns a :func:`roverpath.evaluation.uncertainty.sample_record` per sample. Sample ``i``
-    is the same soil whichever worker draws it and whichever path it drives. With a soil map,
-    draw ``i`` of every class's soil uses the same standard normals around its own preset: the
-    whole site is firmer or weaker together (the record holds the drawn values of the soil
-    under the start). ``should_stop`` is handed to every run (:func:`simulate_path`).
+    A draw is a soil and a set of model parameters (:func:`roverpath.evaluation.draws.
+    sample_run`). Returns a :func:`roverpath.evaluation.uncertainty.sample_record` per draw,
+    holding the drawn soil and model values. Draw ``i`` is the same whichever worker draws it
+    and whichever path it drives. With a soil map, draw ``i`` of every class's soil uses the
+    same standard normals around its own preset: the whole site is firmer or weaker together
+    (the record holds the drawn values of the soil under the start); the model values are
+    the draw's, one set for the whole site. ``should_stop`` is handed to every run
+    (:func:`simulate_path`).
     """
-    out = []
     names = soil_map.soils_in_use if soil_map is not None else ()
-    dists = {n: distribution_from_dict(n, uncertainty.spreads) for n in names}
-    dist = distribution_from_dict(soil, uncertainty.spreads)
+    dists = {n: run_distribution_from_dict(n, uncertainty.spreads) for n in names}
+    dist = run_distribution_from_dict(soil, uncertainty.spreads)
+    # the draws first: (soil, the soils by class or None, dynamics, the record's values)
+    draws = []
     for i in indices:
         if not 0 <= i < uncertainty.samples:
             raise InputError(f"sample index {i} is outside 0..{uncertainty.samples - 1}.")
-        if soil_map is None:
-            drawn = sample_soil(dist, uncertainty.seed, i)
-            run = simulate_path(terrain, path_xyz_m, params, drawn, should_stop=should_stop)
-        else:
-            soils = {n: sample_soil(d, uncertainty.seed, i) for n, d in dists.items()}
-            run = simulate_path(
-                terrain,
-                path_xyz_m,
-                params,
-                soil_map=soil_map,
-                soils=soils,
-                should_stop=should_stop,
-            )
-            drawn = soils[
-                soil_map.soil_name_at_xy(float(path_xyz_m[0, 0]), float(path_xyz_m[0, 1]))
-            ]
-        out.append(sample_record(i, mobility_index(run).to_dict(), varied_values(drawn)))
-    return out
+        draw = sample_run(dist, params, uncertainty.seed, i)
+        soils = None
+        recorded = draw.soil
+        if soil_map is not None:
+            soils = {n: sample_soil(d.soil, uncertainty.seed, i) for n, d in dists.items()}
+            start_xy = (float(path_xyz_m[0, 0]), float(path_xyz_m[0, 1]))
+            recorded = soils[soil_map.soil_name_at_xy(*start_xy)]
+        draws.append((i, draw.soil, soils, draw.params, recorded, draw.model_values))
+    # then the runs, all through one batch (simulate_batch: each run as simulate_path's)
+    runs = simulate_batch(
+        terrain,
+        path_xyz_m,
+        [d[3] for d in draws],
+        [d[1] if d[2] is None else d[2] for d in draws],
+        soil_map=soil_map,
+        should_stop=should_stop,
+    )
+    return [
+        sample_record(i, mobility_index(run).to_dict(), varied_values(recorded), model)
+        for (i, _, _, _, recorded, model), run in zip(draws, runs, strict=True)
+    ]
 
 
 @dataclass(frozen=True, eq=False)
@@ -145,7 +150,7 @@ def operator_path(
     terrain: Terrain,
     waypoints_m: Any,
     params: DynamicsParams,
-    soil: str | None = None,
+    soil: str | SoilParams | None = None,
     *,
     spacing_m: float | None = None,
     soil_map: SoilMap | None = None,
@@ -178,7 +183,7 @@ def simulate_candidate(
     terrain: Terrain,
     candidate: dict[str, Any],
     rover: str | Rover = "default",
-    soil: str | None = None,
+    soil: str | SoilParams | None = None,
     options: dict[str, Any] | None = None,
     soil_map: SoilMap | None = None,
     should_stop: StopCheck | None = None,
@@ -210,7 +215,7 @@ def monte_carlo_candidate(
     terrain: Terrain,
     candidate: dict[str, Any],
     rover: str | Rover,
-    soil: str | None,
+    soil: str | SoilParams | None,
     options: dict[str, Any] | None,
     uncertainty: dict[str, Any],
     indices: range | list[int],
@@ -223,7 +228,7 @@ def monte_carlo_candidate(
         terrain,
         candidate_path(candidate),
         simulation_params(_rover(rover), options),
-        soil or DEFAULT_SOIL_NAME,
+        resolve_soil(soil),
         UncertaintySpec.from_dict(uncertainty),
         indices,
         soil_map=soil_map,
@@ -235,7 +240,7 @@ def evaluate_operator_path(
     terrain: Terrain,
     waypoints_m: Any,
     rover: str | Rover = "default",
-    soil: str | None = None,
+    soil: str | SoilParams | None = None,
     options: dict[str, Any] | None = None,
     spacing_m: float | None = None,
     soil_map: SoilMap | None = None,
