@@ -19,6 +19,7 @@ from roverpath.cli import (
     health,
     plan,
     plans,
+    sensitivity,
     serve,
     submit,
     terrain,
@@ -28,7 +29,19 @@ from roverpath.cli import (
 )
 from roverpath.errors import InputError
 
-SUBCOMMANDS = [terrain, plan, wheel, calibrate, serve, worker, submit, plans, viewer, health]
+SUBCOMMANDS = [
+    terrain,
+    plan,
+    sensitivity,
+    wheel,
+    calibrate,
+    serve,
+    worker,
+    submit,
+    plans,
+    viewer,
+    health,
+]
 
 
 #: top-level modules of each optional extra (pyproject.toml), for the message when one is missing

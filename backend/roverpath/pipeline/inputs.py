@@ -29,6 +29,8 @@ from numpy.typing import NDArray
 from roverpath.dynamics import DynamicsParams
 from roverpath.errors import InputError, PlacementError
 from roverpath.evaluation.draws import run_distribution_from_dict
+from roverpath.evaluation.model_parameters import nominal_values
+from roverpath.evaluation.sensitivity import SensitivitySpec, design_size
 from roverpath.evaluation.uncertainty import UncertaintySpec
 from roverpath.planning import PlannerSpec, SweepSpec
 from roverpath.planning.planner import DEFAULT_MAX_CANDIDATES, MAX_CANDIDATES_LIMIT, cell_of_point
@@ -137,6 +139,11 @@ class PlanningInputs:
         ``planner.max_inclination``)."""
         return max_inclination_dict(self.rover, self.climb)
 
+    #: the sensitivity analysis asked for (docs/uncertainty.md, "Sensitivity")
+    sensitivity: SensitivitySpec | None = None
+    #: The rows of the sensitivity design (runs per candidate; 0 without a sensitivity).
+    sensitivity_runs: int = 0
+
     @property
     def samples(self) -> int:
         """Soil-uncertainty samples per candidate (0: none asked for)."""
@@ -208,6 +215,7 @@ def planning_inputs(request: dict[str, Any]) -> PlanningInputs:
     if request.get("uncertainty") is not None:
         uncertainty = UncertaintySpec.from_dict(dict(request["uncertainty"]))
         run_distribution_from_dict(soil, uncertainty.spreads)  # refuse bad spreads now
+    sensitivity, sensitivity_runs = _sensitivity(request, rover, soil)
     if endpoint_frame(request) != "dem":
         raise InputError(
             "the start and goal are not in the DEM frame; convert the request with "
@@ -230,7 +238,27 @@ def planning_inputs(request: dict[str, Any]) -> PlanningInputs:
         climb=climb,
         rover_by_name=not isinstance(request.get("rover"), Mapping),
         soil_by_name=not isinstance(request.get("soil"), Mapping),
+        sensitivity=sensitivity,
+        sensitivity_runs=sensitivity_runs,
     )
+
+
+def _sensitivity(
+    request: dict[str, Any], rover: Rover, soil: SoilParams
+) -> tuple[SensitivitySpec | None, int]:
+    """The request's sensitivity analysis and its design's rows per candidate (its intervals
+    checked here, so a bad one is refused before anything is stored)."""
+    if request.get("sensitivity") is None:
+        return None, 0
+    spec = SensitivitySpec.from_dict(request["sensitivity"])
+    if request.get("soil_map_id") is not None:
+        raise InputError(
+            "a sensitivity analysis varies one soil; it cannot be combined with a soil map "
+            "(soil_map_id) yet.",
+            field="sensitivity",
+        )
+    params = simulation_params(rover, dict(request.get("simulation") or {}))
+    return spec, design_size(spec, nominal_values(soil, params))
 
 
 #: The frames a request may give its start and goal in: frame → (start field, goal field).
