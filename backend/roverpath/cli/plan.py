@@ -93,6 +93,25 @@ PLANNER_ARGS: dict[str, Any] = {
 }
 
 
+def add_planner_arguments(p: argparse.ArgumentParser) -> None:
+    """The planner's options (``--w-b``, …, ``--planner-mode``), as ``plan`` and
+    ``sensitivity`` take them."""
+    for name, kind in PLANNER_ARGS.items():
+        option = PLANNER_OPTIONS[name]
+        p.add_argument(
+            "--" + name.replace("_", "-"),
+            type=kind,
+            default=option.default,
+            help=option.described(),
+        )
+    p.add_argument(
+        "--planner-mode",
+        choices=("exact", "hierarchical", "auto"),
+        default="auto",
+        help="exact full-resolution sweep, coarse-to-fine, or by map size (default: auto)",
+    )
+
+
 def add_parser(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "plan",
@@ -114,20 +133,7 @@ def add_parser(subparsers: Any) -> None:
         "--soil-legend",
         help="class id to soil preset for --soil-map, e.g. '0=lete-sand,1=dry-sand'",
     )
-    for name, kind in PLANNER_ARGS.items():
-        option = PLANNER_OPTIONS[name]
-        p.add_argument(
-            "--" + name.replace("_", "-"),
-            type=kind,
-            default=option.default,
-            help=option.described(),
-        )
-    p.add_argument(
-        "--planner-mode",
-        choices=("exact", "hierarchical", "auto"),
-        default="auto",
-        help="exact full-resolution sweep, coarse-to-fine, or by map size (default: auto)",
-    )
+    add_planner_arguments(p)
     p.add_argument("--plan-only", action="store_true", help="stop after the candidate paths")
     p.add_argument("--dt-s", type=float, default=None, help="simulation time step (0.004 s)")
     p.add_argument("--speed-m-s", type=float, default=None, help="driving speed (0.06 m/s)")

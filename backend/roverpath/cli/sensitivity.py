@@ -27,14 +27,13 @@ from roverpath.cli.common import (
 )
 from roverpath.cli.plan import (
     CLI_MAX_CELLS,
-    PLANNER_ARGS,
     _demo_terrain,
     _endpoints_m,
+    add_planner_arguments,
 )
 from roverpath.dynamics import DynamicsParams
 from roverpath.errors import InputError
 from roverpath.evaluation.sensitivity import METHODS, SensitivitySpec
-from roverpath.pipeline.inputs import PLANNER_OPTIONS
 from roverpath.pipeline.result import planning_document
 from roverpath.pipeline.sensitivity import run_sensitivity
 from roverpath.planning import PlannerSpec, SweepSpec
@@ -62,20 +61,7 @@ def add_parser(subparsers: Any) -> None:
     add_endpoint_options(p)
     p.add_argument("--rover", default="default", help="rover preset (default: default)")
     p.add_argument("--soil", help="soil preset: the nominal soil the design varies around")
-    for name, kind in PLANNER_ARGS.items():
-        option = PLANNER_OPTIONS[name]
-        p.add_argument(
-            "--" + name.replace("_", "-"),
-            type=kind,
-            default=option.default,
-            help=option.described(),
-        )
-    p.add_argument(
-        "--planner-mode",
-        choices=("exact", "hierarchical", "auto"),
-        default="auto",
-        help="exact full-resolution sweep, coarse-to-fine, or by map size (default: auto)",
-    )
+    add_planner_arguments(p)
     p.add_argument("--dt-s", type=float, default=None, help="simulation time step (0.004 s)")
     p.add_argument("--speed-m-s", type=float, default=None, help="driving speed (0.06 m/s)")
     p.add_argument(
