@@ -356,6 +356,8 @@ class PlansPanel:
         state.plan, state.result = plan, plan["result"]
         result = plan["result"]
         self._restore_request(request)
+        if isinstance(result.get("rover"), dict):  # the rover the plan ran, a file's one too
+            state.shape = RoverShape.from_preset(result["rover"])
         self._draw_candidates(result)
         page.comparison_panel.show_result(result)
         plan_map = request.get("soil_map_id")
