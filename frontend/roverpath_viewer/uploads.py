@@ -38,7 +38,7 @@ import viser
 log = logging.getLogger(__name__)
 
 # the API's own default (ROVERPATH_MAX_UPLOAD_BYTES), used until the API has said its limit
-DEFAULT_MAX_UPLOAD_BYTES = 256 * 2**20
+DEFAULT_MAX_UPLOAD_BYTES = 1024 * 2**20
 # viser 1.1.1's client names its progress notification "upload-" + the transfer's uuid
 _VISER_NOTIFICATION_PREFIX = "upload-"
 

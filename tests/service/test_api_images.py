@@ -104,7 +104,8 @@ def test_an_orthoimage_is_stored_on_the_terrain_grid(
     http: httpx.Client, utm_terrain: dict[str, Any], tmp_path: Path
 ) -> None:
     tid = utm_terrain["id"]
-    used_before = int(http.get("/api/v1/usage").json()["used_bytes"])
+    before = http.get("/api/v1/usage").json()
+    used_before = int(before["used_bytes"])
     path, content = rgb_image(tmp_path)
     r = http.post(
         f"/api/v1/terrains/{tid}/images", files={"file": ("ortho.tif", content, "image/tiff")}
@@ -115,7 +116,9 @@ def test_an_orthoimage_is_stored_on_the_terrain_grid(
     assert (record["rows"], record["cols"]) == (ROWS, COLS)
     assert record["coverage"] == pytest.approx(24 / 36)  # 12 m of the terrain's 18 m
     assert record["source"]["source_crs"] == "EPSG:32633"
-    assert int(http.get("/api/v1/usage").json()["used_bytes"]) > used_before
+    after = http.get("/api/v1/usage").json()
+    assert int(after["used_bytes"]) > used_before
+    assert after["counts"]["images"] == before["counts"]["images"] + 1
     listed = http.get(f"/api/v1/terrains/{tid}/images").json()
     assert record["id"] in [i["id"] for i in listed]
     assert http.get(record["links"]["self"]).json()["id"] == record["id"]

@@ -99,9 +99,12 @@ def test_cancel_then_export_refuses_an_unfinished_plan(
     code = main(_cli(stack, "export", plan["id"], "--out", str(out)))
     if code == 2:  # still queued or running: refused, nothing written
         assert "plans wait" in capsys.readouterr().err and not out.exists()
-    assert main(_cli(stack, "cancel", plan["id"])) == 0
-    status = capsys.readouterr().out.split()[-1]
-    assert status in ("cancelled", "succeeded")  # it may have finished before the cancel
+    code = main(_cli(stack, "cancel", plan["id"]))
+    captured = capsys.readouterr()
+    if code == 0:
+        assert captured.out.split()[-1] == "cancelled"
+    else:  # it finished before the cancel: the API's 409, one sentence, exit 2
+        assert code == 2 and "nothing to cancel" in captured.err, captured.err
 
 
 def test_a_plan_without_a_path_exits_3_with_the_reason(

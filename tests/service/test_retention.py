@@ -204,6 +204,7 @@ def test_records_are_kept_and_each_delete_frees_exactly_its_storage(
     assert client.get("/api/v1/usage", headers=alice).json()["counts"] == {
         "terrains": 0,
         "soil_maps": 0,
+        "images": 0,
         "plans": 0,
     }
 

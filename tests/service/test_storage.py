@@ -80,6 +80,7 @@ def test_usage_counts_what_is_stored_and_is_documented(redis_url: str, prefix: s
         assert empty["used_bytes"] == 0 and empty["counts"] == {
             "terrains": 0,
             "soil_maps": 0,
+            "images": 0,
             "plans": 0,
         }
         assert empty["quota_bytes"] == Settings().storage_quota_bytes
@@ -100,7 +101,7 @@ def test_usage_counts_what_is_stored_and_is_documented(redis_url: str, prefix: s
         assert plan.status_code == 202, plan.text
         client.delete(f"/api/v1/plans/{plan.json()['id']}")  # no worker here: stop it
         usage = client.get("/api/v1/usage").json()
-        assert usage["counts"] == {"terrains": 1, "soil_maps": 1, "plans": 1}
+        assert usage["counts"] == {"terrains": 1, "soil_maps": 1, "images": 0, "plans": 1}
         # the terrain's elevations alone are packed bytes of 40 × 40 float64
         assert usage["used_bytes"] > 1000
         assert usage["available_bytes"] == usage["quota_bytes"] - usage["used_bytes"]
@@ -187,7 +188,7 @@ def test_delete_frees_a_terrain_and_its_soil_maps(redis_url: str, prefix: str) -
         assert client.delete(f"/api/v1/terrains/{terrain['id']}").status_code == 204
         usage = client.get("/api/v1/usage").json()
         assert usage["used_bytes"] == 0
-        assert usage["counts"] == {"terrains": 0, "soil_maps": 0, "plans": 0}
+        assert usage["counts"] == {"terrains": 0, "soil_maps": 0, "images": 0, "plans": 0}
         problem_of(client.get(f"/api/v1/terrains/{terrain['id']}"), 404, "not-found")
         problem_of(client.delete(f"/api/v1/terrains/{terrain['id']}"), 404, "not-found")
         store = client.app.state.store  # type: ignore[attr-defined]

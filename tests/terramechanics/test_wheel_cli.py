@@ -74,3 +74,19 @@ def test_bad_input_exits_2_with_a_sentence_on_stderr(
     assert cli.main(["wheel", *argv]) == 2
     err = capsys.readouterr().err
     assert err.startswith("roverpath: error:")
+
+
+@pytest.mark.parametrize("module", ["roverpath", "roverpath.cli"])
+def test_python_dash_m_runs_the_command_line(module: str) -> None:
+    """``python -m roverpath`` and ``python -m roverpath.cli`` are the console script."""
+    import subprocess
+    import sys
+
+    done = subprocess.run(
+        [sys.executable, "-m", module, "wheel", "--soil", "dry-sand", "--load-n", "60"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 0, done.stderr
+    assert "sinkage_m" in done.stdout

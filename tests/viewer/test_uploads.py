@@ -25,6 +25,7 @@ from viser import _messages as messages
 from websockets.sync.client import ClientConnection, connect
 
 from roverpath.devstack import free_port
+from roverpath.settings import Settings
 
 KiB = 1024
 
@@ -35,6 +36,10 @@ def test_human_bytes() -> None:
     assert human_bytes(25_300) == "24.7 KiB"
     assert human_bytes(256 * 2**20) == "256 MiB"
     assert human_bytes(3 * 2**30) == "3 GiB"
+
+
+def test_the_fallback_limit_is_the_apis_own_default() -> None:
+    assert DEFAULT_MAX_UPLOAD_BYTES == Settings.model_fields["max_upload_bytes"].default
 
 
 def test_the_api_limit_applies_unless_the_viewer_asks_for_less() -> None:

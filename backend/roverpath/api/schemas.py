@@ -1003,8 +1003,11 @@ class Ready(BaseModel):
 
 
 class UsageCounts(BaseModel):
+    """Records held, by kind (orthoimages counted apart from the terrain they drape)."""
+
     terrains: int
     soil_maps: int
+    images: int
     plans: int
 
 

@@ -134,11 +134,10 @@ class Usage:
     entries: list[UsageEntry] = field(default_factory=list)
 
     def counts(self) -> dict[str, int]:
-        out = {"terrains": 0, "soil_maps": 0, "plans": 0}
+        out = {"terrains": 0, "soil_maps": 0, "images": 0, "plans": 0}
+        plural = {"terrain": "terrains", "soil_map": "soil_maps", "image": "images", "plan": "plans"}
         for entry in self.entries:
-            kind = {"terrain": "terrains", "soil_map": "soil_maps", "plan": "plans"}.get(
-                record_kind(entry.record)
-            )
+            kind = plural.get(record_kind(entry.record))
             if kind:
                 out[kind] += 1
         return out
