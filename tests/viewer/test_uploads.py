@@ -39,7 +39,7 @@ def test_human_bytes() -> None:
 
 
 def test_the_fallback_limit_is_the_apis_own_default() -> None:
-    assert DEFAULT_MAX_UPLOAD_BYTES == Settings.model_fields["max_upload_bytes"].default
+    assert Settings.model_fields["max_upload_bytes"].default == DEFAULT_MAX_UPLOAD_BYTES
 
 
 def test_the_api_limit_applies_unless_the_viewer_asks_for_less() -> None:

@@ -134,8 +134,13 @@ class Usage:
     entries: list[UsageEntry] = field(default_factory=list)
 
     def counts(self) -> dict[str, int]:
-        out = {"terrains": 0, "soil_maps": 0, "images": 0, "plans": 0}
-        plural = {"terrain": "terrains", "soil_map": "soil_maps", "image": "images", "plan": "plans"}
+        plural = {
+            "terrain": "terrains",
+            "soil_map": "soil_maps",
+            "image": "images",
+            "plan": "plans",
+        }
+        out = dict.fromkeys(plural.values(), 0)
         for entry in self.entries:
             kind = plural.get(record_kind(entry.record))
             if kind:
