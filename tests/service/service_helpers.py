@@ -1,19 +1,27 @@
-"""Helpers of the service tests: DEM files in every upload format, polling, problem checks."""
+"""Helpers of the service tests: DEM files in every upload format, polling, problem checks, one
+test body for both Python clients, the answered requests of an API process."""
 
 from __future__ import annotations
 
+import asyncio
+import inspect
 import io
 import time
+from collections.abc import Awaitable, Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar, cast
 
 import httpx
 import numpy as np
 from numpy.typing import NDArray
 from PIL import Image
+from prometheus_client.parser import text_string_to_metric_families
 
+from roverpath.client import AsyncRoverpathClient, RoverpathClient
 from roverpath.terrain import Terrain, write_dem
 from roverpath.terrain.fractal import FractalSpec, fractal_terrain
+
+T = TypeVar("T")
 
 PROBLEM_JSON = "application/problem+json"
 MiB = 1024 * 1024
@@ -101,3 +109,62 @@ def assert_problem(response: httpx.Response, status: int, *, mentions: str = "")
     if mentions:
         assert mentions.lower() in detail.lower(), detail
     return body
+
+
+# --- both Python clients, one test body ----------------------------------------------------------
+#: the two clients of roverpath.client, as the tests name them
+CLIENT_KINDS = ("blocking", "asyncio")
+
+
+async def settle(answer: T | Awaitable[T]) -> T:
+    """A client call's answer: awaited from the asyncio client, as it is from the blocking one,
+    so one test body drives either client."""
+    if inspect.isawaitable(answer):
+        return cast(T, await answer)
+    return answer
+
+
+def make_client(kind: str, base_url: str, **options: Any) -> RoverpathClient | AsyncRoverpathClient:
+    """A client of ``kind`` (one of :data:`CLIENT_KINDS`)."""
+    if kind == "blocking":
+        return RoverpathClient(base_url, **options)
+    return AsyncRoverpathClient(base_url, **options)
+
+
+def run_with_client(
+    kind: str,
+    base_url: str,
+    scenario: Callable[[Any], Awaitable[None]],
+    **options: Any,
+) -> None:
+    """``scenario(api)`` in an event loop of its own with a client of ``kind``, closed after."""
+
+    async def inside() -> None:
+        api = make_client(kind, base_url, **options)
+        try:
+            await scenario(api)
+        finally:
+            await settle(api.close())
+
+    asyncio.run(inside())
+
+
+def requests_answered(base_url: str) -> dict[tuple[str, str, str], float]:
+    """An API process's answered requests from its /metrics: {(method, route, status): n}."""
+    text = httpx.get(f"{base_url}/metrics", timeout=30.0).text
+    out: dict[tuple[str, str, str], float] = {}
+    for family in text_string_to_metric_families(text):
+        for s in family.samples:
+            if s.name == "roverpath_http_requests_total":
+                key = (s.labels["method"], s.labels["route"], s.labels["status"])
+                out[key] = out.get(key, 0.0) + s.value
+    return out
+
+
+def answered(
+    counts: dict[tuple[str, str, str], float], method: str, route: str, status: str | None = None
+) -> float:
+    """How many ``method route`` requests ``counts`` holds (of one ``status``, or all)."""
+    return sum(
+        n for (m, r, s), n in counts.items() if (m, r) == (method, route) and status in (None, s)
+    )

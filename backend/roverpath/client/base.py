@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import functools
 import inspect
+import typing
 from collections.abc import AsyncIterator, Awaitable, Callable, Iterator
 from typing import Any, Generic, ParamSpec, Protocol, TypeVar, overload
 
@@ -43,13 +44,31 @@ def _runner(client: Blocking | Awaiting, steps: Steps[Any]) -> Runner[Any]:
     return Runner(steps, RetryPolicy(client.max_retries, client.max_retry_wait_s))
 
 
-class operation(Generic[P, T]):  # noqa: N801 (used as a decorator-like descriptor)
+class _Method:
+    """What both kinds of method share: the steps, their docstring, their signature with the
+    result's type (what the steps return) as its return annotation."""
+
+    def __init__(self, steps: Callable[..., Steps[Any]]) -> None:
+        self.steps = steps
+        self.__doc__ = steps.__doc__
+
+    @functools.cached_property
+    def result_type(self) -> Any:
+        return typing.get_args(typing.get_type_hints(self.steps)["return"])[2]
+
+    def signed(self, method: Callable[..., Any], returns: Any) -> Callable[..., Any]:
+        method = functools.wraps(self.steps)(method)
+        signature = inspect.signature(self.steps).replace(return_annotation=returns)
+        method.__signature__ = signature  # type: ignore[attr-defined]
+        return method
+
+
+class operation(_Method, Generic[P, T]):  # noqa: N801 (a descriptor, named as the methods are)
     """An API call as a method: ``T`` on a blocking client, an awaitable ``T`` on an asyncio
     one."""
 
     def __init__(self, steps: Callable[P, Steps[T]]) -> None:
-        self.steps = steps
-        self.__doc__ = steps.__doc__
+        super().__init__(steps)
 
     @overload
     def __get__(self, client: None, owner: type[Any]) -> operation[P, T]: ...
@@ -63,32 +82,29 @@ class operation(Generic[P, T]):  # noqa: N801 (used as a decorator-like descript
         steps = self.steps
         if inspect.isasyncgenfunction(client._drive):
 
-            @functools.wraps(steps)
             async def method(*args: Any, **kwargs: Any) -> Any:
                 runner = _runner(client, steps(*args, **kwargs))
                 async for _ in client._drive(runner):
                     pass  # a call that is not a stream emits nothing
                 return runner.value
 
-            return method
+            return self.signed(method, self.result_type)
 
-        @functools.wraps(steps)
         def blocking(*args: Any, **kwargs: Any) -> Any:
             runner = _runner(client, steps(*args, **kwargs))
             for _ in client._drive(runner):
                 pass  # a call that is not a stream emits nothing
             return runner.value
 
-        return blocking
+        return self.signed(blocking, self.result_type)
 
 
-class event_stream(Generic[P]):  # noqa: N801
+class event_stream(_Method, Generic[P]):  # noqa: N801
     """A streaming API call as a method: an iterator of its events on a blocking client, an
     async iterator on an asyncio one."""
 
     def __init__(self, steps: Callable[P, Steps[None]]) -> None:
-        self.steps = steps
-        self.__doc__ = steps.__doc__
+        super().__init__(steps)
 
     @overload
     def __get__(self, client: None, owner: type[Any]) -> event_stream[P]: ...
@@ -102,18 +118,16 @@ class event_stream(Generic[P]):  # noqa: N801
         steps = self.steps
         if inspect.isasyncgenfunction(client._drive):
 
-            @functools.wraps(steps)
             async def method(*args: Any, **kwargs: Any) -> Any:
                 async for item in client._drive(_runner(client, steps(*args, **kwargs))):
                     yield item
 
-            return method
+            return self.signed(method, AsyncIterator[Event])
 
-        @functools.wraps(steps)
         def blocking(*args: Any, **kwargs: Any) -> Any:
             yield from client._drive(_runner(client, steps(*args, **kwargs)))
 
-        return blocking
+        return self.signed(blocking, Iterator[Event])
 
 
 def http_options(base_url: str, api_key: str | None, timeout_s: float) -> dict[str, Any]:
