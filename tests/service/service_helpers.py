@@ -33,6 +33,14 @@ MAX_GRID_CELLS = 1_100_000
 SMALL_SPEC = FractalSpec(size_m=6.4, nodes=40, hurst=0.8, sigma_m=0.12, seed=7)
 SMALL_START_M = (1.0, 1.0)
 SMALL_GOAL_M = (5.0, 5.0)
+#: SMALL_SPEC as the body of POST /api/v1/terrains/fractal
+SMALL_FRACTAL_BODY = {
+    "size_m": SMALL_SPEC.size_m,
+    "nodes": SMALL_SPEC.nodes,
+    "hurst": SMALL_SPEC.hurst,
+    "sigma_m": SMALL_SPEC.sigma_m,
+    "seed": SMALL_SPEC.seed,
+}
 
 
 def small_terrain() -> Terrain:

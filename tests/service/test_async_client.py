@@ -19,8 +19,8 @@ import pytest
 from edge_helpers import EdgeApi, serve_api
 from service_helpers import (
     CLIENT_KINDS,
+    SMALL_FRACTAL_BODY,
     SMALL_GOAL_M,
-    SMALL_SPEC,
     SMALL_START_M,
     answered,
     requests_answered,
@@ -38,13 +38,6 @@ from roverpath.terrain.fractal import (
 
 PLAN = "/api/v1/plans/{plan_id}"
 EVENTS = "/api/v1/plans/{plan_id}/events"
-SMALL_FRACTAL = {
-    "size_m": SMALL_SPEC.size_m,
-    "nodes": SMALL_SPEC.nodes,
-    "hurst": SMALL_SPEC.hurst,
-    "sigma_m": SMALL_SPEC.sigma_m,
-    "seed": SMALL_SPEC.seed,
-}
 
 
 def _public_methods(cls: type) -> set[str]:
@@ -153,7 +146,7 @@ def one_stream_api(stack: Any, tmp_path_factory: pytest.TempPathFactory) -> Iter
 def idle_plan(one_stream_api: EdgeApi) -> Iterator[str]:
     """A plan that stays queued (cancelled at the end)."""
     with RoverpathClient(one_stream_api.url) as api:
-        terrain = api.fractal_terrain(**SMALL_FRACTAL)
+        terrain = api.fractal_terrain(**SMALL_FRACTAL_BODY)
         plan_id = api.submit_plan(terrain["id"], SMALL_START_M, SMALL_GOAL_M)["id"]
         yield plan_id
         api.cancel_plan(plan_id)
@@ -162,7 +155,7 @@ def idle_plan(one_stream_api: EdgeApi) -> Iterator[str]:
 def _stack_plan(stack: Any) -> str:
     """A small plan the stack's worker runs."""
     with RoverpathClient(stack.base_url) as api:
-        terrain = api.fractal_terrain(**SMALL_FRACTAL)
+        terrain = api.fractal_terrain(**SMALL_FRACTAL_BODY)
         plan = api.submit_plan(
             terrain["id"], SMALL_START_M, SMALL_GOAL_M, planner={"max_candidates": 2}
         )

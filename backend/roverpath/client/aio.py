@@ -11,8 +11,8 @@ from typing import Any
 
 import httpx
 
-from roverpath.client.base import ClientBase, stream_timeout
-from roverpath.client.protocol import Emit, NextLine, Open, Pause, Runner, Send, api_error
+from roverpath.client.base import ClientBase, perform, stream_request
+from roverpath.client.protocol import Emit, Request, Runner, api_error
 
 
 class AsyncRoverpathClient(
@@ -46,50 +46,53 @@ class AsyncRoverpathClient(
 
     async def _drive(self, runner: Runner[Any]) -> AsyncIterator[Any]:
         """Perform what ``runner`` asks, in order; yields what it emits."""
-        stream: httpx.Response | None = None
-        lines: AsyncIterator[str] | None = None
-        try:
-            for effect in runner:
-                if isinstance(effect, Emit):
-                    yield effect.item
-                    continue
-                try:
-                    if isinstance(effect, Send):
-                        request = effect.request
-                        runner.answer(
-                            await self._http.request(
-                                request.method, request.path, **request.arguments()
-                            )
-                        )
-                    elif isinstance(effect, Pause):
-                        await (self._sleep if effect.backoff else asyncio.sleep)(effect.seconds)
-                    elif isinstance(effect, Open):
-                        if stream is not None:
-                            await stream.aclose()
-                        stream = await self._open(effect)
-                        lines = stream.aiter_lines()
-                    elif isinstance(effect, NextLine):
-                        runner.answer(None if lines is None else await anext(lines, None))
-                except Exception as exc:  # raised in the steps, where they asked for this
-                    runner.fail(exc)
-        finally:
-            runner.close()
-            if stream is not None:
-                await stream.aclose()
+        async with _Exchange(self._http, self._sleep) as io:
+            try:
+                for effect in runner:
+                    if isinstance(effect, Emit):
+                        yield effect.item
+                    else:
+                        await runner.settle_async(perform(effect, io))
+            finally:
+                runner.close()
 
-    async def _open(self, effect: Open) -> httpx.Response:
-        request = effect.request
-        response = await self._http.send(
-            self._http.build_request(
-                request.method,
-                request.path,
-                **request.arguments(),
-                timeout=stream_timeout(self._http, effect.read_timeout_s),
-            ),
-            stream=True,
-        )
-        if response.status_code >= 400:
+
+class _Exchange:
+    """One call's I/O: its requests, its waits, the event stream it reads (closed at the end
+    or when it opens another)."""
+
+    def __init__(self, http: httpx.AsyncClient, sleep: Callable[[float], Awaitable[None]]) -> None:
+        self.http = http
+        self.sleep = sleep
+        self.stream: httpx.Response | None = None
+        self.lines: AsyncIterator[str] | None = None
+
+    async def __aenter__(self) -> _Exchange:
+        return self
+
+    async def __aexit__(self, *exc_info: object) -> None:
+        await self.close()
+
+    async def send(self, request: Request) -> httpx.Response:
+        return await self.http.request(**request.arguments())
+
+    async def pause(self, seconds: float, *, backoff: bool) -> None:
+        await (self.sleep if backoff else asyncio.sleep)(seconds)
+
+    async def open(self, request: Request, read_timeout_s: float | None) -> None:
+        await self.close()
+        request_ = stream_request(self.http, request, read_timeout_s)
+        response = await self.http.send(request_, stream=True)
+        if response.is_error:
             await response.aread()
             await response.aclose()
             raise api_error(response)
-        return response
+        self.stream, self.lines = response, response.aiter_lines()
+
+    async def next_line(self) -> str | None:
+        return None if self.lines is None else await anext(self.lines, None)
+
+    async def close(self) -> None:
+        if self.stream is not None:
+            await self.stream.aclose()
+            self.stream, self.lines = None, None

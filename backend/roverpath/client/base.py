@@ -18,7 +18,17 @@ from typing import Any, Generic, ParamSpec, Protocol, TypeVar, overload
 import httpx
 
 from roverpath.client import operations as ops
-from roverpath.client.protocol import Event, RetryPolicy, Runner, Steps
+from roverpath.client.protocol import (
+    Event,
+    Open,
+    Pause,
+    Primitive,
+    Request,
+    RetryPolicy,
+    Runner,
+    Send,
+    Steps,
+)
 
 P = ParamSpec("P")
 T = TypeVar("T")
@@ -45,22 +55,28 @@ def _runner(client: Blocking | Awaiting, steps: Steps[Any]) -> Runner[Any]:
 
 
 class _Method:
-    """What both kinds of method share: the steps, their docstring, their signature with the
-    result's type (what the steps return) as its return annotation."""
+    """What both kinds of method share: the steps, their docstring, and the method made for a
+    client, with the steps' parameters and the result's type as its return annotation."""
 
     def __init__(self, steps: Callable[..., Steps[Any]]) -> None:
         self.steps = steps
         self.__doc__ = steps.__doc__
 
-    @functools.cached_property
-    def result_type(self) -> Any:
-        return typing.get_args(typing.get_type_hints(self.steps)["return"])[2]
-
-    def signed(self, method: Callable[..., Any], returns: Any) -> Callable[..., Any]:
+    def _bind(self, client: Any) -> Any:
+        if client is None:
+            return self
+        awaiting = inspect.isasyncgenfunction(client._drive)
+        method, returns = self._method(client) if not awaiting else self._coroutine(client)
         method = functools.wraps(self.steps)(method)
         signature = inspect.signature(self.steps).replace(return_annotation=returns)
         method.__signature__ = signature  # type: ignore[attr-defined]
         return method
+
+    def _method(self, client: Any) -> tuple[Callable[..., Any], Any]:
+        raise NotImplementedError
+
+    def _coroutine(self, client: Any) -> tuple[Callable[..., Any], Any]:
+        raise NotImplementedError
 
 
 class operation(_Method, Generic[P, T]):  # noqa: N801 (a descriptor, named as the methods are)
@@ -77,26 +93,30 @@ class operation(_Method, Generic[P, T]):  # noqa: N801 (a descriptor, named as t
     @overload
     def __get__(self, client: Awaiting, owner: type[Any]) -> Callable[P, Awaitable[T]]: ...
     def __get__(self, client: Any, owner: type[Any]) -> Any:
-        if client is None:
-            return self
-        steps = self.steps
-        if inspect.isasyncgenfunction(client._drive):
+        return self._bind(client)
 
-            async def method(*args: Any, **kwargs: Any) -> Any:
-                runner = _runner(client, steps(*args, **kwargs))
-                async for _ in client._drive(runner):
-                    pass  # a call that is not a stream emits nothing
-                return runner.value
+    @functools.cached_property
+    def result_type(self) -> Any:
+        """What the steps return (``T``)."""
+        return typing.get_args(typing.get_type_hints(self.steps)["return"])[2]
 
-            return self.signed(method, self.result_type)
-
-        def blocking(*args: Any, **kwargs: Any) -> Any:
-            runner = _runner(client, steps(*args, **kwargs))
+    def _method(self, client: Blocking) -> tuple[Callable[..., Any], Any]:
+        def method(*args: Any, **kwargs: Any) -> Any:
+            runner = _runner(client, self.steps(*args, **kwargs))
             for _ in client._drive(runner):
                 pass  # a call that is not a stream emits nothing
             return runner.value
 
-        return self.signed(blocking, self.result_type)
+        return method, self.result_type
+
+    def _coroutine(self, client: Awaiting) -> tuple[Callable[..., Any], Any]:
+        async def method(*args: Any, **kwargs: Any) -> Any:
+            runner = _runner(client, self.steps(*args, **kwargs))
+            async for _ in client._drive(runner):
+                pass
+            return runner.value
+
+        return method, self.result_type
 
 
 class event_stream(_Method, Generic[P]):  # noqa: N801
@@ -113,21 +133,20 @@ class event_stream(_Method, Generic[P]):  # noqa: N801
     @overload
     def __get__(self, client: Awaiting, owner: type[Any]) -> Callable[P, AsyncIterator[Event]]: ...
     def __get__(self, client: Any, owner: type[Any]) -> Any:
-        if client is None:
-            return self
-        steps = self.steps
-        if inspect.isasyncgenfunction(client._drive):
+        return self._bind(client)
 
-            async def method(*args: Any, **kwargs: Any) -> Any:
-                async for item in client._drive(_runner(client, steps(*args, **kwargs))):
-                    yield item
+    def _method(self, client: Blocking) -> tuple[Callable[..., Any], Any]:
+        def method(*args: Any, **kwargs: Any) -> Any:
+            yield from client._drive(_runner(client, self.steps(*args, **kwargs)))
 
-            return self.signed(method, AsyncIterator[Event])
+        return method, Iterator[Event]
 
-        def blocking(*args: Any, **kwargs: Any) -> Any:
-            yield from client._drive(_runner(client, steps(*args, **kwargs)))
+    def _coroutine(self, client: Awaiting) -> tuple[Callable[..., Any], Any]:
+        async def method(*args: Any, **kwargs: Any) -> Any:
+            async for item in client._drive(_runner(client, self.steps(*args, **kwargs))):
+                yield item
 
-        return self.signed(blocking, Iterator[Event])
+        return method, AsyncIterator[Event]
 
 
 def http_options(base_url: str, api_key: str | None, timeout_s: float) -> dict[str, Any]:
@@ -138,9 +157,25 @@ def http_options(base_url: str, api_key: str | None, timeout_s: float) -> dict[s
     return {"base_url": base_url.rstrip("/"), "headers": headers, "timeout": timeout_s}
 
 
-def stream_timeout(http: httpx.Client | httpx.AsyncClient, read_s: float | None) -> httpx.Timeout:
-    """The client's connect timeout with the stream's own read timeout."""
-    return httpx.Timeout(http.timeout.connect, read=read_s)
+def stream_request(
+    http: httpx.Client | httpx.AsyncClient, request: Request, read_timeout_s: float | None
+) -> httpx.Request:
+    """``request`` for an event stream: the client's connect timeout, the stream's own read
+    timeout."""
+    timeout = httpx.Timeout(http.timeout.connect, read=read_timeout_s)
+    return http.build_request(**request.arguments(), timeout=timeout)
+
+
+def perform(effect: Primitive, io: Any) -> Any:
+    """Hand ``effect`` (not an Emit) to ``io``, one call's I/O on a client: the answer, from a
+    blocking client's; an awaitable of it, from an asyncio client's."""
+    if isinstance(effect, Send):
+        return io.send(effect.request)
+    if isinstance(effect, Pause):
+        return io.pause(effect.seconds, backoff=effect.backoff)
+    if isinstance(effect, Open):
+        return io.open(effect.request, effect.read_timeout_s)
+    return io.next_line()
 
 
 class ClientBase(Generic[TransportT, SleepT]):

@@ -20,7 +20,7 @@ from __future__ import annotations
 import itertools
 import json
 import time
-from collections.abc import Generator
+from collections.abc import Awaitable, Callable, Generator
 from dataclasses import dataclass, field
 from email.utils import parsedate_to_datetime
 from typing import Any, Generic, Literal, TypeAlias, TypedDict, TypeVar
@@ -127,13 +127,8 @@ class Request:
 
     def arguments(self) -> dict[str, Any]:
         """The keyword arguments of ``httpx.Client.request`` (and of the async one)."""
-        return {
-            "params": self.params,
-            "json": self.json,
-            "data": self.data,
-            "files": self.files,
-            "headers": self.headers,
-        }
+        fields = ("params", "json", "data", "files", "headers")
+        return {"method": self.method, "url": self.path} | {f: getattr(self, f) for f in fields}
 
 
 @dataclass(frozen=True)
@@ -308,6 +303,20 @@ class Runner(Generic[T]):
 
     def fail(self, error: Exception) -> None:
         self._error = error
+
+    def settle(self, perform: Callable[[], Any]) -> None:
+        """Answer the effect with what ``perform()`` returns, or fail it with what it raises."""
+        try:
+            self._reply = perform()
+        except Exception as exc:  # raised in the steps, where they asked for the effect
+            self._error = exc
+
+    async def settle_async(self, performing: Awaitable[Any]) -> None:
+        """:meth:`settle` with an awaitable of the answer."""
+        try:
+            self._reply = await performing
+        except Exception as exc:
+            self._error = exc
 
     def close(self) -> None:
         self._steps.close()

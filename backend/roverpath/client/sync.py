@@ -1,11 +1,13 @@
 """The blocking client: the API's calls (client/operations.py) over ``httpx.Client``.
 
 One instance may serve many threads at once (the viewer's executor): ``httpx.Client`` is
-thread-safe and each call keeps its own stream.
+thread-safe and each call has its own :class:`_Exchange`.
 """
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import time
 from collections.abc import Callable, Iterator
 from types import TracebackType
@@ -13,8 +15,8 @@ from typing import Any
 
 import httpx
 
-from roverpath.client.base import ClientBase, stream_timeout
-from roverpath.client.protocol import Emit, NextLine, Open, Pause, Runner, Send, api_error
+from roverpath.client.base import ClientBase, perform, stream_request
+from roverpath.client.protocol import Emit, Request, Runner, api_error
 
 
 class RoverpathClient(ClientBase[httpx.BaseTransport, Callable[[float], None]]):
@@ -45,48 +47,49 @@ class RoverpathClient(ClientBase[httpx.BaseTransport, Callable[[float], None]]):
 
     def _drive(self, runner: Runner[Any]) -> Iterator[Any]:
         """Perform what ``runner`` asks, in order; yields what it emits."""
-        stream: httpx.Response | None = None
-        lines: Iterator[str] = iter(())
-        try:
+        with contextlib.closing(runner), _Exchange(self._http, self._sleep) as io:
             for effect in runner:
                 if isinstance(effect, Emit):
                     yield effect.item
-                    continue
-                try:
-                    if isinstance(effect, Send):
-                        request = effect.request
-                        runner.answer(
-                            self._http.request(request.method, request.path, **request.arguments())
-                        )
-                    elif isinstance(effect, Pause):
-                        (self._sleep if effect.backoff else time.sleep)(effect.seconds)
-                    elif isinstance(effect, Open):
-                        if stream is not None:
-                            stream.close()
-                        stream = self._open(effect)
-                        lines = stream.iter_lines()
-                    elif isinstance(effect, NextLine):
-                        runner.answer(next(lines, None))
-                except Exception as exc:  # raised in the steps, where they asked for this
-                    runner.fail(exc)
-        finally:
-            runner.close()
-            if stream is not None:
-                stream.close()
+                else:
+                    runner.settle(functools.partial(perform, effect, io))
 
-    def _open(self, effect: Open) -> httpx.Response:
-        request = effect.request
-        response = self._http.send(
-            self._http.build_request(
-                request.method,
-                request.path,
-                **request.arguments(),
-                timeout=stream_timeout(self._http, effect.read_timeout_s),
-            ),
-            stream=True,
-        )
-        if response.status_code >= 400:
+
+class _Exchange:
+    """One call's I/O: its requests, its waits, the event stream it reads (closed at the end
+    or when it opens another)."""
+
+    def __init__(self, http: httpx.Client, sleep: Callable[[float], None]) -> None:
+        self.http = http
+        self.sleep = sleep
+        self.stream: httpx.Response | None = None
+        self.lines: Iterator[str] = iter(())
+
+    def __enter__(self) -> _Exchange:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
+
+    def send(self, request: Request) -> httpx.Response:
+        return self.http.request(**request.arguments())
+
+    def pause(self, seconds: float, *, backoff: bool) -> None:
+        (self.sleep if backoff else time.sleep)(seconds)
+
+    def open(self, request: Request, read_timeout_s: float | None) -> None:
+        self.close()
+        response = self.http.send(stream_request(self.http, request, read_timeout_s), stream=True)
+        if response.is_error:
             response.read()
             response.close()
             raise api_error(response)
-        return response
+        self.stream, self.lines = response, response.iter_lines()
+
+    def next_line(self) -> str | None:
+        return next(self.lines, None)
+
+    def close(self) -> None:
+        if self.stream is not None:
+            self.stream.close()
+            self.stream = None
