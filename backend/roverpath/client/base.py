@@ -20,6 +20,7 @@ import httpx
 from roverpath.client import operations as ops
 from roverpath.client.protocol import (
     Event,
+    NextLine,
     Open,
     Pause,
     Primitive,
@@ -175,7 +176,9 @@ def perform(effect: Primitive, io: Any) -> Any:
         return io.pause(effect.seconds, backoff=effect.backoff)
     if isinstance(effect, Open):
         return io.open(effect.request, effect.read_timeout_s)
-    return io.next_line()
+    if isinstance(effect, NextLine):
+        return io.next_line()
+    raise TypeError(f"no I/O performs {effect!r}")
 
 
 class ClientBase(Generic[TransportT, SleepT]):
