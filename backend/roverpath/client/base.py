@@ -62,6 +62,14 @@ class _Method:
     def __init__(self, steps: Callable[..., Steps[Any]]) -> None:
         self.steps = steps
         self.__doc__ = steps.__doc__
+        self.name = steps.__name__
+
+    def __set_name__(self, owner: type[Any], name: str) -> None:
+        self.name = name
+
+    @functools.cached_property
+    def parameters(self) -> inspect.Signature:
+        return inspect.signature(self.steps)
 
     def _bind(self, client: Any) -> Any:
         if client is None:
@@ -69,8 +77,9 @@ class _Method:
         awaiting = inspect.isasyncgenfunction(client._drive)
         method, returns = self._method(client) if not awaiting else self._coroutine(client)
         method = functools.wraps(self.steps)(method)
-        signature = inspect.signature(self.steps).replace(return_annotation=returns)
-        method.__signature__ = signature  # type: ignore[attr-defined]
+        method.__signature__ = self.parameters.replace(return_annotation=returns)  # type: ignore[attr-defined]
+        # made once per client: the instance's attribute hides this descriptor from then on
+        client.__dict__[self.name] = method
         return method
 
     def _method(self, client: Any) -> tuple[Callable[..., Any], Any]:
