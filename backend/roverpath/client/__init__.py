@@ -9,6 +9,7 @@ httpx.AsyncClient), with the same methods.
 ...     done = api.wait(plan["id"], on_progress=lambda p: print(p["progress"]["fraction"]))
 ...     print(done["result"]["recommended"])
 
+>>> import asyncio
 >>> from roverpath.client import AsyncRoverpathClient
 >>> async def main() -> None:
 ...     async with AsyncRoverpathClient("http://127.0.0.1:8000") as api:

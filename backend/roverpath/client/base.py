@@ -38,6 +38,8 @@ SleepT = TypeVar("SleepT")
 
 
 class Blocking(Protocol):
+    """A client whose ``_drive`` performs the effects as they come (client/sync.py)."""
+
     max_retries: int
     max_retry_wait_s: float
 
@@ -45,6 +47,8 @@ class Blocking(Protocol):
 
 
 class Awaiting(Protocol):
+    """A client whose ``_drive`` awaits each effect (client/aio.py)."""
+
     max_retries: int
     max_retry_wait_s: float
 
