@@ -29,7 +29,8 @@ import numba
 import numpy as np
 import numpy.typing as npt
 
-from roverpath.terramechanics.fast import P_TAN_PHI, wheel_forces_kernel
+from roverpath.terramechanics.fast import P_TAN_PHI
+from roverpath.terramechanics.table import tabled_wheel_forces
 
 from .params import (
     K_ARRIVAL_RADIUS,
@@ -363,9 +364,14 @@ def step_kernel(
     xo: FloatArray,
     diag: FloatArray,
 ) -> None:
-    """One step from state ``x`` under control ``u`` into ``xo``; per-wheel values in ``diag``."""
+    """One step from state ``x`` under control ``u`` into ``xo``; per-wheel values in ``diag``
+    (the wheel model called directly, no force table)."""
     scratch = np.empty(N_SCRATCH)
-    step_core(k, soils, nodes, weights, dem, d, soil_classes, x, u, xo, diag, scratch)
+    values = np.zeros((soils.shape[0], 1, 1, 1, 4))
+    filled = np.zeros((soils.shape[0], 1, 1, 1), dtype=np.uint8)
+    step_core(
+        k, soils, nodes, weights, dem, d, soil_classes, values, filled, x, u, xo, diag, scratch
+    )
 
 
 @numba.njit(cache=True)
@@ -377,6 +383,8 @@ def step_core(
     dem: FloatArray,
     d: float,
     soil_classes: npt.NDArray[np.uint8],
+    values: FloatArray,
+    filled: npt.NDArray[np.uint8],
     x: FloatArray,
     u: FloatArray,
     xo: FloatArray,
@@ -435,7 +443,8 @@ def step_core(
         cx, cy, cz = hubx - r * ex / en, huby - r * ey / en, hubz - r * ez / en
         zt = terrain_height(dem, d, cx, cy)
         h = (zt - cz) * nz
-        wp = soils[soil_class_at(soil_classes, d, cx, cy)]  # the soil under this wheel
+        row = soil_class_at(soil_classes, d, cx, cy)  # the soil under this wheel
+        wp = soils[row]
         # --- velocities in the wheel's terrain frame ------------------------------------------
         c0, c1, c2 = _cross(wx0, wy0, wz0, rx, ry, rz)
         vhx, vhy, vhz = vx0 + c0, vy0 + c1, vz0 + c2
@@ -459,14 +468,20 @@ def step_core(
             s, beta, direction, fade, ds_dw, ds_dvx, db_dvy = slip_regularised(
                 r * omega, vxw, vyw, v_low
             )
-            fx, fy, fz, tq = wheel_forces_kernel(wp, nodes, weights, h, s, beta, direction)
+            fx, fy, fz, tq = tabled_wheel_forces(
+                wp, nodes, weights, values, filled, row, h, s, beta, direction
+            )
             # slow wheels refresh their slip derivatives every step: there s = Δv/v swings
             # fast and a frozen derivative would under-damp the implicit step
             if refresh or max(abs(r * omega), abs(vxw)) < SLOW_FACTOR * v_low:
                 s2 = s + k[K_DS] if s + k[K_DS] <= 1.0 else s - k[K_DS]
-                fx2, _, _, tq2 = wheel_forces_kernel(wp, nodes, weights, h, s2, beta, direction)
+                fx2, _, _, tq2 = tabled_wheel_forces(
+                    wp, nodes, weights, values, filled, row, h, s2, beta, direction
+                )
                 b2 = beta + k[K_DB] if beta + k[K_DB] <= 0.5 * math.pi else beta - k[K_DB]
-                _, fy3, _, _ = wheel_forces_kernel(wp, nodes, weights, h, s, b2, direction)
+                _, fy3, _, _ = tabled_wheel_forces(
+                    wp, nodes, weights, values, filled, row, h, s, b2, direction
+                )
                 j_fx = (fx2 - fx) / (s2 - s)
                 j_tq = (tq2 - tq) / (s2 - s)
                 j_fy = (fy3 - fy) / (b2 - beta)
@@ -480,7 +495,9 @@ def step_core(
                 da = 1.0 if wr > 0.0 else -1.0
                 fxa, fya, fza, tqa = fx, fy, fz, tq  # the spinning branch, as computed
                 beta_b = -da * math.atan(vyw / wv)  # travelling with the hub, wheel "locked"
-                fxb, fyb, fzb, tqb = wheel_forces_kernel(wp, nodes, weights, h, -1.0, beta_b, -da)
+                fxb, fyb, fzb, tqb = tabled_wheel_forces(
+                    wp, nodes, weights, values, filled, row, h, -1.0, beta_b, -da
+                )
                 fx = (1.0 - wb) * fxa + wb * fxb
                 fy = (1.0 - wb) * fya + wb * fyb
                 fz = (1.0 - wb) * fza + wb * fzb
@@ -772,6 +789,8 @@ def run_slice(
     dem: FloatArray,
     d: float,
     soil_classes: npt.NDArray[np.uint8],
+    values: FloatArray,
+    filled: npt.NDArray[np.uint8],
     path: FloatArray,
     cum: FloatArray,
     max_drive_s: float,
@@ -846,7 +865,9 @@ def run_slice(
             tx, ty = point_at(path, cum, progress + k[K_LOOKAHEAD], hint)
             pure_pursuit(k, xa[S_P], xa[S_P + 1], yaw, tx, ty, v_base, u)
         # --- one step of the dynamics -----------------------------------------------------------
-        step_core(k, soils, nodes, weights, dem, d, soil_classes, xa, u, xb, diag, scratch)
+        step_core(
+            k, soils, nodes, weights, dem, d, soil_classes, values, filled, xa, u, xb, diag, scratch
+        )
         step += 1
         ok = True
         for a_ in range(N_STATE):
@@ -1010,6 +1031,8 @@ def run_kernel(
     dem: FloatArray,
     d: float,
     soil_classes: npt.NDArray[np.uint8],
+    values: FloatArray,
+    filled: npt.NDArray[np.uint8],
     path: FloatArray,
     cum: FloatArray,
     x0: FloatArray,
@@ -1034,6 +1057,8 @@ def run_kernel(
             dem,
             d,
             soil_classes,
+            values,
+            filled,
             path,
             cum,
             max_drive_s,

@@ -79,6 +79,10 @@ class SteeringParams:
     )
 
 
+#: The ways the simulation evaluates the wheel model (``ContactParams.wheel_model``).
+WHEEL_MODELS = ("table", "direct")
+
+
 @dataclass(frozen=True)
 class ContactParams:
     """What the simulation adds around the terramechanics model at each wheel.
@@ -93,6 +97,11 @@ class ContactParams:
     * ``gauss_points``: Gauss–Legendre points per contact segment of the compiled wheel model.
     * ``jacobian_every``: steps between refreshes of the slip derivatives ∂Fx/∂s, ∂Fy/∂β, ∂T/∂s
       that the linearly implicit step uses (finite differences of the wheel model).
+    * ``wheel_model``: ``"table"`` reads the compiled wheel model's forces from a table of its
+      values filled as the run needs them (:mod:`roverpath.terramechanics.table`; within 0.5 %
+      of the static wheel load of the model, the model itself outside the table's domain),
+      ``"direct"`` calls the compiled model at every evaluation (the reference; about 3× the
+      CPU time of a run, docs/dynamics.md).
     """
 
     normal_damping_n_s_m: float = 250.0
@@ -102,6 +111,7 @@ class ContactParams:
     jacobian_every: int = 10
     slip_step: float = 1e-3
     slip_angle_step_rad: float = 1e-3
+    wheel_model: str = "table"
 
 
 @dataclass(frozen=True)
@@ -352,6 +362,12 @@ def _check_positive(p: DynamicsParams) -> None:
         )
     if not 2 <= p.contact.gauss_points <= 64 or p.contact.jacobian_every < 1:
         raise InputError("contact.gauss_points must be 2..64 and jacobian_every ≥ 1.")
+    if p.contact.wheel_model not in WHEEL_MODELS:
+        raise InputError(
+            f"contact.wheel_model must be one of {', '.join(WHEEL_MODELS)}, got "
+            f"{p.contact.wheel_model!r}.",
+            field="wheel_model",
+        )
 
 
 def _pack_motor(k: FloatArray, at: int, m: MotorParams) -> None:

@@ -42,6 +42,7 @@ from roverpath.terramechanics import (
     solve_sinkage,
 )
 from roverpath.terramechanics.fast import FastWheelModel
+from roverpath.terramechanics.table import direct_tables, new_tables
 
 from . import kernel as kn
 from .params import DynamicsParams, FloatArray
@@ -344,7 +345,12 @@ class _Course:
         summary = np.zeros(kn.N_SUMMARY)
         final = np.zeros(kn.N_STATE)
         d = float(self.terrain.resolution_m)
-        inputs = (params.pack(), table, nodes, weights, self.dem, d, self.classes)
+        values, filled = (
+            new_tables(len(table))
+            if params.contact.wheel_model == "table"
+            else direct_tables(len(table))
+        )
+        inputs = (params.pack(), table, nodes, weights, self.dem, d, self.classes, values, filled)
         x0 = np.ascontiguousarray(x0, dtype=np.float64)
         path, cum = self.path, self.cum
         if should_stop is None:
