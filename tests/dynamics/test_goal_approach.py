@@ -82,7 +82,8 @@ def test_a_straight_run_still_reaches_within_the_tolerance() -> None:
     run = simulate_path(terrain, path, DynamicsParams())
     assert run.status == "reached"
     assert int(run.summary[kn.U_REACH_RULE]) == kn.GOAL_WITHIN
-    assert run.event["closest_goal_m"] < DynamicsParams().outcome.goal_tolerance_m
+    # the summary's value: the event's is rounded to 0.1 mm and may round up to the tolerance
+    assert run.summary[kn.U_CLOSEST_GOAL] < DynamicsParams().outcome.goal_tolerance_m
 
 
 # --- the compiled follower's geometry and goal rule are the readable reference's -------------

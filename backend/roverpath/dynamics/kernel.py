@@ -844,8 +844,6 @@ def run_slice(
     last_step = step + max_steps
     while status == RUNNING and step < last_step:
         t_drive = (step - n_steps_settle) * dt
-        rotation_from_quaternion(xa[S_Q : S_Q + 4], R)
-        roll, pitch, yaw = euler_zyx(R)
         # --- path follower (at the control rate) ------------------------------------------------
         control_tick = step % control_every == 0
         if control_tick:
@@ -855,6 +853,8 @@ def run_slice(
                 u[C_SPIN + i] = 0.0
                 u[C_STEER + i] = 0.0
         elif control_tick:
+            rotation_from_quaternion(xa[S_Q : S_Q + 4], R)
+            roll, pitch, yaw = euler_zyx(R)
             v_ref = k[K_SPEED] * min(1.0, (t_drive + dt) / k[K_RAMP])
             hx, hy, hz = R[0, 0], R[1, 0], R[2, 0]
             v_meas = xa[S_V] * hx + xa[S_V + 1] * hy + xa[S_V + 2] * hz

@@ -42,7 +42,7 @@ from roverpath.terramechanics import (
     solve_sinkage,
 )
 from roverpath.terramechanics.fast import FastWheelModel
-from roverpath.terramechanics.table import direct_tables, new_tables
+from roverpath.terramechanics.table import direct_tables, tables_for
 
 from . import kernel as kn
 from .params import DynamicsParams, FloatArray
@@ -346,7 +346,7 @@ class _Course:
         final = np.zeros(kn.N_STATE)
         d = float(self.terrain.resolution_m)
         values, filled = (
-            new_tables(len(table))
+            tables_for(table, nodes)
             if params.contact.wheel_model == "table"
             else direct_tables(len(table))
         )
