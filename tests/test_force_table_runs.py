@@ -84,8 +84,13 @@ def test_the_same_seed_gives_the_same_monte_carlo_with_either_wheel_model() -> N
             assert a["energy_wh"] == pytest.approx(b["energy_wh"], rel=ENERGY_TOL)
             assert a["elapsed_s"] == pytest.approx(b["elapsed_s"], rel=TIME_TOL)
     fd, dd = fast.to_dict(), direct.to_dict()
-    assert fd["recommendation"] == dd["recommendation"]
-    assert fd["uncertainty"]["recommendation"] == dd["uncertainty"]["recommendation"]
+    # the same choices (the sentences print the energies, which may differ in the last digit)
+    assert fd["recommended"] == dd["recommended"]
+    assert fd["uncertainty"]["recommended"] == dd["uncertainty"]["recommended"]
+    assert (
+        fd["uncertainty"]["recommendation_stability"]
+        == dd["uncertainty"]["recommendation_stability"]
+    )
     for a, b in zip(fd["candidates"], dd["candidates"], strict=True):
         assert a["uncertainty"]["p_least_energy"] == b["uncertainty"]["p_least_energy"]
         assert a["uncertainty"]["success_probability"] == b["uncertainty"]["success_probability"]
