@@ -100,7 +100,7 @@ def direct_tables(n_soils: int) -> tuple[FloatArray, FlagArray]:
 
 #: Soil tables whose force tables a thread keeps (a table is 4.1 MB of address space per soil,
 #: of which a run touches a few hundred kB).
-CACHE_SIZE = 16
+CACHE_SIZE = 32
 
 _local = threading.local()
 
@@ -122,6 +122,13 @@ def tables_for(soil_rows: FloatArray, nodes: FloatArray) -> tuple[FloatArray, Fl
     while len(cache) > CACHE_SIZE:
         cache.popitem(last=False)
     return made
+
+
+def clear_cache() -> None:
+    """Forget this thread's tables (the next run of every soil starts from an empty table)."""
+    cache = getattr(_local, "lru", None)
+    if cache is not None:
+        cache.clear()
 
 
 @numba.njit(cache=True)
