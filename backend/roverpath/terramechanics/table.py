@@ -218,10 +218,6 @@ def tabled_wheel_forces(
     return d * fx, side * fy, fz, d * tq
 
 
-@numba.njit(cache=True)
 def filled_nodes(filled: FlagArray) -> int:
     """How many nodes of the tables are computed."""
-    n = 0
-    for v in filled.reshape(-1):
-        n += v
-    return n
+    return int(np.count_nonzero(filled))
