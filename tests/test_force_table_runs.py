@@ -16,9 +16,11 @@ from dataclasses import replace
 import pytest
 
 from roverpath.dynamics import DynamicsParams, simulate_path
+from roverpath.errors import InputError
 from roverpath.evaluation import mobility_index
 from roverpath.evaluation.uncertainty import UncertaintySpec
-from roverpath.pipeline import run_pipeline
+from roverpath.pipeline import run_pipeline, simulation_params
+from roverpath.rover import Rover
 from roverpath.terrain.fractal import (
     DEFAULT_DEMO_GOAL_M,
     DEFAULT_DEMO_START_M,
@@ -94,3 +96,12 @@ def test_the_same_seed_gives_the_same_monte_carlo_with_either_wheel_model() -> N
     for a, b in zip(fd["candidates"], dd["candidates"], strict=True):
         assert a["uncertainty"]["p_least_energy"] == b["uncertainty"]["p_least_energy"]
         assert a["uncertainty"]["success_probability"] == b["uncertainty"]["success_probability"]
+
+
+def test_the_wheel_model_is_a_simulation_option_and_a_wrong_one_is_refused() -> None:
+    assert simulation_params(Rover()).contact.wheel_model == "table"
+    assert simulation_params(Rover(), {"wheel_model": "direct"}).contact.wheel_model == "direct"
+    with pytest.raises(InputError, match="wheel_model must be one of table, direct"):
+        simulation_params(Rover(), {"wheel_model": "lookup"})
+    with pytest.raises(InputError, match="must be a word"):
+        simulation_params(Rover(), {"wheel_model": 1})

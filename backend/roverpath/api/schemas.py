@@ -471,6 +471,12 @@ class SimulationOptions(BaseModel):
         description="simulated driving time after which a run times out; at most "
         "ROVERPATH_MAX_DRIVE_S (3600 s by default)",
     )
+    wheel_model: Literal["table", "direct"] | None = Field(
+        default=None,
+        description="wheel-soil forces from a table of the compiled model's values (table, "
+        "the default: about 2x faster, within 1 % of the force scale) or from the model "
+        "itself at every evaluation (direct)",
+    )
 
 
 #: The tags of the preset-or-object unions; a validation problem's field leaves them out.

@@ -159,6 +159,26 @@ def refuse_window_without_dem(args: argparse.Namespace) -> None:
         )
 
 
+def add_simulation_arguments(p: argparse.ArgumentParser) -> None:
+    """The simulation's options: time step, driving speed, wheel model."""
+    p.add_argument("--dt-s", type=float, default=None, help="simulation time step (0.004 s)")
+    p.add_argument("--speed-m-s", type=float, default=None, help="driving speed (0.06 m/s)")
+    p.add_argument(
+        "--wheel-model",
+        choices=("table", "direct"),
+        default=None,
+        help="wheel-soil forces from a table of the model's values (table, the default) or "
+        "from the model at every evaluation (direct, the reference: about 2x the CPU time)",
+    )
+
+
+def simulation_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The options of :func:`add_simulation_arguments` that were given, by their
+    ``simulation`` names (``roverpath.pipeline.SIMULATION_OPTIONS``)."""
+    given = {"dt_s": args.dt_s, "speed_m_s": args.speed_m_s, "wheel_model": args.wheel_model}
+    return {k: v for k, v in given.items() if v is not None}
+
+
 def write_json(payload: Any, out: str | None, *, to_stdout: bool) -> None:
     text = json.dumps(payload, indent=2, allow_nan=False)
     if out:

@@ -13,7 +13,6 @@ import argparse
 import json
 import re
 import sys
-from dataclasses import replace
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -22,16 +21,17 @@ from roverpath.cli.common import (
     EXIT_NO_PATH,
     add_endpoint_options,
     add_rover_soil_options,
+    add_simulation_arguments,
     add_window_arguments,
     inclination_arg,
     progress_bar,
     refuse_window_without_dem,
     rover_request,
+    simulation_options,
     soil_request,
     table,
     write_json,
 )
-from roverpath.dynamics import DynamicsParams
 from roverpath.errors import InputError
 from roverpath.evaluation.result import add_comparisons
 from roverpath.evaluation.uncertainty import (
@@ -58,6 +58,7 @@ from roverpath.pipeline.inputs import (
     endpoint_fields,
     max_inclination_dict,
     resolve_max_inclination,
+    simulation_params,
 )
 from roverpath.pipeline.result import planning_document
 from roverpath.planning import PlannerSpec, PlanningResult, SweepSpec, plan_candidates
@@ -135,8 +136,7 @@ def add_parser(subparsers: Any) -> None:
     )
     add_planner_arguments(p)
     p.add_argument("--plan-only", action="store_true", help="stop after the candidate paths")
-    p.add_argument("--dt-s", type=float, default=None, help="simulation time step (0.004 s)")
-    p.add_argument("--speed-m-s", type=float, default=None, help="driving speed (0.06 m/s)")
+    add_simulation_arguments(p)
     p.add_argument(
         "--samples",
         type=int,
@@ -287,11 +287,7 @@ def _run_full(
     soil_map: SoilMap | None = None,
     max_inclination: dict[str, Any] | None = None,
 ) -> int:
-    params = DynamicsParams.for_rover(rover)
-    if args.dt_s is not None:
-        params = params.with_sim(dt_s=args.dt_s)
-    if args.speed_m_s is not None:
-        params = replace(params, follower=replace(params.follower, speed_m_s=args.speed_m_s))
+    params = simulation_params(rover, simulation_options(args))
     uncertainty = None
     if args.samples is not None:
         uncertainty = UncertaintySpec(
@@ -318,7 +314,11 @@ def _run_full(
     operator_paths = []
     operator_trajectories: dict[str, dict[str, list[float]]] = {}
     operator_samples: dict[str, list[dict[str, Any]]] = {}
-    options = {"dt_s": params.sim.dt_s, "speed_m_s": params.follower.speed_m_s}
+    options = {
+        "dt_s": params.sim.dt_s,
+        "speed_m_s": params.follower.speed_m_s,
+        "wheel_model": params.contact.wheel_model,
+    }
     taken = {str(c["label"]) for c in payload["candidates"]}
     for name, pts in operator:
         if name in taken:

@@ -21,6 +21,7 @@ from typing import Any
 from roverpath.cli.common import (
     EXIT_NO_PATH,
     add_endpoint_options,
+    add_simulation_arguments,
     add_window_arguments,
     table,
     write_json,
@@ -62,8 +63,7 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("--rover", default="default", help="rover preset (default: default)")
     p.add_argument("--soil", help="soil preset: the nominal soil the design varies around")
     add_planner_arguments(p)
-    p.add_argument("--dt-s", type=float, default=None, help="simulation time step (0.004 s)")
-    p.add_argument("--speed-m-s", type=float, default=None, help="driving speed (0.06 m/s)")
+    add_simulation_arguments(p)
     p.add_argument(
         "--samples",
         type=int,
@@ -155,6 +155,8 @@ def run_sensitivity_command(args: argparse.Namespace) -> int:
         params = params.with_sim(dt_s=args.dt_s)
     if args.speed_m_s is not None:
         params = replace(params, follower=replace(params.follower, speed_m_s=args.speed_m_s))
+    if args.wheel_model is not None:
+        params = replace(params, contact=replace(params.contact, wheel_model=args.wheel_model))
     t0 = time.perf_counter()
     result = run_sensitivity(
         terrain,

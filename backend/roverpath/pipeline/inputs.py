@@ -360,7 +360,10 @@ SIMULATION_OPTIONS = {
     "output_hz": "sim.output_hz",
     "speed_m_s": "follower.speed_m_s",
     "max_drive_s": "sim.max_drive_s",
+    "wheel_model": "contact.wheel_model",
 }
+#: The options among them that take a word, not a number.
+WORD_OPTIONS = frozenset({"wheel_model"})
 
 
 def simulation_params(rover: Rover, options: dict[str, Any] | None = None) -> DynamicsParams:
@@ -378,7 +381,10 @@ def simulation_params(rover: Rover, options: dict[str, Any] | None = None) -> Dy
     for key, value in options.items():
         if value is None:
             continue
-        if isinstance(value, bool) or not isinstance(value, int | float):
+        if key in WORD_OPTIONS:
+            if not isinstance(value, str):
+                raise InputError(f"simulation option {key} must be a word, got {value!r}.")
+        elif isinstance(value, bool) or not isinstance(value, int | float):
             raise InputError(f"simulation option {key} must be a number, got {value!r}.")
         group, name = SIMULATION_OPTIONS[key].split(".")
         params = replace(params, **{group: replace(getattr(params, group), **{name: value})})
