@@ -4,11 +4,13 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from roverpath.cli import main as run
+from roverpath.dynamics import DynamicsParams
 from roverpath.errors import InputError
 from roverpath.pipeline import candidate_time_series, run_pipeline
 from roverpath.terrain.fractal import (
@@ -74,7 +76,13 @@ def test_pipeline_json_carries_a_simulation_block_per_candidate_and_a_recommenda
 
 @pytest.fixture(scope="module")
 def demo() -> dict:  # type: ignore[type-arg]
-    return run_pipeline(default_demo_terrain(), DEFAULT_DEMO_START_M, DEFAULT_DEMO_GOAL_M).to_dict()
+    # the pinned DEMO_* are the direct wheel model's (the reference); the default force table
+    # is held to it in tests/test_force_table_runs.py (energy within 0.07 % here)
+    direct = DynamicsParams()
+    direct = replace(direct, contact=replace(direct.contact, wheel_model="direct"))
+    return run_pipeline(
+        default_demo_terrain(), DEFAULT_DEMO_START_M, DEFAULT_DEMO_GOAL_M, params=direct
+    ).to_dict()
 
 
 def test_paper_demonstration_on_the_default_terrain(demo: dict) -> None:  # type: ignore[type-arg]
