@@ -2,6 +2,9 @@
 
 ``python -m bench uncertainty`` (or ``make bench``) prints
 
+0. **one step, piece by piece** (:mod:`bench.step_pieces`): the wheel model direct and through
+   the force table, terrain sampling, the solve, the slip kinematics, the path follower, and
+   the whole step both ways, in ns per call;
 1. **in-process CPU per run on one core**, the default demo's 4 candidates × ``DRAWS`` soil
    draws through :func:`roverpath.dynamics.simulate_batch` (what
    :func:`roverpath.pipeline.monte_carlo_samples` calls), with the wheel model called directly
@@ -36,6 +39,7 @@ from typing import Any
 import httpx
 
 from bench.bench_service import Service, wait_done
+from bench.step_pieces import step_pieces
 from roverpath.dynamics import simulate_batch
 from roverpath.evaluation import mobility_index
 from roverpath.evaluation.sensitivity import SensitivitySpec
@@ -195,7 +199,31 @@ def through_api() -> float:
     return wall
 
 
+#: Calls of each piece per step of a driving run: 4 wheels, each 1 + 2/10 wheel-model calls
+#: (the finite-difference derivatives every 10 steps); the follower every 5th step (20 ms).
+PER_STEP = {
+    "wheel model, direct": 4.8,
+    "wheel model, table": 4.8,
+    "terrain, one wheel": 4.0,
+    "6 × 6 solve": 1.0,
+    "slip kinematics, one wheel": 4.0,
+    "path follower tick": 0.2,
+}
+
+
+def pieces() -> None:
+    """Section 0: where a step's time goes (:mod:`bench.step_pieces`)."""
+    ns = step_pieces()
+    step = ns["step, direct"]
+    print("one step, piece by piece (ns per call; × calls per step, as a share of a direct step):")
+    for name, t in ns.items():
+        n = PER_STEP.get(name, 1.0)
+        print(f"  {name:28s} {t:8.0f} ns × {n:3.1f} = {100 * n * t / step:5.1f} %")
+    print(f"  step, direct / step, table: {step / ns['step, table']:.2f}×")
+
+
 def main() -> None:
+    pieces()
     cpu_per_run = in_process()
     wall = through_api()
     spec = SensitivitySpec(samples=SENSITIVITY_N)
