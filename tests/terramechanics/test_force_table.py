@@ -104,6 +104,16 @@ def test_outside_its_domain_the_table_calls_the_model(
     assert tb.filled_nodes(filled) == 0  # nothing was tabulated
 
 
+def test_a_nan_slip_or_slip_angle_goes_to_the_model_not_into_the_table() -> None:
+    # a run that blows up steps once with NaN velocities before it is stopped as failed
+    _, m = MODELS[0]
+    values, filled = tb.new_tables(1)
+    for s, b in ((math.nan, 0.01), (0.2, math.nan)):
+        fast, direct = _both(m, values, filled, 0.015, s, b, 1.0)
+        assert np.array_equal(fast, direct, equal_nan=True)
+    assert tb.filled_nodes(filled) == 0
+
+
 def test_the_direct_tables_always_call_the_model() -> None:
     _, m = MODELS[0]
     values, filled = tb.direct_tables(1)

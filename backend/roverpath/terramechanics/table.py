@@ -178,7 +178,8 @@ def tabled_wheel_forces(
     """(fx_n, fy_n, fz_n, torque_nm) of one wheel as ``wheel_forces_kernel(p, nodes, weights,
     sinkage_m, slip_ratio, slip_angle_rad, direction)``, interpolated in row ``row`` of the
     tables (:func:`new_tables`, filled here as needed) inside their domain, the model itself
-    outside it or with :func:`direct_tables`. No validation: finite inputs only."""
+    outside it or with :func:`direct_tables`. No validation: a NaN input is the model's answer
+    (NaN, or 0 for a NaN sinkage, as the model gives), without touching the table."""
     if values.shape[1] < 2:
         return wheel_forces_kernel(
             p, nodes, weights, sinkage_m, slip_ratio, slip_angle_rad, direction
@@ -191,7 +192,8 @@ def tabled_wheel_forces(
     if not sinkage_m > 0.0:
         return 0.0, 0.0, 0.0, 0.0
     fk = math.asinh(abs(bt) / p[P_RAMP]) / SLIP_ANGLE_STEP
-    if sinkage_m > h_max or s < SLIP_MIN or fk > N_SLIP_ANGLE - 1:
+    # written so that NaN (a run blowing up) also goes to the model, never into the table
+    if not (sinkage_m <= h_max and s >= SLIP_MIN and fk <= N_SLIP_ANGLE - 1):
         return wheel_forces_kernel(
             p, nodes, weights, sinkage_m, slip_ratio, slip_angle_rad, direction
         )
