@@ -19,31 +19,22 @@ import numpy as np
 
 from roverpath.dynamics import DynamicsParams
 from roverpath.dynamics import kernel as kn
+from roverpath.dynamics.rotations import matrix_from_quaternion
 from roverpath.dynamics.simulate import initial_state, soil_table
 from roverpath.terrain.fractal import default_demo_terrain
 from roverpath.terramechanics import soil_preset
-from roverpath.terramechanics.fast import wheel_forces_kernel
 from roverpath.terramechanics.table import direct_tables, new_tables, tabled_wheel_forces
 
 CALLS = 200_000
 
 
 @numba.njit
-def _table(p: Any, nodes: Any, weights: Any, values: Any, filled: Any, n: int) -> float:
+def _wheel(p: Any, nodes: Any, weights: Any, values: Any, filled: Any, n: int) -> float:
+    """The wheel model through ``values``/``filled`` (:func:`direct_tables`: the model)."""
     acc = 0.0
     for j in range(n):
         h, s, b = 0.015 + 0.005 * (j % 97) / 97, 0.1 + 0.2 * (j % 89) / 89, 0.04 * (j % 83) / 83
         f = tabled_wheel_forces(p, nodes, weights, values, filled, 0, h, s, b - 0.02, 1.0)
-        acc += f[0] + f[1]
-    return acc
-
-
-@numba.njit
-def _direct(p: Any, nodes: Any, weights: Any, n: int) -> float:
-    acc = 0.0
-    for j in range(n):
-        h, s, b = 0.015 + 0.005 * (j % 97) / 97, 0.1 + 0.2 * (j % 89) / 89, 0.04 * (j % 83) / 83
-        f = wheel_forces_kernel(p, nodes, weights, h, s, b - 0.02, 1.0)
         acc += f[0] + f[1]
     return acc
 
@@ -111,20 +102,19 @@ def step_pieces() -> dict[str, float]:
     soils, nodes, weights = soil_table((soil,), params)
     p = soils[0]
     values, filled = new_tables(1)
+    # rolling at 0.06 m/s along its heading (14 % slip), steering into a gentle turn
     x = initial_state(params, terrain, np.array([[1.5, 1.5, 0.0], [3.0, 2.0, 0.0]]), soil)
-    R = np.empty((3, 3))
-    kn.rotation_from_quaternion(x[kn.S_Q : kn.S_Q + 4], R)
-    x[kn.S_V : kn.S_V + 3] = 0.06 * R[:, 0]
-    x[kn.S_SPIN : kn.S_SPIN + 4] = 0.06 / (0.09 * 0.86)
-    u = np.array([0.78, 0.80, 0.78, 0.80, 0.05, 0.03, -0.05, -0.03])
+    heading = matrix_from_quaternion(x[kn.S_Q : kn.S_Q + 4])[:, 0]
+    x[kn.S_V : kn.S_V + 3], x[kn.S_SPIN : kn.S_SPIN + 4] = 0.06 * heading, 0.775
+    u = np.concatenate([[0.78, 0.80, 0.78, 0.80], [0.05, 0.03, -0.05, -0.03]])
     dem, d = np.ascontiguousarray(terrain.elevation_m), float(terrain.resolution_m)
     classes, k = np.zeros((1, 1), dtype=np.uint8), params.pack()
     path = np.column_stack([np.linspace(0, 8, 400), np.zeros(400), np.zeros(400)])
     cum = np.linspace(0.0, 8.0, 400)
     step = (k, soils, nodes, weights, dem, d, classes)
     pieces: dict[str, tuple[Callable[..., float], tuple[Any, ...]]] = {
-        "wheel model, direct": (_direct, (p, nodes, weights)),
-        "wheel model, table": (_table, (p, nodes, weights, values, filled)),
+        "wheel model, direct": (_wheel, (p, nodes, weights, *direct_tables(1))),
+        "wheel model, table": (_wheel, (p, nodes, weights, values, filled)),
         "terrain, one wheel": (_terrain, (dem, d, classes)),
         "6 × 6 solve": (_solve, ()),
         "slip kinematics, one wheel": (_slip, ()),

@@ -142,27 +142,6 @@ def node_inputs(p: FloatArray, i: int, j: int, k: int) -> tuple[float, float, fl
 
 
 @numba.njit(cache=True)
-def _fill(
-    p: FloatArray,
-    nodes: FloatArray,
-    weights: FloatArray,
-    values: FloatArray,
-    filled: FlagArray,
-    row: int,
-    i: int,
-    j: int,
-    k: int,
-) -> None:
-    h, s, b = node_inputs(p, i, j, k)
-    fx, fy, fz, tq = wheel_forces_kernel(p, nodes, weights, h, s, b, 1.0)
-    values[row, i, j, k, 0] = fx
-    values[row, i, j, k, 1] = fy
-    values[row, i, j, k, 2] = fz
-    values[row, i, j, k, 3] = tq
-    filled[row, i, j, k] = 1
-
-
-@numba.njit(cache=True)
 def tabled_wheel_forces(
     p: FloatArray,
     nodes: FloatArray,
@@ -210,8 +189,13 @@ def tabled_wheel_forces(
             wab = wa * (tb if dj == 1 else 1.0 - tb)
             for dk in range(2):
                 w = wab * (tc if dk == 1 else 1.0 - tc)
-                if filled[row, i + di, j + dj, k + dk] == 0:
-                    _fill(p, nodes, weights, values, filled, row, i + di, j + dj, k + dk)
+                if filled[row, i + di, j + dj, k + dk] == 0:  # first use: compute the node
+                    node = values[row, i + di, j + dj, k + dk]
+                    hn, sn, bn = node_inputs(p, i + di, j + dj, k + dk)
+                    node[0], node[1], node[2], node[3] = wheel_forces_kernel(
+                        p, nodes, weights, hn, sn, bn, 1.0
+                    )
+                    filled[row, i + di, j + dj, k + dk] = 1
                 fx += w * values[row, i + di, j + dj, k + dk, 0]
                 fy += w * values[row, i + di, j + dj, k + dk, 1]
                 fz += w * values[row, i + di, j + dj, k + dk, 2]
