@@ -5,8 +5,9 @@ rigid body with six degrees of freedom (the wheels' mass lumped in), carrying fo
 with a velocity-controlled drive joint (PI on the wheel rate, torque-limited) and a
 rate-limited steering servo. At every step each wheel finds the terrain under it (bilinear DEM
 height, finite-difference normal), its penetration along the normal (the sinkage), its slip
-ratio and slip angle in the local terrain frame, and the terramechanics forces
-(:func:`roverpath.terramechanics.fast.wheel_forces_kernel`) plus a normal damping term. A
+ratio and slip angle in the local terrain frame, and the terramechanics forces (the compiled
+model :func:`roverpath.terramechanics.fast.wheel_forces_kernel`, by default read from a table of
+its values, :mod:`roverpath.terramechanics.table`) plus a normal damping term. A
 wheel that leaves the ground carries nothing. Gravity, contact forces and the drive torque
 reactions move the chassis with a linearly implicit Euler step (contact damping and slip
 stiffness implicit), which stays stable at millisecond steps; the wheel rate is implicit in

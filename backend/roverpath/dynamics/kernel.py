@@ -18,6 +18,10 @@ Packed arrays: ``k`` is :meth:`DynamicsParams.pack` (``K_*`` layout of
 north) with cell size ``d``; ``soil_classes`` a uint8 grid of row indices into ``soils``, either
 the DEM's shape (a soil map, same cell convention as the DEM) or 1×1 (one soil everywhere).
 Each wheel's forces use the row of the cell nearest to its contact point, clamped to the grid.
+``values``/``filled`` are the force tables of those rows
+(:func:`roverpath.terramechanics.table.tables_for`, filled during the run; with
+:func:`~roverpath.terramechanics.table.direct_tables` every evaluation calls the compiled model,
+which is what :func:`step_kernel` does).
 The state vector has the ``S_*`` layout below.
 """
 

@@ -10,6 +10,8 @@ Modules, one concept each:
   torque (:func:`contact.wheel_forces`); the readable reference.
 * :mod:`.steady_state` — :func:`solve_sinkage`, the sinkage where Fz equals the wheel load.
 * :mod:`.fast` — the numba-compiled model for the simulation's inner loop, held to the direct one.
+* :mod:`.table` — the compiled model's values tabulated (filled as needed) and interpolated,
+  held to the compiled model: the simulation's default wheel model.
 
 Conventions (used everywhere in this package and in docs/terramechanics.md):
 
