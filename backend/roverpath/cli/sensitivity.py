@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from dataclasses import replace
 from typing import Any
 
 from roverpath.cli.common import (
@@ -23,6 +22,7 @@ from roverpath.cli.common import (
     add_endpoint_options,
     add_simulation_arguments,
     add_window_arguments,
+    simulation_options,
     table,
     write_json,
 )
@@ -32,9 +32,9 @@ from roverpath.cli.plan import (
     _endpoints_m,
     add_planner_arguments,
 )
-from roverpath.dynamics import DynamicsParams
 from roverpath.errors import InputError
 from roverpath.evaluation.sensitivity import METHODS, SensitivitySpec
+from roverpath.pipeline.inputs import simulation_params
 from roverpath.pipeline.result import planning_document
 from roverpath.pipeline.sensitivity import run_sensitivity
 from roverpath.planning import PlannerSpec, SweepSpec
@@ -150,13 +150,8 @@ def run_sensitivity_command(args: argparse.Namespace) -> int:
         max_candidates=args.max_candidates,
         mode=args.planner_mode,
     )
-    params = DynamicsParams(rover=rover)
-    if args.dt_s is not None:
-        params = params.with_sim(dt_s=args.dt_s)
-    if args.speed_m_s is not None:
-        params = replace(params, follower=replace(params.follower, speed_m_s=args.speed_m_s))
-    if args.wheel_model is not None:
-        params = replace(params, contact=replace(params.contact, wheel_model=args.wheel_model))
+    # the same dynamics as `roverpath plan` for this rover (inertias, drive, spin inertia)
+    params = simulation_params(rover, simulation_options(args))
     t0 = time.perf_counter()
     result = run_sensitivity(
         terrain,
