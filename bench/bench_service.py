@@ -33,10 +33,12 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import httpx
+import psutil
 
 from roverpath.devstack import find_redis_server, free_port, start_redis_server, stop_process
 from roverpath.terrain.fractal import DEFAULT_DEMO_GOAL_M, DEFAULT_DEMO_START_M
@@ -181,7 +183,101 @@ def demo_plan_times(http: httpx.Client, terrain_id: str) -> tuple[float, float]:
     return statistics.median(singles), time.perf_counter() - t0
 
 
-async def load(
+@dataclass
+class StatusLoad:
+    """What one :func:`status_load` run measured: each request's latency in seconds, the wall
+    time and the CPU seconds each process of the stack used meanwhile (``client`` is this
+    process, the load generator)."""
+
+    latencies: list[float]
+    seconds: float
+    cpu_s: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def rate(self) -> float:
+        return len(self.latencies) / self.seconds
+
+    def summary(self) -> str:
+        return (
+            f"{self.rate:.0f}/s, p50 {percentile(self.latencies, 0.5) * 1e3:.1f} ms, "
+            f"p99 {percentile(self.latencies, 0.99) * 1e3:.1f} ms"
+        )
+
+    def cpu_summary(self) -> str:
+        """CPU of each process as a share of one core over the run, and the API's and the
+        client's CPU per request."""
+        shares = ", ".join(f"{k} {v / self.seconds:.0%}" for k, v in self.cpu_s.items())
+        n = max(1, len(self.latencies))
+        per = ", ".join(
+            f"{k} {self.cpu_s[k] / n * 1e6:.0f} µs" for k in ("api", "client") if k in self.cpu_s
+        )
+        return f"CPU (share of one core): {shares}; per request: {per}"
+
+
+class _StatusClient(asyncio.Protocol):
+    """One keep-alive connection sending the same GET again as soon as each answer is in.
+
+    A callback per answer and no stream objects: the load generator shares the cores with the
+    server, and a full client library costs more CPU per request than the server does.
+    """
+
+    def __init__(self, request: bytes, expect: int, stop_at: float, latencies: list[float]) -> None:
+        self.request, self.expect, self.stop_at = request, expect, stop_at
+        self.latencies = latencies
+        self.buffer = b""
+        self.sent_at = 0.0
+        self.transport: asyncio.Transport | None = None
+        self.done: asyncio.Future[None] = asyncio.get_running_loop().create_future()
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        self.transport = cast(asyncio.Transport, transport)  # uvloop's is not a subclass
+        self._send()
+
+    def _send(self) -> None:
+        assert self.transport is not None
+        self.sent_at = time.perf_counter()
+        if self.sent_at >= self.stop_at:
+            self.transport.close()
+            return
+        self.transport.write(self.request)
+
+    def data_received(self, data: bytes) -> None:
+        self.buffer += data
+        head_end = self.buffer.find(b"\r\n\r\n")
+        if head_end < 0:
+            return
+        head = self.buffer[:head_end].lower()
+        at = head.find(b"content-length:")
+        length = 0  # a 304 has no body
+        if at >= 0:
+            line_end = head.find(b"\r\n", at)
+            length = int(head[at + 15 : line_end if line_end >= 0 else None])
+        if len(self.buffer) < head_end + 4 + length:
+            return
+        self.latencies.append(time.perf_counter() - self.sent_at)
+        status = int(head[9:12])
+        self.buffer = self.buffer[head_end + 4 + length :]
+        if status != self.expect:
+            self._fail(f"bench_service: GET answered {status}, not {self.expect}")
+            return
+        self._send()
+
+    def _fail(self, why: str) -> None:
+        if not self.done.done():
+            self.done.set_exception(SystemExit(why))
+        if self.transport is not None:
+            self.transport.close()
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        if self.done.done():
+            return
+        if time.perf_counter() < self.stop_at:
+            self.done.set_exception(SystemExit(f"bench_service: connection lost: {exc}"))
+        else:
+            self.done.set_result(None)
+
+
+def status_load(
     base_url: str,
     plan_id: str,
     clients: int,
@@ -190,46 +286,79 @@ async def load(
     query: str = "",
     headers: str = "",
     expect: int = 200,
-) -> list[float]:
-    """Latencies of GET /api/v1/plans/{id}``query`` (with the extra ``headers`` lines) from
-    ``clients`` keep-alive connections at once; every answer must be ``expect``.
-
-    A minimal HTTP/1.1 client on asyncio streams: a full client library costs more CPU per
-    request than the server does, and on a small machine it would measure itself.
-    """
+    processes: dict[str, list[int]] | None = None,
+) -> StatusLoad:
+    """GET /api/v1/plans/{id}``query`` (with the extra ``headers`` lines) from ``clients``
+    keep-alive connections at once for ``seconds``; every answer must be ``expect``. The CPU
+    of ``processes`` (name → pids, their children included) is measured over the run."""
     url = httpx.URL(base_url)
+    assert url.host and url.port
     request = (
         f"GET /api/v1/plans/{plan_id}{query} HTTP/1.1\r\nHost: {url.host}:{url.port}\r\n"
         f"Accept: application/json\r\n{headers}\r\n"
     ).encode()
     latencies: list[float] = []
-    stop_at = time.perf_counter() + seconds
 
-    async def one() -> None:
-        reader, writer = await asyncio.open_connection(url.host, url.port)
+    async def run() -> None:
+        loop = asyncio.get_running_loop()
+        stop_at = time.perf_counter() + seconds
+        conns = [
+            await loop.create_connection(
+                lambda: _StatusClient(request, expect, stop_at, latencies), url.host, url.port
+            )
+            for _ in range(clients)
+        ]
         try:
-            while time.perf_counter() < stop_at:
-                t0 = time.perf_counter()
-                writer.write(request)
-                head = await reader.readuntil(b"\r\n\r\n")
-                status = int(head.split(b" ", 2)[1])
-                length = next(
-                    (
-                        int(line.split(b":", 1)[1])
-                        for line in head.split(b"\r\n")
-                        if line.lower().startswith(b"content-length:")
-                    ),
-                    0,  # a 304 has no body
-                )
-                await reader.readexactly(length)
-                latencies.append(time.perf_counter() - t0)
-                if status != expect:
-                    raise SystemExit(f"bench_service: GET answered {status}, not {expect}")
+            await asyncio.wait_for(
+                asyncio.gather(*(protocol.done for _, protocol in conns)), seconds + 60
+            )
         finally:
-            writer.close()
+            for transport, _ in conns:
+                transport.close()
 
-    await asyncio.gather(*(one() for _ in range(clients)))
-    return latencies
+    watched = {k: _processes(v) for k, v in (processes or {}).items()}
+    before = {k: _cpu_s(v) for k, v in watched.items()}
+    client_before = time.process_time()
+    t0 = time.perf_counter()
+    _run_fast(run())
+    wall = time.perf_counter() - t0
+    cpu = {k: _cpu_s(v) - before[k] for k, v in watched.items()}
+    cpu["client"] = time.process_time() - client_before
+    return StatusLoad(latencies, wall, cpu)
+
+
+def _run_fast(coro: Any) -> None:
+    """Run ``coro`` on uvloop when it is installed (``uvicorn[standard]`` brings it): its
+    event loop costs the client less CPU than asyncio's."""
+    try:
+        import uvloop
+    except ImportError:
+        asyncio.run(coro)
+        return
+    with asyncio.Runner(loop_factory=uvloop.new_event_loop) as runner:
+        runner.run(coro)
+
+
+def _processes(pids: list[int]) -> list[psutil.Process]:
+    found = []
+    for pid in pids:
+        try:
+            proc = psutil.Process(pid)
+            found += [proc, *proc.children(recursive=True)]
+        except psutil.NoSuchProcess:
+            pass
+    return found
+
+
+def _cpu_s(processes: list[psutil.Process]) -> float:
+    total = 0.0
+    for proc in processes:
+        try:
+            times = proc.cpu_times()
+        except psutil.NoSuchProcess:
+            continue
+        total += times.user + times.system
+    return total
 
 
 class _Connection:
@@ -407,8 +536,81 @@ def load_section(service: Service) -> None:
         raise SystemExit("bench_service: the load test had errors or lost plans (see above)")
 
 
+#: issue 16 §5: the status read must keep up while the workers compute
+BAR_RATE = 2000
+BAR_P99_S = 0.050
+#: the figures before the status read had its own route (docs/operations.md, "Benchmark",
+#: the rerun of 2026-12-16, two workers busy): requests/s, p50 and p99 in ms
+PREVIOUS = {
+    "full": (376, 122.0, 338.0),
+    "summary (?result=false)": (404, 118.0, 322.0),
+    "conditional (If-None-Match → 304)": (453, 100.0, 301.0),
+}
+
+
+def status_section(service: Service, http: httpx.Client, demo_id: str) -> None:
+    """GET /api/v1/plans/{id} of a finished demo plan from :data:`CLIENTS` clients, in three
+    variants (full, summary, 304), each with both workers busy planning 800×800 maps of their
+    own, then with the workers idle; beside each the figure before and the CPU it took."""
+    size = BUSY_NODES * 0.16
+    busy_terrains = [
+        http.post(
+            "/api/v1/terrains/fractal",
+            json={"size_m": size, "nodes": BUSY_NODES, "sigma_m": 0.3, "seed": s},
+        ).json()
+        for s in range(4)
+    ]
+    target = submit(http, demo_id, DEFAULT_DEMO_START_M, DEFAULT_DEMO_GOAL_M)
+    wait_done(http, target)
+    full = http.get(f"/api/v1/plans/{target}")
+    etag = full.headers["ETag"]
+    variants: dict[str, dict[str, Any]] = {
+        "full": {},
+        "summary (?result=false)": {"query": "?result=false"},
+        "conditional (If-None-Match → 304)": {
+            "headers": f"If-None-Match: {etag}\r\n",
+            "expect": 304,
+        },
+    }
+    processes = {
+        "api": [service.api.pid],
+        "redis": [service.redis.pid],
+        "workers": [w.pid for w in service.workers],
+    }
+    print(
+        f"GET /api/v1/plans/{{id}} ({len(full.content) / 1e3:.0f} kB with the result), "
+        f"{CLIENTS} keep-alive clients, {LOAD_SECONDS:g} s each; bar: ≥ {BAR_RATE}/s and p99 < "
+        f"{BAR_P99_S * 1e3:.0f} ms with 2 workers busy",
+        flush=True,
+    )
+    for name, options in variants.items():  # each with busy workers of its own
+        busy = [submit(http, t["id"], (1.0, 1.0), (size - 2.0, size - 2.0)) for t in busy_terrains]
+        time.sleep(0.5)
+        statuses = [http.get(f"/api/v1/plans/{p}").json()["status"] for p in busy]
+        run = status_load(
+            service.base_url, target, CLIENTS, LOAD_SECONDS, processes=processes, **options
+        )
+        still = [http.get(f"/api/v1/plans/{p}").json()["status"] for p in busy]
+        for pid in busy:
+            http.delete(f"/api/v1/plans/{pid}")
+        rate, p50, p99 = PREVIOUS[name]
+        met = run.rate >= BAR_RATE and percentile(run.latencies, 0.99) < BAR_P99_S
+        print(
+            f"  {name}, 2 workers busy (plans {', '.join(statuses)} → {', '.join(still)}): "
+            f"{run.summary()} (before: {rate}/s, p50 {p50:.0f} ms, p99 {p99:.0f} ms; bar "
+            f"{'met' if met else 'not met'})\n    {run.cpu_summary()}",
+            flush=True,
+        )
+    for name, options in variants.items():
+        run = status_load(
+            service.base_url, target, CLIENTS, LOAD_SECONDS, processes=processes, **options
+        )
+        print(f"  {name}, workers idle: {run.summary()}\n    {run.cpu_summary()}", flush=True)
+
+
 def main(argv: list[str] | None = None) -> None:
     load_only = "--load-only" in (argv or [])
+    status_only = "--status-only" in (argv or [])
     with tempfile.TemporaryDirectory(prefix="roverpath-bench-") as tmp:
         service = Service(Path(tmp))
         try:
@@ -418,6 +620,10 @@ def main(argv: list[str] | None = None) -> None:
             service.set_workers(1)  # waits until the API and the worker are ready
             with httpx.Client(base_url=service.base_url, timeout=60) as http:
                 demo = http.post("/api/v1/terrains/fractal", json={"demo": True}).json()
+                if status_only:
+                    service.set_workers(2)
+                    status_section(service, http, demo["id"])
+                    return
                 figures = {}
                 for n in (1, 2):
                     service.set_workers(n)
@@ -432,67 +638,7 @@ def main(argv: list[str] | None = None) -> None:
                     f"  6 plans at once, 1 worker / 2 workers: {figures[1][1] / figures[2][1]:.2f}×"
                 )
 
-                # busy workers: each plans an 800×800 map while the clients read
-                size = BUSY_NODES * 0.16
-                busy_terrains = [
-                    http.post(
-                        "/api/v1/terrains/fractal",
-                        json={"size_m": size, "nodes": BUSY_NODES, "sigma_m": 0.3, "seed": s},
-                    ).json()
-                    for s in range(4)
-                ]
-                target = submit(http, demo["id"], DEFAULT_DEMO_START_M, DEFAULT_DEMO_GOAL_M)
-                wait_done(http, target)
-                idle = asyncio.run(load(service.base_url, target, CLIENTS, 2.0))
-                idle_note = (
-                    f"  (idle workers: {len(idle) / 2.0:.0f}/s, "
-                    f"p50 {percentile(idle, 0.5) * 1e3:.1f} ms, "
-                    f"p99 {percentile(idle, 0.99) * 1e3:.1f} ms)"
-                )
-                etag = http.get(f"/api/v1/plans/{target}").headers["ETag"]
-                variants = {
-                    "full": {},
-                    "summary (?result=false)": {"query": "?result=false"},
-                    "conditional (If-None-Match → 304)": {
-                        "headers": f"If-None-Match: {etag}\r\n",
-                        "expect": 304,
-                    },
-                }
-                by_variant: dict[str, list[float]] = {}
-                busy_states: dict[str, tuple[list[str], list[str]]] = {}
-                for name, options in variants.items():  # each with busy workers of its own
-                    busy = [
-                        submit(http, t["id"], (1.0, 1.0), (size - 2.0, size - 2.0))
-                        for t in busy_terrains
-                    ]
-                    time.sleep(0.5)
-                    statuses = [http.get(f"/api/v1/plans/{p}").json()["status"] for p in busy]
-                    by_variant[name] = asyncio.run(
-                        load(service.base_url, target, CLIENTS, LOAD_SECONDS, **options)
-                    )
-                    still = [http.get(f"/api/v1/plans/{p}").json()["status"] for p in busy]
-                    for pid in busy:
-                        http.delete(f"/api/v1/plans/{pid}")
-                    busy_states[name] = (statuses, still)
-                    if name != "full":
-                        lat = by_variant[name]
-                        print(
-                            f"  {name}: {len(lat) / LOAD_SECONDS:.0f}/s, p50 "
-                            f"{percentile(lat, 0.5) * 1e3:.1f} ms, p99 "
-                            f"{percentile(lat, 0.99) * 1e3:.1f} ms (plans {', '.join(statuses)} "
-                            f"→ {', '.join(still)})",
-                            flush=True,
-                        )
-                latencies = by_variant["full"]
-                statuses, still = busy_states["full"]
-            print(
-                f"GET /api/v1/plans/{{id}} under {CLIENTS} concurrent clients for "
-                f"{LOAD_SECONDS:g} s, 2 workers busy (plans {', '.join(statuses)} → "
-                f"{', '.join(still)}): {len(latencies)} requests, "
-                f"{len(latencies) / LOAD_SECONDS:.0f}/s, p50 {percentile(latencies, 0.5) * 1e3:.1f}"
-                f" ms, p99 {percentile(latencies, 0.99) * 1e3:.1f} ms"
-            )
-            print(idle_note)
+            status_section(service, http, demo["id"])
             load_section(service)
         finally:
             service.close()

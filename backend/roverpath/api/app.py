@@ -31,6 +31,7 @@ from roverpath.api.observe import RequestContext
 from roverpath.api.problems import install_problem_handlers
 from roverpath.api.proxies import TrustedProxies
 from roverpath.api.routers import health, plans, presets, terrains, usage
+from roverpath.api.status_route import PlanStatusRoute
 from roverpath.jobs.celery_app import create_celery_app
 from roverpath.jobs.dispatch import CeleryJobQueue
 from roverpath.jobs.reaper import Reaper, ReaperThread
@@ -149,6 +150,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(presets.router, prefix=API_PREFIX, dependencies=secured)
     app.include_router(usage.router, prefix=API_PREFIX, dependencies=secured)
     app.include_router(health.router)
+    # ahead of the FastAPI route: the status read every client polls, without dependency
+    # solving (api/status_route.py); what it does not take goes on to the FastAPI route
+    app.router.routes.insert(0, PlanStatusRoute(API_PREFIX))
     install_contract(app, API_PREFIX)
     install_docs(app)
 

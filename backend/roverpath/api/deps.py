@@ -86,6 +86,12 @@ async def require_api_key(
 ) -> Access:
     """With ``ROVERPATH_API_KEYS`` set, every /api/v1 request needs one of the keys; the
     caller is then the owner of that key."""
+    return caller_access(settings, x_api_key, authorization)
+
+
+def caller_access(settings: Settings, x_api_key: str | None, authorization: str | None) -> Access:
+    """The caller of a request with these headers (:func:`require_api_key`, and the status
+    read's own route in api/status_route.py): 401 without a valid key when keys are set."""
     if not settings.api_keys:
         return SHARED
     given = key_from_headers(x_api_key, authorization)
@@ -126,16 +132,24 @@ async def rate_limited(
     """Count the request against the caller's budget of reads or writes per window: 429 with
     ``Retry-After`` once it is spent. The budget is the API key's (its owner id) or, without
     keys, the client address's."""
-    kind = "read" if request.method in READ_METHODS else "write"
+    limiter: RateLimiter = request.app.state.limiter
+    await charge_budget(limiter, settings, request.method, access, _client_host(request))
+    return access
+
+
+async def charge_budget(
+    limiter: RateLimiter, settings: Settings, method: str, access: Access, client_host: str
+) -> None:
+    """One request of ``method`` by ``access`` (from ``client_host``) against its budget
+    (:func:`rate_limited`): :class:`RateLimitedError` once it is spent."""
+    kind = "read" if method in READ_METHODS else "write"
     limit = settings.rate_limit_reads if kind == "read" else settings.rate_limit_writes
     if limit <= 0:
-        return access
-    limiter: RateLimiter = request.app.state.limiter
-    bucket = access.owner if access.enforced else address_bucket(_client_host(request))
+        return
+    bucket = access.owner if access.enforced else address_bucket(client_host)
     decision = await limiter.hit(kind, bucket, limit)
     if not decision.allowed:
         raise RateLimitedError(kind, decision, settings.rate_limit_window_s)
-    return access
 
 
 def _client_host(request: Request) -> str:
