@@ -27,7 +27,7 @@ with warnings.catch_warnings():
 
 KEY = "k3y-for-the-status-route-0123456789"
 OTHER = "another-k3y-for-the-status-route-xy"
-READS = 6
+READS = 9
 #: the headers that must agree (the request id differs by design, the date is not sent)
 COMPARED = (
     "etag",
@@ -187,13 +187,25 @@ def test_refusals_are_the_same_problem_documents(
 
 @pytest.mark.parametrize("pair", [READS], indirect=True)
 def test_the_read_budget_is_spent_the_same(pair: tuple[TestClient, TestClient, str]) -> None:
-    path = f"/api/v1/plans/{pair[2]}?result=false"
-    for _ in range(READS):
-        fast, reference = _both(pair, path, {"X-API-Key": KEY})
-        assert fast.status_code == reference.status_code == 200
-    body = _same(*_both(pair, path, {"X-API-Key": KEY}))
-    assert body is not None and body["status"] == 429
-    assert body["type"] == "urn:roverpath:problem:rate-limited"
+    """Every kind of status read counts once: with and without If-None-Match (the budget is
+    counted in the read's own transaction, the first of the two on a 304), and one for an id
+    that is not even an id (no read at all)."""
+    plan = f"/api/v1/plans/{pair[2]}"
+    key = {"X-API-Key": KEY}
+    etag = pair[0].get(plan, headers=key).headers["etag"]
+    pair[1].get(plan, headers=key)
+    reads = [
+        (plan + "?result=false", key),
+        (plan, {**key, "If-None-Match": etag}),
+        (plan, {**key, "If-None-Match": '"x.1"'}),
+        ("/api/v1/plans/not-an-id!", key),
+    ]
+    for i in range(READS - 1):
+        _same(*_both(pair, *reads[i % len(reads)]))
+    for path, headers in reads:
+        body = _same(*_both(pair, path, headers))
+        assert body is not None and body["status"] == 429
+        assert body["type"] == "urn:roverpath:problem:rate-limited"
 
 
 @pytest.mark.parametrize("query", ["?result=yes", "?result=false&extra=1", "?result=maybe"])

@@ -36,9 +36,10 @@ from roverpath.services.plans import PlanLimits, PlanService
 from roverpath.services.soil_maps import SoilMapService
 from roverpath.services.terrains import TerrainService
 from roverpath.settings import Settings
-from roverpath.store import RateLimiter, Store
+from roverpath.store import RateDecision, RateLimiter, Store
 from roverpath.store.events import PlanEvents
 from roverpath.store.plan_reads import PlanReads
+from roverpath.store.ratelimit import PendingHit
 
 #: the header a client sends to make a creating POST safe to repeat
 IDEMPOTENCY_HEADER = "Idempotency-Key"
@@ -142,14 +143,30 @@ async def charge_budget(
 ) -> None:
     """One request of ``method`` by ``access`` (from ``client_host``) against its budget
     (:func:`rate_limited`): :class:`RateLimitedError` once it is spent."""
+    hit = budget_hit(limiter, settings, method, access, client_host)
+    if hit is None:
+        return
+    decision = await limiter.count(hit)
+    if not decision.allowed:
+        raise rate_limited_error(settings, hit.kind, decision)
+
+
+def budget_hit(
+    limiter: RateLimiter, settings: Settings, method: str, access: Access, client_host: str
+) -> PendingHit | None:
+    """The hit one request of ``method`` makes on its caller's budget of reads or writes
+    (the API key's owner id or, without keys, the client address's); None when that budget
+    is unlimited."""
     kind = "read" if method in READ_METHODS else "write"
     limit = settings.rate_limit_reads if kind == "read" else settings.rate_limit_writes
     if limit <= 0:
-        return
+        return None
     bucket = access.owner if access.enforced else address_bucket(client_host)
-    decision = await limiter.hit(kind, bucket, limit)
-    if not decision.allowed:
-        raise RateLimitedError(kind, decision, settings.rate_limit_window_s)
+    return limiter.pending(kind, bucket, limit)
+
+
+def rate_limited_error(settings: Settings, kind: str, decision: RateDecision) -> RateLimitedError:
+    return RateLimitedError(kind, decision, settings.rate_limit_window_s)
 
 
 def _client_host(request: Request) -> str:

@@ -9,7 +9,9 @@ steps as plain calls:
 
 1. the caller from ``X-API-Key`` / ``Authorization`` (:func:`roverpath.api.deps.caller_access`,
    what the ``require_api_key`` dependency calls);
-2. the read budget (:func:`roverpath.api.deps.charge_budget`, what ``rate_limited`` calls);
+2. the read budget (:func:`roverpath.api.deps.budget_hit`, what ``rate_limited`` counts),
+   counted inside the read's own Redis transaction instead of one of its own: one round trip
+   a request, not two;
 3. :func:`roverpath.services.plans.read_status` with ``If-None-Match`` (the route's own call);
 4. the same answer: 200 with the plan's JSON, ``ETag`` and ``Cache-Control: no-cache``, or
    304 with the ETag and no body.
@@ -29,14 +31,15 @@ to the FastAPI route, which stays the reference and what the OpenAPI document de
 from __future__ import annotations
 
 import re
+from functools import partial
 from typing import Any
 
 from starlette.datastructures import URLPath
 from starlette.routing import BaseRoute, Match, NoMatchFound, get_route_path
 from starlette.types import Receive, Scope, Send
 
-from roverpath.api.deps import caller_access, charge_budget
-from roverpath.services.plans import read_status
+from roverpath.api.deps import budget_hit, caller_access, rate_limited_error
+from roverpath.services.plans import ReadBudget, read_status
 
 #: the queries this route answers, and whether each includes the result
 _RESULT_OF_QUERY = {
@@ -88,9 +91,8 @@ class PlanStatusRoute(BaseRoute):
             settings, _first_header(scope, b"x-api-key"), _first_header(scope, b"authorization")
         )
         client = scope.get("client")
-        await charge_budget(
-            state.limiter, settings, "GET", access, client[0] if client else "unknown"
-        )
+        hit = budget_hit(state.limiter, settings, "GET", access, client[0] if client else "unknown")
+        refusal = partial(rate_limited_error, settings, "read")
         answer = await read_status(
             state.plan_reads,
             state.store,
@@ -98,6 +100,7 @@ class PlanStatusRoute(BaseRoute):
             scope["path_params"]["plan_id"],
             with_result=_RESULT_OF_QUERY[scope.get("query_string", b"")],
             if_none_match=_first_header(scope, b"if-none-match"),
+            budget=None if hit is None else ReadBudget(hit, refusal),
         )
         headers = [(b"etag", answer.etag.encode("latin-1")), (b"cache-control", b"no-cache")]
         if answer.body is None:

@@ -14,7 +14,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Callable
 from dataclasses import dataclass, field
 from functools import partial
 from typing import Any
@@ -45,6 +45,7 @@ from roverpath.services.terrains import unknown_terrain
 from roverpath.store import PlanRecord, Store, watch_plan
 from roverpath.store.keys import ID_PATTERN, LABEL_PATTERN
 from roverpath.store.plan_reads import PlanReads
+from roverpath.store.ratelimit import PendingHit, RateDecision
 from roverpath.store.records import CANCELLED, SUCCEEDED
 from roverpath.store.work import ActivePlans
 from roverpath.terrain import Terrain
@@ -517,6 +518,20 @@ def etag_matches(if_none_match: str, etag: str) -> bool:
     return "*" in tags or etag in tags
 
 
+@dataclass(frozen=True)
+class ReadBudget:
+    """The caller's rate limit, counted by :func:`read_status` in its first round trip:
+    ``hit`` is queued with the read, and a decision that does not allow the request raises
+    ``refusal(decision)`` before anything about the plan is answered."""
+
+    hit: PendingHit
+    refusal: Callable[[RateDecision], Exception]
+
+    def check(self, decision: RateDecision | None) -> None:
+        if decision is not None and not decision.allowed:
+            raise self.refusal(decision)
+
+
 async def read_status(
     reads: PlanReads,
     store: Store,
@@ -525,6 +540,7 @@ async def read_status(
     *,
     with_result: bool = True,
     if_none_match: str | None = None,
+    budget: ReadBudget | None = None,
 ) -> StatusAnswer:
     """The status read, awaited on the event loop (:mod:`roverpath.store.plan_reads`).
 
@@ -533,19 +549,27 @@ async def read_status(
     one round trip and the result is spliced in as stored. A succeeded plan with operator paths
     has its result merged with them (:func:`merged_result`, on the blocking ``store`` in the
     thread pool: those plans are few). A plan that does not exist or is another key's is a
-    :class:`NotFoundError`, the same for both.
+    :class:`NotFoundError`, the same for both. ``budget`` is counted in the first round trip.
     """
+    hit = budget.hit if budget is not None else None
     if not ID_PATTERN.match(plan_id):
+        if budget is not None:
+            budget.check(await reads.charge(budget.hit))
         raise NotFoundError(unknown_plan(plan_id))
     if if_none_match is not None:
-        version = await reads.version(plan_id)
+        version, decision = await reads.version(plan_id, hit)
+        if budget is not None:
+            budget.check(decision)
+        hit = None  # counted
         if version is None or not access.can_see(version.owner):
             raise NotFoundError(unknown_plan(plan_id))
         paths = version.paths_version if with_result and version.status == SUCCEEDED else None
         etag = plan_etag(plan_id, version.version, with_result=with_result, paths_version=paths)
         if etag_matches(if_none_match, etag):
             return StatusAnswer(etag, None)
-    read = await reads.record_and_result(plan_id, with_result=with_result)
+    read = await reads.record_and_result(plan_id, with_result=with_result, hit=hit)
+    if budget is not None:
+        budget.check(read.budget)
     record = read.record
     if record is None or not access.can_see(record.owner):
         raise NotFoundError(unknown_plan(plan_id))

@@ -10,6 +10,10 @@ the event loop, and the record and the result come back in one round trip.
 
 ``version(plan_id)`` reads only the plan's owner and version: all that an ``If-None-Match``
 revalidation needs to answer 304.
+
+Each read may count a hit of the caller's rate limit (:class:`roverpath.store.ratelimit.
+PendingHit`) in the same transaction, so a status read with its rate limit is one round trip,
+not two; the decision comes back beside what was read.
 """
 
 from __future__ import annotations
@@ -18,12 +22,14 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
+import redis
 import redis.asyncio as aioredis
 
 from roverpath.store import codec
 from roverpath.store.context import as_bytes, as_str, expires_at
 from roverpath.store.keys import KeyLayout
 from roverpath.store.operator_paths import VERSION_FIELD
+from roverpath.store.ratelimit import PendingHit, RateDecision
 from roverpath.store.records import SUCCEEDED, PlanRecord
 
 
@@ -47,6 +53,7 @@ class PlanRead:
     record: PlanRecord | None
     result_json: bytes | None
     paths_version: int | None
+    budget: RateDecision | None = None
 
 
 class PlanReads:
@@ -79,25 +86,49 @@ class PlanReads:
     async def aclose(self) -> None:
         await self.redis.aclose()
 
-    async def version(self, plan_id: str) -> PlanVersion | None:
-        """The plan's owner and version; None when there is no such plan."""
-        async with self.redis.pipeline(transaction=False) as pipe:
+    async def version(
+        self, plan_id: str, hit: PendingHit | None = None
+    ) -> tuple[PlanVersion | None, RateDecision | None]:
+        """The plan's owner and version (None when there is no such plan), and the decision
+        on ``hit`` when one is given (counted in the same transaction)."""
+        # a transaction only to count a hit: its SET NX EX and INCR must not be split
+        async with self.redis.pipeline(transaction=hit is not None) as pipe:
+            if hit is not None:
+                hit.queue(pipe)
             pipe.hmget(self.keys.plan(plan_id), ["owner", "version", "status"])
             self._paths_version(pipe, plan_id)
-            (owner, version, status), *paths = await pipe.execute()
+            replies = await pipe.execute()
+        budget = _decision(hit, replies)
+        (owner, version, status), *paths = replies[-3:]
         if version is None:
-            return None
-        return PlanVersion(
+            return None, budget
+        found = PlanVersion(
             as_str(owner) if owner is not None else "",
             int(version),
             as_str(status) if status is not None else "",
             self._paths_version_of(paths),
         )
+        return found, budget
 
-    async def record_and_result(self, plan_id: str, *, with_result: bool) -> PlanRead:
+    async def charge(self, hit: PendingHit) -> RateDecision:
+        """Count ``hit`` alone (a read that needs nothing else from Redis); the request is let
+        through while Redis does not answer, as :meth:`RateLimiter.count` does."""
+        try:
+            async with self.redis.pipeline(transaction=True) as pipe:
+                hit.queue(pipe)
+                return hit.decision(await pipe.execute())
+        except redis.RedisError:
+            return hit.unreachable()
+
+    async def record_and_result(
+        self, plan_id: str, *, with_result: bool, hit: PendingHit | None = None
+    ) -> PlanRead:
         """The plan's record, its operator paths' version and, with ``with_result`` and a
-        succeeded plan, its result as the stored JSON text (not parsed)."""
+        succeeded plan, its result as the stored JSON text (not parsed); with ``hit`` the
+        decision on it, counted in the same transaction."""
         async with self.redis.pipeline(transaction=True) as pipe:
+            if hit is not None:
+                hit.queue(pipe)
             pipe.hgetall(self.keys.plan(plan_id))
             pipe.hgetall(self.keys.candidates(plan_id))
             self._paths_version(pipe, plan_id)
@@ -105,16 +136,19 @@ class PlanReads:
                 pipe.get(self.keys.result(plan_id))
             pipe.pttl(self.keys.plan(plan_id))  # the record's expires_at (last: added after)
             replies = await pipe.execute()
+        budget = _decision(hit, replies)
+        if hit is not None:
+            replies = replies[hit.REPLIES :]
         plan, candidates = replies[0], replies[1]
         raw = replies[4] if with_result else None
         if not plan:
-            return PlanRead(None, None, None)
+            return PlanRead(None, None, None, budget)
         record = PlanRecord.from_hashes(plan_id, plan, candidates)
         record = dataclasses.replace(record, expires_at=expires_at(int(replies[-1])))
         paths_version = self._paths_version_of(replies[2:4])
         if not with_result or raw is None or record.status != SUCCEEDED:
-            return PlanRead(record, None, paths_version)
-        return PlanRead(record, codec.unpack_json_text(as_bytes(raw)), paths_version)
+            return PlanRead(record, None, paths_version, budget)
+        return PlanRead(record, codec.unpack_json_text(as_bytes(raw)), paths_version, budget)
 
     def _paths_version(self, pipe: Any, plan_id: str) -> None:
         """Queue the two replies :meth:`_paths_version_of` reads (as
@@ -127,3 +161,8 @@ class PlanReads:
     def _paths_version_of(replies: list[Any]) -> int | None:
         exists, version = replies
         return int(version or 0) if exists else None
+
+
+def _decision(hit: PendingHit | None, replies: list[Any]) -> RateDecision | None:
+    """The decision on ``hit`` from the first replies of its transaction."""
+    return None if hit is None else hit.decision(replies[: hit.REPLIES])

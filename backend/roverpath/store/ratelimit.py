@@ -18,6 +18,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any, ClassVar
 
 import redis
 import redis.asyncio as aioredis
@@ -33,6 +34,39 @@ class RateDecision:
     limit: int
     remaining: int
     reset_s: int  # whole seconds until the window ends (at least 1)
+
+
+@dataclass(frozen=True)
+class PendingHit:
+    """One request to count against a budget, built by :meth:`RateLimiter.pending`.
+
+    :meth:`queue` adds its two commands to a transaction (``MULTI``: SET NX with the expiry,
+    then INCR, so the counter never outlives its window) and :meth:`decision` reads their two
+    replies, so a read can count its caller's budget in its own round trip
+    (:mod:`roverpath.store.plan_reads`).
+    """
+
+    kind: str
+    key: str
+    limit: int
+    window_s: int
+    reset_s: int
+
+    #: the replies :meth:`queue` adds to a transaction
+    REPLIES: ClassVar[int] = 2
+
+    def queue(self, pipe: Any) -> None:
+        pipe.set(self.key, 0, ex=self.window_s + 1, nx=True)
+        pipe.incr(self.key)
+
+    def decision(self, replies: list[Any]) -> RateDecision:
+        count = int(replies[1])
+        remaining = max(0, self.limit - count)
+        return RateDecision(count <= self.limit, self.limit, remaining, self.reset_s)
+
+    def unreachable(self) -> RateDecision:
+        """The decision while Redis does not answer: let the request through."""
+        return RateDecision(True, self.limit, self.limit, self.reset_s)
 
 
 class RateLimiter:
@@ -78,20 +112,28 @@ class RateLimiter:
         self, kind: str, bucket: str, limit: int, *, now: float | None = None
     ) -> RateDecision:
         """Count one request of ``kind`` (``read``/``write``) for ``bucket`` against ``limit``."""
+        return await self.count(self.pending(kind, bucket, limit, now=now))
+
+    def pending(
+        self, kind: str, bucket: str, limit: int, *, now: float | None = None
+    ) -> PendingHit:
+        """One hit of ``kind`` for ``bucket``, to be counted by :meth:`count` or inside another
+        transaction on the same Redis (:meth:`PendingHit.queue`)."""
         now = self.clock() if now is None else now
         window = int(now // self.window_s)
         reset_s = max(1, math.ceil((window + 1) * self.window_s - now))
-        key = self.keys.rate(kind, bucket, window)
+        return PendingHit(kind, self.keys.rate(kind, bucket, window), limit, self.window_s, reset_s)
+
+    async def count(self, hit: PendingHit) -> RateDecision:
+        """Count ``hit`` in a transaction of its own."""
         try:
             async with self.redis.pipeline(transaction=True) as pipe:
-                pipe.set(key, 0, ex=self.window_s + 1, nx=True)
-                pipe.incr(key)
-                _, count = await pipe.execute()
+                hit.queue(pipe)
+                replies = await pipe.execute()
         except redis.RedisError as exc:
             log.warning("rate limiter cannot reach Redis (%s); letting the request through", exc)
-            return RateDecision(True, limit, limit, reset_s)
-        count = int(count)
-        return RateDecision(count <= limit, limit, max(0, limit - count), reset_s)
+            return hit.unreachable()
+        return hit.decision(replies)
 
     async def spent(self, kind: str, bucket: str, limit: int, *, now: float | None = None) -> int:
         """Seconds until the window ends when ``bucket`` has already spent ``limit`` hits of
