@@ -40,7 +40,7 @@ from pathlib import Path
 import httpx
 import numpy as np
 
-from bench.bench_service import Service
+from bench.bench_service import Service, cpu_by_pid
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "tests" / "terrain"))
 from hostile_labels import hostile_uploads
@@ -179,14 +179,7 @@ def _pool_cpu_over(worker_pid: int, window_s: float) -> float:
     import psutil
 
     def sample() -> dict[int, float]:
-        out = {}
-        for p in psutil.Process(worker_pid).children(recursive=True):
-            try:
-                t = p.cpu_times()
-            except psutil.NoSuchProcess:
-                continue
-            out[p.pid] = t.user + t.system
-        return out
+        return cpu_by_pid(psutil.Process(worker_pid).children(recursive=True))
 
     before = sample()
     time.sleep(window_s)

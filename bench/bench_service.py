@@ -14,9 +14,13 @@ Celery workers of one process each, all on this machine, then measures:
    (must be 0) and a check that no accepted plan was lost (each is still present, terminal or
    on its way, and in ``GET /api/v1/plans``).
 
-``python -m bench.bench_service --load-only`` runs only the load test. The bench's API runs with
-rate limits off (``ROVERPATH_RATE_LIMIT_READS=0``, ``..._WRITES=0``): it measures the service,
-not the limiter.
+2 reports each variant (full, ``?result=false``, 304) beside the figure before the status read
+had its own route (:data:`PREVIOUS`) and the bar (:data:`BAR_RATE`, :data:`BAR_P99_S`), with the
+CPU each process used meanwhile, the load client's (this process) included.
+
+``python -m bench.bench_service --load-only`` runs only the load test, ``--status-only`` only
+2. The bench's API runs with rate limits off (``ROVERPATH_RATE_LIMIT_READS=0``,
+``..._WRITES=0``): it measures the service, not the limiter.
 
 A plan runs planning, one simulation per candidate and the evaluation, so the figures are the
 service's own overhead plus the science's time.
@@ -317,12 +321,15 @@ def status_load(
                 transport.close()
 
     watched = {k: _processes(v) for k, v in (processes or {}).items()}
-    before = {k: _cpu_s(v) for k, v in watched.items()}
+    before = {k: cpu_by_pid(v) for k, v in watched.items()}
     client_before = time.process_time()
     t0 = time.perf_counter()
     _run_fast(run())
     wall = time.perf_counter() - t0
-    cpu = {k: _cpu_s(v) - before[k] for k, v in watched.items()}
+    cpu = {}
+    for name, procs in watched.items():
+        after = cpu_by_pid(procs)  # a process that ended meanwhile (a pool's child) drops out
+        cpu[name] = sum(after[pid] - before[name][pid] for pid in after if pid in before[name])
     cpu["client"] = time.process_time() - client_before
     return StatusLoad(latencies, wall, cpu)
 
@@ -350,15 +357,16 @@ def _processes(pids: list[int]) -> list[psutil.Process]:
     return found
 
 
-def _cpu_s(processes: list[psutil.Process]) -> float:
-    total = 0.0
+def cpu_by_pid(processes: list[psutil.Process]) -> dict[int, float]:
+    """CPU seconds (user + system) of each process still running."""
+    seconds = {}
     for proc in processes:
         try:
             times = proc.cpu_times()
         except psutil.NoSuchProcess:
             continue
-        total += times.user + times.system
-    return total
+        seconds[proc.pid] = times.user + times.system
+    return seconds
 
 
 class _Connection:

@@ -16,6 +16,7 @@ from typing import Any
 import httpx
 import psutil
 import pytest
+from bench.bench_service import cpu_by_pid
 from service_helpers import SMALL_GOAL_M, SMALL_START_M, assert_problem, wait_for_plan
 from stack_launcher import LaunchedStack, launched_stack
 
@@ -161,23 +162,12 @@ def _pool(launched: LaunchedStack) -> list[psutil.Process]:
     return psutil.Process(launched.worker.pid).children(recursive=True)
 
 
-def _cpu_s(processes: list[psutil.Process]) -> dict[int, float]:
-    out = {}
-    for p in processes:
-        try:
-            t = p.cpu_times()
-        except psutil.NoSuchProcess:
-            continue
-        out[p.pid] = t.user + t.system
-    return out
-
-
 def _pool_cpu_over(launched: LaunchedStack, window_s: float) -> float:
     """CPU seconds the worker's pool processes used over the next ``window_s`` (processes that
     started meanwhile count from their start, those that ended are left out)."""
-    before = _cpu_s(_pool(launched))
+    before = cpu_by_pid(_pool(launched))
     time.sleep(window_s)
-    after = _cpu_s(_pool(launched))
+    after = cpu_by_pid(_pool(launched))
     return sum(t - before.get(pid, 0.0) for pid, t in after.items())
 
 
