@@ -4,11 +4,15 @@ from __future__ import annotations
 
 import io
 import time
+import uuid
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import httpx
 import numpy as np
+import redis
 from numpy.typing import NDArray
 from PIL import Image
 
@@ -101,3 +105,15 @@ def assert_problem(response: httpx.Response, status: int, *, mentions: str = "")
     if mentions:
         assert mentions.lower() in detail.lower(), detail
     return body
+
+
+@contextmanager
+def scratch_prefix(redis_url: str, kind: str) -> Iterator[str]:
+    """A Redis key prefix of one test's own (``roverpath-test-{kind}-…``); its keys are deleted
+    afterwards."""
+    name = f"roverpath-test-{kind}-{uuid.uuid4().hex[:8]}"
+    yield name
+    client = redis.Redis.from_url(redis_url)
+    for key in client.scan_iter(match=f"{name}:*", count=500):
+        client.delete(key)
+    client.close()

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import re
 import time
-import uuid
 import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -15,7 +14,7 @@ from typing import Any
 import pytest
 import redis
 from pydantic import ValidationError
-from service_helpers import assert_problem
+from service_helpers import assert_problem, scratch_prefix
 
 from roverpath.api.app import create_app
 from roverpath.settings import Settings
@@ -31,12 +30,8 @@ BUDGET = 4
 
 @pytest.fixture()
 def prefix(redis_url: str) -> Iterator[str]:
-    name = f"roverpath-test-edges-{uuid.uuid4().hex[:8]}"
-    yield name
-    client = redis.Redis.from_url(redis_url)
-    for key in client.scan_iter(match=f"{name}:*", count=500):
-        client.delete(key)
-    client.close()
+    with scratch_prefix(redis_url, "edges") as name:
+        yield name
 
 
 @contextmanager

@@ -6,7 +6,6 @@ FastAPI route; request ids, metrics and the rate limit are kept."""
 from __future__ import annotations
 
 import time
-import uuid
 import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -14,7 +13,7 @@ from typing import Any
 
 import httpx
 import pytest
-import redis
+from service_helpers import scratch_prefix
 
 from roverpath.api.app import create_app
 from roverpath.api.status_route import PlanStatusRoute
@@ -56,12 +55,8 @@ RESULT = {
 
 @pytest.fixture()
 def prefix(redis_url: str) -> Iterator[str]:
-    name = f"roverpath-test-status-{uuid.uuid4().hex[:8]}"
-    yield name
-    client = redis.Redis.from_url(redis_url)
-    for key in client.scan_iter(match=f"{name}:*", count=500):
-        client.delete(key)
-    client.close()
+    with scratch_prefix(redis_url, "status") as name:
+        yield name
 
 
 @contextmanager
