@@ -7,12 +7,15 @@ import asyncio
 import inspect
 import io
 import time
-from collections.abc import Awaitable, Callable
+import uuid
+from collections.abc import Awaitable, Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, TypeVar, cast
 
 import httpx
 import numpy as np
+import redis
 from numpy.typing import NDArray
 from PIL import Image
 from prometheus_client.parser import text_string_to_metric_families
@@ -176,3 +179,15 @@ def answered(
     return sum(
         n for (m, r, s), n in counts.items() if (m, r) == (method, route) and status in (None, s)
     )
+
+
+@contextmanager
+def scratch_prefix(redis_url: str, kind: str) -> Iterator[str]:
+    """A Redis key prefix of one test's own (``roverpath-test-{kind}-…``); its keys are deleted
+    afterwards."""
+    name = f"roverpath-test-{kind}-{uuid.uuid4().hex[:8]}"
+    yield name
+    client = redis.Redis.from_url(redis_url)
+    for key in client.scan_iter(match=f"{name}:*", count=500):
+        client.delete(key)
+    client.close()
