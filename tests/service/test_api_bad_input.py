@@ -266,6 +266,24 @@ def test_wrong_method_is_405(http: httpx.Client, unchanged: None) -> None:
     assert_problem(http.put("/api/v1/plans"), 405, mentions="allowed")
 
 
+@pytest.mark.parametrize(
+    ("path", "allowed"),
+    [
+        ("/api/v1/plans", "GET, POST"),
+        ("/api/v1/plans/0123", "GET, DELETE"),
+        ("/api/v1/terrains/0123/soil-maps", "GET, POST"),
+        ("/healthz", "GET"),
+    ],
+)
+def test_a_405_allows_every_method_of_the_path(
+    http: httpx.Client, unchanged: None, path: str, allowed: str
+) -> None:
+    """Starlette's 405 named only the methods of the first route on the path."""
+    r = http.request("OPTIONS", path)
+    assert_problem(r, 405, mentions=allowed)
+    assert r.headers["allow"] == allowed
+
+
 def test_oversized_json_body_is_413(http: httpx.Client, unchanged: None) -> None:
     r = http.post(
         "/api/v1/plans",

@@ -10,7 +10,7 @@ from typing import Any
 import pytest
 
 from roverpath.api.app import create_app
-from roverpath.api.contract import COMMON_ERRORS, PROBLEM_JSON
+from roverpath.api.contract import COMMON_ERRORS, PROBLEM_JSON, allowed_methods
 from roverpath.settings import Settings
 
 DOC = create_app(Settings()).openapi()
@@ -51,3 +51,65 @@ def test_the_schemes_and_no_default_validation_shape() -> None:
     assert components["securitySchemes"]["BearerAuth"]["scheme"] == "bearer"
     assert "HTTPValidationError" not in components["schemas"]
     assert "request_id" in components["schemas"]["Problem"]["properties"]
+
+
+def _walk(node: Any) -> Any:
+    if isinstance(node, dict):
+        yield node
+        for value in node.values():
+            yield from _walk(value)
+    elif isinstance(node, list):
+        for value in node:
+            yield from _walk(value)
+
+
+def test_a_tuple_of_one_type_is_an_array_of_fixed_length() -> None:
+    """origin_m, offset_m, a bbox …: ``items`` with min = max, which every OpenAPI tool reads;
+    ``prefixItems`` stays only where the positions differ (longitude, latitude)."""
+    elevation = DOC["components"]["schemas"]["Elevation"]["properties"]
+    for name in ("origin_m", "offset_m"):
+        assert elevation[name]["items"] == {"type": "number"}
+        assert elevation[name]["minItems"] == elevation[name]["maxItems"] == 2
+    for schema in _walk(DOC):
+        prefix = schema.get("prefixItems")
+        if prefix is not None:
+            assert any(p != prefix[0] for p in prefix), schema
+        assert not isinstance(schema.get("items"), list), schema
+
+
+def test_an_optional_form_field_is_never_null() -> None:
+    """A multipart form has no null: an optional field is its type, left out when not given."""
+    body = DOC["components"]["schemas"]["Body_upload_terrain"]["properties"]
+    assert body["resolution_m"]["type"] == "number" and "anyOf" not in body["resolution_m"]
+    assert body["bbox"]["type"] == "string"
+    soil_map = DOC["components"]["schemas"]["Body_upload_soil_map"]
+    assert soil_map["properties"]["legend"]["minLength"] == 1
+
+
+def test_soil_and_rover_presets_are_enumerated() -> None:
+    region = DOC["components"]["schemas"]["SoilRegion"]["properties"]["soil"]
+    assert "lunar-regolith-simulant" in region["enum"]
+    rover = DOC["components"]["schemas"]["PlanRequest"]["properties"]["rover"]
+    assert any("default" in alt.get("enum", []) for alt in rover["oneOf"]), rover
+
+
+def test_a_path_with_several_methods_allows_them_all() -> None:
+    """The 405 ``Allow`` lists every method of the path (Starlette named the first route's)."""
+    assert allowed_methods(DOC, "/api/v1/plans") == ["GET", "POST"]
+    assert allowed_methods(DOC, "/api/v1/plans/abc") == ["GET", "DELETE"]
+    assert allowed_methods(DOC, "/api/v1/plans/abc/paths.geojson") == ["GET"]
+    assert allowed_methods(DOC, "/api/v1/terrains/t/soil-maps/s") == ["GET", "DELETE"]
+    assert allowed_methods(DOC, "/api/v1/nothing") == []
+
+
+def test_every_operation_documents_the_statuses_any_request_can_meet() -> None:
+    for method, path, op in API:
+        assert {"431", "500"} <= set(op["responses"]), (method, path)
+        if "requestBody" in op:
+            assert "408" in op["responses"], (method, path)
+
+
+def test_the_description_lists_the_refusals_the_schema_cannot_express() -> None:
+    text = DOC["info"]["description"]
+    assert "Idempotency-Key" in text and "409" in text and "422" in text
+    assert "ROVERPATH_MAX_ACTIVE_PLANS_PER_KEY" in text and "storage quota" in text

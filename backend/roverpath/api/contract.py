@@ -14,11 +14,21 @@ security scheme, and its operation ids read ``submit_plan_api_v1_plans_post``.
   unavailable), beside its own;
 - ``X-API-Key`` and ``Authorization: Bearer`` are ``securitySchemes``; an ``/api/v1`` operation
   takes either, or none on a server without keys (``ROVERPATH_API_KEYS`` unset);
-- a ``201``/``202`` answer documents its ``Location`` header.
+- a ``201``/``202`` answer documents its ``Location`` header;
+- a tuple of one type (``origin_m``, ``size_m``, a bbox …) is an array of that type with its
+  length fixed (``items`` and ``minItems``/``maxItems``), not Draft 2020-12 ``prefixItems``, which
+  OpenAPI 3.0 tools and some 3.1 ones (schemathesis's response validation among them) misread;
+- a multipart form field is never ``null`` (a form has no null: leave the field out), so an
+  optional one is its type alone.
+
+Together with the ``Allow`` of every 405 (api/problems.py) this is what ``st run --checks all``
+(schemathesis) holds the live API to; tests/service/test_schema_fuzz.py runs it.
 """
 
 from __future__ import annotations
 
+import functools
+import re
 from typing import Any
 
 from fastapi import FastAPI
@@ -35,8 +45,14 @@ COMMON_ERRORS = {
     "413": "The body is larger than the server takes (ROVERPATH_MAX_JSON_BYTES / uploads)",
     "422": "The input is invalid: `detail` says which and why, `field` names it",
     "429": "Too many requests for this key or address; `Retry-After` says when to try again",
+    "431": "Too many request header fields (ROVERPATH_MAX_HEADER_COUNT)",
+    "500": "An internal failure; report it with the problem's `request_id`",
     "503": "The store or queue does not answer for a moment (nothing was changed); "
     "`Retry-After` says when to try again",
+}
+#: what every /api/v1 request with a body can be answered beside COMMON_ERRORS
+BODY_ERRORS = {
+    "408": "The request body stopped arriving (ROVERPATH_BODY_READ_TIMEOUT_S); send it again",
 }
 SECURITY_SCHEMES = {
     "ApiKeyHeader": {
@@ -59,6 +75,28 @@ LOCATION_HEADER = {
 }
 
 
+#: the order methods are listed in an ``Allow`` header
+METHOD_ORDER = ("GET", "HEAD", "POST", "PUT", "PATCH", "DELETE", "OPTIONS")
+
+
+def allowed_methods(doc: dict[str, Any], path: str) -> list[str]:
+    """The methods ``doc`` documents on the concrete ``path``, for the ``Allow`` of a 405
+    (RFC 9110 §15.5.6: the target resource's methods, all of them); empty for a path the
+    document does not have. FastAPI answers no HEAD, so none is listed."""
+    methods: set[str] = set()
+    for template, item in doc["paths"].items():
+        if _template_regex(template).fullmatch(path):
+            methods |= {m.upper() for m in item}
+    return sorted(methods, key=lambda m: (*METHOD_ORDER, m).index(m))
+
+
+@functools.lru_cache(maxsize=256)
+def _template_regex(template: str) -> re.Pattern[str]:
+    """``/plans/{plan_id}`` → a pattern of the paths it names (a parameter is one segment)."""
+    parts = re.split(r"(\{[^}]+\})", template)
+    return re.compile("".join("[^/]+" if p.startswith("{") else re.escape(p) for p in parts))
+
+
 def operation_id(route: APIRoute) -> str:
     """The route function's name: ``submit_plan``, ``get_plan``, …"""
     return route.name
@@ -79,7 +117,8 @@ def contract(app: FastAPI, api_prefix: str) -> dict[str, Any]:
         for operation in item.values():
             responses = operation.setdefault("responses", {})
             if path.startswith(api_prefix):
-                for status, description in COMMON_ERRORS.items():
+                common = COMMON_ERRORS | (BODY_ERRORS if "requestBody" in operation else {})
+                for status, description in common.items():
                     responses.setdefault(status, {"description": description})
                 operation["security"] = [{"ApiKeyHeader": []}, {"BearerAuth": []}, {}]
             for status, response in responses.items():
@@ -90,10 +129,61 @@ def contract(app: FastAPI, api_prefix: str) -> dict[str, Any]:
                 elif status in ("201", "202"):
                     response.setdefault("headers", {}).update(LOCATION_HEADER)
     schemas = components.get("schemas", {})
+    _homogeneous_tuples_as_arrays(doc)
+    for name in _multipart_schemas(doc):
+        _no_null_form_fields(schemas[name])
     for unused in ("HTTPValidationError", "ValidationError"):
         if unused in schemas and unused not in _refs(doc, exclude=unused):
             del schemas[unused]
     return doc
+
+
+def _homogeneous_tuples_as_arrays(node: Any) -> None:
+    """Every ``prefixItems`` tuple whose positions share one schema (and that takes no more
+    items) becomes ``items`` of that schema with the tuple's length, in place."""
+    if isinstance(node, dict):
+        prefix = node.get("prefixItems")
+        if (
+            isinstance(prefix, list)
+            and prefix
+            and "items" not in node
+            and prefix.count(prefix[0]) == len(prefix)
+        ):
+            del node["prefixItems"]
+            node["items"] = prefix[0]
+            node["minItems"] = node["maxItems"] = len(prefix)
+        for value in node.values():
+            _homogeneous_tuples_as_arrays(value)
+    elif isinstance(node, list):
+        for value in node:
+            _homogeneous_tuples_as_arrays(value)
+
+
+def _multipart_schemas(doc: dict[str, Any]) -> set[str]:
+    """Names of the component schemas that are multipart/form-data request bodies."""
+    names = set()
+    for item in doc["paths"].values():
+        for operation in item.values():
+            content = operation.get("requestBody", {}).get("content", {})
+            ref = content.get("multipart/form-data", {}).get("schema", {}).get("$ref")
+            if isinstance(ref, str):
+                names.add(ref.rsplit("/", 1)[-1])
+    return names
+
+
+def _no_null_form_fields(schema: dict[str, Any]) -> None:
+    """An optional form field is its type: ``anyOf [T, null]`` becomes ``T``, in place."""
+    for field in schema.get("properties", {}).values():
+        alternatives = field.get("anyOf")
+        if isinstance(alternatives, list):
+            kept = [a for a in alternatives if a.get("type") != "null"]
+            if len(kept) == 1:
+                del field["anyOf"]
+                field.update(kept[0])
+            else:
+                field["anyOf"] = kept
+            if "default" in field and field["default"] is None:
+                del field["default"]  # absent means "none", which is not a value of the type
 
 
 def _refs(doc: dict[str, Any], exclude: str) -> set[str]:

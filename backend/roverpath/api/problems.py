@@ -18,6 +18,7 @@ from fastapi.responses import JSONResponse
 from kombu.exceptions import OperationalError as QueueUnavailableError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
+from roverpath.api.contract import allowed_methods
 from roverpath.api.schemas import FIELD_RANGES, UNION_TAGS
 from roverpath.errors import InputError, PlacementError, TerrainFormatError, TerrainTooLargeError
 from roverpath.observability.context import current_request_id
@@ -331,6 +332,12 @@ def install_problem_handlers(app: FastAPI) -> None:
                 detail = str(exc.detail)
             return problem_response(request, 404, "Not found", detail, headers=headers)
         if exc.status_code == 405:
+            # Starlette names the methods of the first route whose path matched only; FastAPI
+            # makes one route per method, so GET beside DELETE would advertise one of them
+            documented = allowed_methods(request.app.openapi(), request.url.path)
+            if documented:
+                headers = {k: v for k, v in headers.items() if k.lower() != "allow"}
+                headers["Allow"] = ", ".join(documented)
             allowed = next((v for k, v in headers.items() if k.lower() == "allow"), "")
             return problem_response(
                 request,

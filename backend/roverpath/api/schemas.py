@@ -18,9 +18,17 @@ from roverpath.evaluation.uncertainty import (
     MAX_SAMPLES,
 )
 from roverpath.pipeline.inputs import PLANNER_OPTIONS
-from roverpath.rover import BODY_GRAVITY_M_S2, DEFAULT_INERTIA_KG_M2, RANGES, DriveSpec, Rover
+from roverpath.rover import (
+    BODY_GRAVITY_M_S2,
+    DEFAULT_INERTIA_KG_M2,
+    RANGES,
+    ROVER_PRESETS,
+    DriveSpec,
+    Rover,
+)
 from roverpath.rover import EXCLUSIVE_LOW as ROVER_EXCLUSIVE_LOW
 from roverpath.rover import SteeringSpec as _SteeringSpec
+from roverpath.terramechanics.soil import SOIL_PRESETS
 
 PlanStatus = Literal["queued", "planning", "simulating", "succeeded", "failed", "cancelled"]
 Point = tuple[FiniteFloat, FiniteFloat]
@@ -142,13 +150,22 @@ class Elevation(BaseModel):
     elevation_m: list[list[float | None]]
 
 
+#: a soil preset's name: the schema lists the presets; the soil map refuses any other name
+#: with a 422 that names the known ones (roverpath.terrain.soil_map)
+SOIL_PRESET_SCHEMA: dict[str, Any] = {"enum": sorted(SOIL_PRESETS)}
+
+
 class SoilRegion(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     polygon_m: list[Point] = Field(
         min_length=3, max_length=10_000, description="vertices (x, y), DEM frame, metres"
     )
-    soil: str = Field(max_length=64, description="a soil preset (GET /api/v1/presets)")
+    soil: str = Field(
+        max_length=64,
+        description="a soil preset (GET /api/v1/presets)",
+        json_schema_extra=SOIL_PRESET_SCHEMA,
+    )
 
 
 class SoilRegionsRequest(BaseModel):
@@ -170,7 +187,7 @@ class SoilRegionsRequest(BaseModel):
     )
 
     name: str | None = Field(default=None, max_length=100)
-    default_soil: str = Field(max_length=64)
+    default_soil: str = Field(max_length=64, json_schema_extra=SOIL_PRESET_SCHEMA)
     regions: list[SoilRegion] = Field(default_factory=list, max_length=256)
 
 
@@ -680,11 +697,15 @@ def _preset_or_object(value: Any) -> str:
 
 
 RoverField = Annotated[
-    Annotated[str, Tag("preset"), Field(max_length=64)] | Annotated[RoverSpec, Tag("object")],
+    Annotated[
+        str, Tag("preset"), Field(max_length=64, json_schema_extra={"enum": sorted(ROVER_PRESETS)})
+    ]
+    | Annotated[RoverSpec, Tag("object")],
     Discriminator(_preset_or_object),
 ]
 SoilField = Annotated[
-    Annotated[str, Tag("preset"), Field(max_length=64)] | Annotated[SoilSpec, Tag("object")],
+    Annotated[str, Tag("preset"), Field(max_length=64, json_schema_extra=SOIL_PRESET_SCHEMA)]
+    | Annotated[SoilSpec, Tag("object")],
     Discriminator(_preset_or_object),
 ]
 

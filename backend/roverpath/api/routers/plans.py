@@ -163,6 +163,7 @@ def cancel_plan(service: PlanServiceDep, plan_id: str) -> dict[str, Any]:
         429: _PROBLEM,
         503: _PROBLEM,
     },
+    response_class=Response,  # an EventStreamResponse; only text/event-stream documented
 )
 async def plan_events(
     service: PlanServiceDep,

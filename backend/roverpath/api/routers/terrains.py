@@ -266,7 +266,7 @@ def upload_soil_map(
     response: Response,
     terrain_id: str,
     file: Annotated[UploadFile, File(description="the class raster")],
-    legend: Annotated[str, Form(max_length=4000, description="'0=preset,1=preset'")],
+    legend: Annotated[str, Form(min_length=1, max_length=4000, description="'0=preset,1=preset'")],
 ) -> dict[str, Any]:
     record = service.upload(terrain_id, file.file.read(), file.filename or "", legend)
     response.headers["Location"] = record["links"]["self"]
@@ -383,6 +383,7 @@ def get_image(service: ImageServiceDep, terrain_id: str, image_id: str) -> dict[
     "`max_side=N` on the same coarser grid as `GET …/elevation?max_side=N` (the mean colour of "
     "each block's covered cells; header `X-Image-Step`).",
     responses={404: _PROBLEM, 200: {"content": {"image/png": {}, "application/x-npy": {}}}},
+    response_class=Response,
 )
 def get_image_pixels(
     service: ImageServiceDep,
