@@ -100,6 +100,9 @@ def test_a_path_with_several_methods_allows_them_all() -> None:
     assert allowed_methods(DOC, "/api/v1/plans/abc/paths.geojson") == ["GET"]
     assert allowed_methods(DOC, "/api/v1/terrains/t/soil-maps/s") == ["GET", "DELETE"]
     assert allowed_methods(DOC, "/api/v1/nothing") == []
+    # a literal segment names its own resource, not the template it also fits
+    assert allowed_methods(DOC, "/api/v1/terrains/fractal") == ["POST"]
+    assert allowed_methods(DOC, "/api/v1/plans/p/paths/upload") == ["POST"]
 
 
 def test_every_operation_documents_the_statuses_any_request_can_meet() -> None:

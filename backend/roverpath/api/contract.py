@@ -82,11 +82,16 @@ METHOD_ORDER = ("GET", "HEAD", "POST", "PUT", "PATCH", "DELETE", "OPTIONS")
 def allowed_methods(doc: dict[str, Any], path: str) -> list[str]:
     """The methods ``doc`` documents on the concrete ``path``, for the ``Allow`` of a 405
     (RFC 9110 §15.5.6: the target resource's methods, all of them); empty for a path the
-    document does not have. FastAPI answers no HEAD, so none is listed."""
-    methods: set[str] = set()
-    for template, item in doc["paths"].items():
-        if _template_regex(template).fullmatch(path):
-            methods |= {m.upper() for m in item}
+    document does not have. Where several templates match, the one with the fewest parameters
+    names the resource (``/terrains/fractal``, not ``/terrains/{terrain_id}``). FastAPI
+    answers no HEAD, so none is listed."""
+    matching = [
+        (template.count("{"), item)
+        for template, item in doc["paths"].items()
+        if _template_regex(template).fullmatch(path)
+    ]
+    fewest = min((n for n, _ in matching), default=0)
+    methods = {m.upper() for n, item in matching if n == fewest for m in item}
     return sorted(methods, key=lambda m: (*METHOD_ORDER, m).index(m))
 
 
