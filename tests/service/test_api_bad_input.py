@@ -262,6 +262,16 @@ def test_a_goal_without_a_start_is_422_naming_the_start(
     assert assert_problem(r, 422, mentions="start_m")["field"] == "start_m"
 
 
+@pytest.mark.parametrize("coordinate", [True, "1.5", None])
+def test_a_coordinate_that_is_no_json_number_is_422(
+    http: httpx.Client, unchanged: None, coordinate: Any
+) -> None:
+    """The schema says number: a boolean or a numeric string is not read as one (schemathesis
+    found a polygon vertex ``[false, 0]`` accepted as (0, 0))."""
+    body = {"terrain_id": "abc", "start_m": [coordinate, 1.0], "goal_m": [1, 2]}
+    assert_problem(http.post("/api/v1/plans", json=body), 422, mentions="start_m")
+
+
 def test_wrong_method_is_405(http: httpx.Client, unchanged: None) -> None:
     assert_problem(http.put("/api/v1/plans"), 405, mentions="allowed")
 

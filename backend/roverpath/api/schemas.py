@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Discriminator, Field, FiniteFloat, Tag
+from pydantic import AllowInfNan, BaseModel, ConfigDict, Discriminator, Field, Strict, Tag
 
 from roverpath.evaluation.model_parameters import PARAMETER_NAMES
 from roverpath.evaluation.sensitivity import (
@@ -30,6 +30,9 @@ from roverpath.rover import EXCLUSIVE_LOW as ROVER_EXCLUSIVE_LOW
 from roverpath.rover import SteeringSpec as _SteeringSpec
 from roverpath.terramechanics.soil import SOIL_PRESETS
 
+#: a finite JSON number: strict, so that ``true`` or ``"1.5"`` (not numbers in the schema) are
+#: refused with a 422 instead of read as 1.0 and 1.5; an integer is a number and is taken
+FiniteFloat = Annotated[float, Strict(), AllowInfNan(False)]
 PlanStatus = Literal["queued", "planning", "simulating", "succeeded", "failed", "cancelled"]
 Point = tuple[FiniteFloat, FiniteFloat]
 LonLat = tuple[
