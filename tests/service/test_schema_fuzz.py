@@ -220,6 +220,7 @@ def keyed_stack(redis_url: str, tmp_path_factory: pytest.TempPathFactory) -> Ite
         yield launched.stack
 
 
+@pytest.mark.slow  # its coverage phase alone sends a few thousand requests
 def test_st_cli_with_every_check_and_phase_finds_nothing(
     keyed_stack: ServiceStack, tmp_path: Path
 ) -> None:
