@@ -71,17 +71,18 @@ A request that fits this document can still be refused, for what only the server
   (`start_m`/`goal_m`, `start_map`/`goal_map`, `start_lonlat`/`goal_lonlat`; the last two need
   a georeferenced terrain): 422. A file that is no DEM roverpath reads: 415; one it reads but
   cannot plan on (fewer than 3×3 cells, a bad `bbox`): 422; a grid over
-  `ROVERPATH_MAX_GRID_CELLS`: 413.
+  `ROVERPATH_MAX_GRID_CELLS`: 413. GeoJSON of a plan whose terrain has no CRS: 422.
 - **Budgets**: a sweep over `ROVERPATH_MAX_SWEEP_POINTS` or a plan over the work budget: 422;
   a body over the size limit (`GET /api/v1/limits`): 413.
 - **Quota and fairness**: over the storage quota (`GET /api/v1/usage`): 429 with
   `Retry-After` (413 when larger than the whole quota); more active plans than
   `ROVERPATH_MAX_ACTIVE_PLANS_PER_KEY`, more event streams than
   `ROVERPATH_MAX_STREAMS_PER_KEY`, or past the key's reads or writes per minute: 429 with
-  `Retry-After`; too many requests with a wrong key from one address: 429 for the rest of the
-  window.
-- **State**: a plan that has not succeeded has no exports (409); cancelling a finished plan,
-  deleting a terrain or soil map a running plan uses, or an operator path still running: 409.
+  `Retry-After` (more streams than the process holds, `ROVERPATH_MAX_STREAMS`: 503); too many
+  requests with a wrong key from one address: 429 for the rest of the window.
+- **State**: a plan that has not succeeded has no exports (409); cancelling a plan that
+  succeeded or failed, deleting a terrain or soil map a running plan uses, or an operator path
+  still running: 409.
 
 A method a path does not take is 405 with `Allow` listing the ones it does.
 """
