@@ -43,7 +43,7 @@ from stack_launcher import ServiceStack, launched_stack
 from roverpath.api.app import create_app
 from roverpath.settings import Settings
 
-#: examples per operation and mode; 97 (operation, mode) pairs take under 2 minutes here
+#: examples per operation and mode; the 57 (operation, mode) pairs take under 2 minutes here
 EXAMPLES = 12
 REPO = Path(__file__).resolve().parents[2]
 CONFIG = REPO / "schemathesis.toml"
