@@ -10,7 +10,9 @@ their own). Modes: exact and hierarchical (8192²: hierarchical only).
 Then the quality figure on 2048² maps of several seeds: for each hierarchical candidate, its
 cost on the full-resolution graph (Eq. (4) with the full map's N_*) against the exact
 optimum for the same weights, and whether each exact candidate has a hierarchical one within
-the similarity distance (Hausdorff) — the "same candidate set" figure.
+the similarity distance (Hausdorff) and whether it has an identical one (node for node) — the
+"same candidate set" figures — and how many of the exact sweep's distinct paths the
+hierarchical sweep found.
 
 :func:`service_cases` is where the service path (upload, plan, API and worker memory) is to be
 measured; it prints nothing yet.
@@ -116,8 +118,12 @@ def quality(seeds: tuple[int, ...] = QUALITY_SEEDS, cells: int = 2048) -> list[d
         )
         terrain = fractal_terrain(spec, max_cells=cells * cells)
         start, goal = (5.0, 5.0), (CELL_M * cells * 0.97, CELL_M * cells * 0.97)
+        t0 = time.perf_counter()
         hier = plan_candidates(terrain, start, goal, spec=PlannerSpec(mode="hierarchical"))
+        hier_s = time.perf_counter() - t0
+        t0 = time.perf_counter()
         exact = plan_candidates(terrain, start, goal, spec=PlannerSpec(mode="exact"))
+        exact_s = time.perf_counter() - t0
         if not exact.candidates:
             rows.append(
                 {
@@ -139,11 +145,13 @@ def quality(seeds: tuple[int, ...] = QUALITY_SEEDS, cells: int = 2048) -> list[d
             assert found is not None
             excess.append(graph.path_cost(cand.nodes, w) / found[0] - 1.0)
         xy = GridXY(terrain.rows, terrain.resolution_m)
-        matched = 0
+        matched = identical = 0
         for cand in exact.candidates:
             a = xy[cand.nodes[:, 0], cand.nodes[:, 1]]
             near = min(hausdorff_m(a, xy[k.nodes[:, 0], k.nodes[:, 1]]) for k in hier.candidates)
             matched += near <= exact.similarity_m
+            identical += any(np.array_equal(cand.nodes, k.nodes) for k in hier.candidates)
+        hier_paths = {p.nodes.tobytes() for p in hier.sweep.paths} if hier.sweep else set()
         rows.append(
             {
                 "seed": seed,
@@ -152,6 +160,14 @@ def quality(seeds: tuple[int, ...] = QUALITY_SEEDS, cells: int = 2048) -> list[d
                 "max_excess_pct": 100 * max(excess),
                 "mean_excess_pct": 100 * float(np.mean(excess)),
                 "exact_matched": matched,
+                "exact_identical": identical,
+                "exact_paths": len(exact.sweep.paths) if exact.sweep else 0,
+                "exact_paths_found": sum(
+                    p.nodes.tobytes() in hier_paths
+                    for p in (exact.sweep.paths if exact.sweep else [])
+                ),
+                "hier_wall_s": hier_s,
+                "exact_wall_s": exact_s,
                 "coarse_factor": hier.mode_info.get("coarse_factor"),
                 "hier_mode": hier.mode_info.get("mode"),
             }
@@ -222,8 +238,25 @@ def service_cases(dems: dict[int, Path]) -> None:
                 service.close()
 
 
+def print_quality() -> None:
+    print(
+        "\nquality, hierarchical vs exact, 2048² maps (cost excess on the full graph, same weights)"
+    )
+    for row in quality():
+        print(
+            "  "
+            + ", ".join(
+                f"{k} {v:.4f}" if isinstance(v, float) else f"{k} {v}" for k, v in row.items()
+            ),
+            flush=True,
+        )
+
+
 def main(argv: list[str] | None = None) -> None:
     argv = sys.argv[1:] if argv is None else argv
+    if "--quality" in argv:  # the quality figure alone
+        print_quality()
+        return
     big = "--big" in argv or os.environ.get("ROVERPATH_BENCH_8192") == "1"
     cases = [c for c in CASES if big or c[0] <= 4096]
     with open("/proc/loadavg") as fh:
@@ -253,16 +286,7 @@ def main(argv: list[str] | None = None) -> None:
                     flush=True,
                 )
         service_cases(dems)
-    print(
-        "\nquality, hierarchical vs exact, 2048² maps (cost excess on the full graph, same weights)"
-    )
-    for row in quality():
-        print(
-            "  "
-            + ", ".join(
-                f"{k} {v:.4f}" if isinstance(v, float) else f"{k} {v}" for k, v in row.items()
-            )
-        )
+    print_quality()
     with open("/proc/loadavg") as fh:
         print(f"load average at end: {fh.read().split()[:3]}")
 

@@ -1,14 +1,26 @@
-"""``planner.mode = hierarchical``: the coarse sweep, the corridor, the refined candidates.
+"""``planner.mode = hierarchical``: the coarse sweep, the corridor, the full-resolution sweep.
 
-The mechanics (block averaging, corridor tiles, the refinement search) are in
+The mechanics (block averaging, corridor tiles, corridor features) are in
 :mod:`roverpath.planning.hierarchical`; this module runs them in order and builds the same
 :class:`~roverpath.planning.planner.PlanningResult` as the exact planner, with the facts of the
-run under ``planner`` (``mode``, ``coarse_factor``, the corridor's size, widenings, fallbacks).
+run under ``planner`` (``mode``, ``coarse_factor``, the corridor's size, widenings, fallbacks):
+
+1. the exact sweep on the coarse level (the DEM block-averaged; a soil map by its costliest
+   class per block);
+2. one corridor around **every** distinct path of the coarse sweep;
+3. the whole weight sweep again at full resolution inside the corridor, with Eq. (4)'s N_* of
+   the whole map where that is affordable (:data:`MAP_NORMALISATION_CELLS`), and the same
+   candidate grouping as the exact planner. Where the corridor holds each weight's exact
+   optimum, the sweep's paths, and so the candidates, are the exact planner's;
+4. a corridor without a path, or with a sweep path running along its edge (where the corridor
+   may be what keeps it from a cheaper route), is widened: its radius doubled and the tiles
+   around those paths added, up to :data:`~roverpath.planning.hierarchical.MAX_WIDENINGS`
+   times.
 
 Where the coarse level cannot plan (its start or goal block is blocked or nodata, or it finds
-no connection) or no candidate has a path inside the widest corridor, the map is planned
-exactly when it is small enough (:data:`EXACT_FALLBACK_CELLS`),
-and otherwise the result has no candidates and a ``no_path`` reason saying what failed.
+no connection) or the widest corridor holds no path, the map is planned exactly when it is
+small enough (:data:`EXACT_FALLBACK_CELLS`), and otherwise the result has no candidates and a
+``no_path`` reason saying what failed.
 """
 
 from __future__ import annotations
@@ -16,31 +28,40 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from roverpath.errors import PlacementError
 from roverpath.planning import hierarchical as h
+from roverpath.planning.candidates import GridXY, group_candidates
 from roverpath.planning.features import HEADINGS
-from roverpath.planning.graph import TIE_BREAK_LENGTH_WEIGHT
 from roverpath.planning.planner import (
-    Candidate,
+    SOIL_NOTE,
     Endpoint,
     PlannerSpec,
     PlanningResult,
+    candidate_of,
     cell_of_point,
-    path_length_m,
     plan_candidates,
 )
-from roverpath.planning.smoothing import smoothed_path_xyz
-from roverpath.planning.sweep import SweepPath, SweepResult
+from roverpath.planning.soil_cost import SoilCost, soil_costs
+from roverpath.planning.sweep import SweepResult, parametric_sweep
 from roverpath.rover import Rover
 from roverpath.terrain.model import Terrain
+from roverpath.terrain.soil_map import SoilMap
+
+if TYPE_CHECKING:
+    from roverpath.dynamics.params import DynamicsParams
 
 #: Maps up to this many cells fall back to the exact planner when coarse-to-fine fails: its
 #: memory fits (docs/planning.md, "Planning at scale"), its time is minutes at worst.
 EXACT_FALLBACK_CELLS = 4096 * 4096
+#: Maps up to this many cells are normalised by the whole map's N_* (Eq. 4), as the exact
+#: planner is: one pass of the features over the map, stripe by stripe (memory of a few
+#: stripes; about the exact planner's feature time). Larger maps take the corridor's maxima,
+#: which makes the effective weights differ slightly from the exact planner's.
+MAP_NORMALISATION_CELLS = 2048 * 2048
 
 
 def _endpoint(terrain: Terrain, xy_m: tuple[float, float], which: str) -> Endpoint:
@@ -51,18 +72,18 @@ def _endpoint(terrain: Terrain, xy_m: tuple[float, float], which: str) -> Endpoi
     return Endpoint(requested_m=(x, y), node=(row, col), xyz_m=(float(px), float(py), z))
 
 
-def _check_usable(corridor: h.Corridor, end: Endpoint, which: str) -> None:
+def _check_usable(corridor: h.Corridor, end: Endpoint, which: str, soil_note: str) -> None:
     """The exact planner's refusal of a start or goal the rover cannot use, on the corridor."""
     lat = corridor.lattice
     row, col = end.node
-    node = int(lat.node_of(np.array([row]), np.array([col]))[0])
+    node = corridor.node(end.node)
     usable = node >= 0 and lat.open_bits[node] != 0
     if usable and which == "goal":
         inbound = 0
         for k, (dr, dc) in enumerate(HEADINGS):
-            u = int(lat.node_of(np.array([row - dr]), np.array([col - dc]))[0])
-            if 0 <= row - dr < lat.rows and 0 <= col - dc < lat.cols and u >= 0:
-                inbound += (int(lat.open_bits[u]) >> k) & 1
+            if 0 <= row - dr < lat.rows and 0 <= col - dc < lat.cols:
+                u = corridor.node((row - dr, col - dc))
+                inbound += (int(lat.open_bits[u]) >> k) & 1 if u >= 0 else 0
         usable = inbound > 0
     if not usable:
         verb = "leave" if which == "start" else "reach or stand on"
@@ -71,8 +92,8 @@ def _check_usable(corridor: h.Corridor, end: Endpoint, which: str) -> None:
             f"the rover cannot {verb} the {which} cell [{row}, {col}] at ({x:g}, {y:g}) m: "
             f"every heading is blocked there (roll or pitch over "
             f"{math.degrees(corridor.max_inclination_rad):g}°, or the rover's footprint "
-            "reaches off the map or onto nodata). Choose a flatter spot nearby, at least "
-            "half the rover's length from the map's edge.",
+            f"reaches off the map or onto nodata{soil_note}). Choose a flatter spot nearby, at "
+            "least half the rover's length from the map's edge.",
             field=f"{which}_m",
         )
 
@@ -84,9 +105,14 @@ def plan_hierarchical(
     rover: Rover,
     spec: PlannerSpec,
     *,
+    soil_map: SoilMap | None = None,
+    dynamics_params: DynamicsParams | None = None,
     should_stop: Callable[[], bool] | None = None,
 ) -> PlanningResult:
-    """Coarse sweep, corridor, refinement (module docstring)."""
+    """Coarse sweep, corridor, full-resolution sweep in the corridor (module docstring).
+
+    ``soil_map`` (the DEM's shape, checked by the caller) and ``dynamics_params`` as for
+    :func:`~roverpath.planning.planner.plan_candidates`."""
     start = _endpoint(terrain, start_m, "start")
     goal = _endpoint(terrain, goal_m, "goal")
     if start.node == goal.node:
@@ -98,6 +124,34 @@ def plan_hierarchical(
     factor = spec.coarse_factor or h.coarse_factor_for(terrain.shape)
     info: dict[str, Any] = {"mode": "hierarchical", "coarse_factor": factor}
     small = terrain.rows * terrain.cols <= EXACT_FALLBACK_CELLS
+    costs: dict[str, SoilCost] | None = None
+    soil: h.SoilLayer | None = None
+    soil_note = ""
+    if soil_map is not None:
+        costs = soil_costs(soil_map.soils_in_use, rover, dynamics_params)
+        soil_note = SOIL_NOTE
+        # one passable soil everywhere changes nothing (the exact planner's rule)
+        if not (soil_map.is_uniform and costs[soil_map.soils_in_use[0]].passable):
+            soil = h.soil_layer(soil_map, costs)
+
+    def result(
+        sweep: SweepResult | None, candidates: list, no_path: dict[str, Any] | None, **kw: Any
+    ) -> PlanningResult:
+        return PlanningResult(
+            terrain=terrain,
+            rover=rover,
+            spec=spec,
+            start=start,
+            goal=goal,
+            sweep=sweep,
+            candidates=candidates,
+            no_path=no_path,
+            normalisation=kw.get("normalisation", {}),
+            similarity_m=spec.similarity_m or rover.footprint_width_m,
+            soil_map=soil_map,
+            soil_costs=costs,
+            mode_info=info,
+        )
 
     def fall_back(reason: str) -> PlanningResult:
         if small:
@@ -107,22 +161,13 @@ def plan_hierarchical(
                 goal_m,
                 rover,
                 replace(spec, mode="exact"),
+                soil_map=soil_map,
+                dynamics_params=dynamics_params,
                 should_stop=should_stop,
             )
             return replace(exact, mode_info={"mode": "exact", "fallback": reason})
-        return PlanningResult(
-            terrain=terrain,
-            rover=rover,
-            spec=spec,
-            start=start,
-            goal=goal,
-            sweep=None,
-            candidates=[],
-            no_path={"reason": reason},
-            normalisation={},
-            similarity_m=spec.similarity_m or rover.footprint_width_m,
-            mode_info={**info, "fallback": None},
-        )
+        info["fallback"] = None
+        return result(None, [], {"reason": reason})
 
     if min(terrain.shape) // factor < h.MIN_COARSE_SIDE_CELLS:
         return fall_back(
@@ -145,6 +190,8 @@ def plan_hierarchical(
             coarse_xy(goal.node),
             rover,
             replace(spec, mode="exact"),
+            soil_map=None if soil_map is None else h.block_soil(soil_map, factor, costs or {}),
+            dynamics_params=dynamics_params,
             should_stop=should_stop,
         )
     except PlacementError as exc:
@@ -152,89 +199,72 @@ def plan_hierarchical(
     if coarse_plan.sweep is None or not coarse_plan.candidates:
         reason = (coarse_plan.no_path or {}).get("reason", "no path")
         return fall_back(f"the coarse level ({factor}× cells) finds no path: {reason}")
+    info["coarse_paths"] = len(coarse_plan.sweep.paths)
+    info["coarse_dijkstra_runs"] = coarse_plan.sweep.dijkstra_runs
 
+    normalisation = None
+    if terrain.rows * terrain.cols <= MAP_NORMALISATION_CELLS:
+        normalisation = h.map_normalisation(terrain, rover, soil)
+    info["normalisation_of"] = "map" if normalisation is not None else "corridor"
     radius = h.corridor_radius_for(factor)
-    coarse_paths = [c.nodes for c in coarse_plan.candidates]
-    refined: dict[str, tuple[float, np.ndarray]] = {}
+    coarse_paths = [p.nodes for p in coarse_plan.sweep.paths]
+    extra = np.zeros(h.tile_grid_shape(terrain.shape), dtype=bool)  # tiles added by widening
     widened = 0
     while True:
-        mask = h.corridor_tiles(coarse_paths, factor, radius, terrain.shape)
-        corridor = h.build_corridor(terrain, rover, mask, radius)
-        _check_usable(corridor, start, "start")
-        _check_usable(corridor, goal, "goal")
-        refined = {}
-        for cand in coarse_plan.candidates:
-            w = spec.sweep.weights(cand.planning_cost_w_l).vector()
-            found = h.refine(corridor, start.node, goal.node, w)
-            if found is not None:
-                refined[cand.label] = found
-        if len(refined) == len(coarse_plan.candidates) or widened >= h.MAX_WIDENINGS:
+        mask = h.corridor_tiles(coarse_paths, factor, radius, terrain.shape) | extra
+        corridor = h.build_corridor(
+            terrain, rover, mask, radius, soil=soil, normalisation=normalisation
+        )
+        _check_usable(corridor, start, "start", soil_note)
+        _check_usable(corridor, goal, "goal", soil_note)
+        sweep = parametric_sweep(
+            corridor,
+            spec.sweep,
+            corridor.node(start.node),
+            corridor.node(goal.node),
+            should_stop=should_stop,
+        )
+        along_edge = (
+            [p.nodes for p in sweep.paths if h.touches_edge(corridor, p.nodes)]
+            if sweep is not None
+            else []
+        )
+        if (sweep is not None and not along_edge) or widened >= h.MAX_WIDENINGS:
             break
         radius *= 2
         widened += 1
+        if along_edge:
+            extra |= h.corridor_tiles(along_edge, 1, radius, terrain.shape)
     info.update(
         corridor_radius_cells=radius,
         corridor_tiles=corridor.tiles,
         corridor_cells=corridor.cells,
         widened=widened,
-        dropped=[c.label for c in coarse_plan.candidates if c.label not in refined],
+        paths_along_corridor_edge=len(along_edge),
     )
-    if not refined:
+    if sweep is None:
         return fall_back(
-            f"no candidate of the coarse level ({factor}× cells) has a full-resolution path "
-            f"inside its corridor, even widened to {radius} cells: the coarse level saw a "
+            f"the corridor around the coarse level's ({factor}× cells) paths holds no "
+            f"full-resolution path, even widened to {radius} cells: the coarse level saw a "
             "passage the full-resolution map does not have."
         )
-
+    similarity = spec.similarity_m if spec.similarity_m is not None else rover.footprint_width_m
+    groups = group_candidates(
+        sweep,
+        GridXY(terrain.rows, terrain.resolution_m),
+        similarity_m=similarity,
+        max_candidates=spec.max_candidates,
+    )
     spacing = spec.resample_spacing_m or min(0.5 * terrain.resolution_m, 0.1)
-    candidates: list[Candidate] = []
-    for cand in coarse_plan.candidates:
-        if cand.label not in refined:
-            continue
-        _, nodes = refined[cand.label]
-        w = spec.sweep.weights(cand.planning_cost_w_l).vector().copy()
-        w[3] += TIE_BREAK_LENGTH_WEIGHT
-        x, y = terrain.node_xy_m(nodes[:, 0], nodes[:, 1])
-        z = terrain.elevation_m[nodes[:, 0], nodes[:, 1]]
-        candidates.append(
-            replace(
-                cand,
-                nodes=nodes,
-                path_xyz_m=np.column_stack([x, y, z]).astype(np.float64),
-                smoothed_xyz_m=np.round(smoothed_path_xyz(terrain, nodes, spacing), 6),
-                length_m=path_length_m(terrain, nodes),
-                planning_cost=float(h.path_sums(corridor, nodes) @ w),
-                terrain_index=h.path_terrain_index(corridor, nodes),
-            )
+    candidates = [
+        candidate_of(
+            terrain,
+            sweep,
+            grp,
+            spacing,
+            path_cost=corridor.path_cost,
+            terrain_index=corridor.terrain_index,
         )
-    # the sweep's paths, in full-resolution cells (the centre cell of each coarse block)
-    sweep = coarse_plan.sweep
-    fine_sweep = SweepResult(
-        spec=sweep.spec,
-        w_l_values=sweep.w_l_values,
-        point_path_ids=sweep.point_path_ids,
-        paths=[
-            SweepPath(
-                path_id=p.path_id,
-                nodes=h.coarse_to_fine_nodes(p.nodes, factor, terrain.shape),
-                feature_sums=p.feature_sums,
-                point_indices=p.point_indices,
-            )
-            for p in sweep.paths
-        ],
-        dijkstra_runs=sweep.dijkstra_runs,
-        point_costs=sweep.point_costs,
-    )
-    return PlanningResult(
-        terrain=terrain,
-        rover=rover,
-        spec=spec,
-        start=start,
-        goal=goal,
-        sweep=fine_sweep,
-        candidates=candidates,
-        no_path=None,
-        normalisation=corridor.normalisation,
-        similarity_m=coarse_plan.similarity_m,
-        mode_info=info,
-    )
+        for grp in groups
+    ]
+    return result(sweep, candidates, None, normalisation=corridor.normalisation)

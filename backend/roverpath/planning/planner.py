@@ -36,6 +36,8 @@ if TYPE_CHECKING:
     from roverpath.dynamics.params import DynamicsParams
 
 MAX_CANDIDATES_LIMIT = 26
+#: What the placement and no-path messages add when a soil map can block cells.
+SOIL_NOTE = ", or soil the rover cannot drive on"
 #: Candidates kept when a request names no ``max_candidates``.
 DEFAULT_MAX_CANDIDATES = 6
 #: ``planner.mode`` values: the exact full-resolution sweep, coarse-to-fine, or by size.
@@ -297,33 +299,34 @@ def plan_candidates(
     """
     rover = rover or Rover()
     spec = spec or PlannerSpec()
+    if soil_map is not None and soil_map.shape != terrain.shape:
+        raise InputError(
+            f"the soil map is {soil_map.shape[0]}×{soil_map.shape[1]} cells but the DEM is "
+            f"{terrain.rows}×{terrain.cols}; they must have the same grid.",
+            field="soil_map",
+        )
     if spec.mode == "hierarchical" or (
-        spec.mode == "auto"
-        and soil_map is None
-        and terrain.rows * terrain.cols > AUTO_HIERARCHICAL_CELLS
+        spec.mode == "auto" and terrain.rows * terrain.cols > AUTO_HIERARCHICAL_CELLS
     ):
-        if soil_map is not None:
-            raise InputError(
-                "the hierarchical planner does not take a soil map yet; use planner mode "
-                "exact (or auto) with a soil map.",
-                field="mode",
-            )
         from roverpath.planning.coarse_to_fine import plan_hierarchical
 
-        return plan_hierarchical(terrain, start_m, goal_m, rover, spec, should_stop=should_stop)
+        return plan_hierarchical(
+            terrain,
+            start_m,
+            goal_m,
+            rover,
+            spec,
+            soil_map=soil_map,
+            dynamics_params=dynamics_params,
+            should_stop=should_stop,
+        )
     features = compute_edge_features(terrain, rover)
     costs: dict[str, SoilCost] | None = None
     soil_note = ""
     if soil_map is not None:
-        if soil_map.shape != terrain.shape:
-            raise InputError(
-                f"the soil map is {soil_map.shape[0]}×{soil_map.shape[1]} cells but the DEM is "
-                f"{terrain.rows}×{terrain.cols}; they must have the same grid.",
-                field="soil_map",
-            )
         costs = soil_costs(soil_map.soils_in_use, rover, dynamics_params)
         features = _apply_soil_map(features, terrain, rover, soil_map, costs)
-        soil_note = ", or soil the rover cannot drive on"
+        soil_note = SOIL_NOTE
     graph = build_graph(features)
     start = locate_endpoint(terrain, graph, start_m, "start", soil_note=soil_note)
     goal = locate_endpoint(terrain, graph, goal_m, "goal", soil_note=soil_note)
@@ -365,7 +368,17 @@ def plan_candidates(
         max_candidates=spec.max_candidates,
     )
     spacing = spec.resample_spacing_m or min(0.5 * terrain.resolution_m, 0.1)
-    candidates = [_candidate(terrain, graph, sweep, grp, spacing) for grp in groups]
+    candidates = [
+        candidate_of(
+            terrain,
+            sweep,
+            grp,
+            spacing,
+            path_cost=graph.path_cost,
+            terrain_index=lambda nodes: _terrain_index(graph, nodes),
+        )
+        for grp in groups
+    ]
     return result(sweep, candidates, None)
 
 
@@ -392,13 +405,18 @@ def _apply_soil_map(
     )
 
 
-def _candidate(
+def candidate_of(
     terrain: Terrain,
-    graph: PlanningGraph,
     sweep: SweepResult,
     group: CandidateGroup,
     spacing_m: float,
+    *,
+    path_cost: Callable[[NDArray[np.int64], NDArray[np.float64]], float],
+    terrain_index: Callable[[NDArray[np.int64]], dict[str, float]],
 ) -> Candidate:
+    """The candidate of a group: its representative's path, smoothed, its weight ranges
+    (Table 1), its Eq. (4) cost at its middle sweep point by ``path_cost`` and its static
+    indices by ``terrain_index`` (the whole map's graph, or the coarse-to-fine corridor)."""
     rep = group.representative
     nodes = rep.nodes
     points = list(group.point_indices)
@@ -428,9 +446,9 @@ def _candidate(
         # rounded as the JSON holds it, so that a run from the JSON (the service) is this run
         smoothed_xyz_m=np.round(smoothed_path_xyz(terrain, nodes, spacing_m), 6),
         length_m=path_length_m(terrain, nodes),
-        planning_cost=graph.path_cost(nodes, w_mid.vector()),
+        planning_cost=path_cost(nodes, w_mid.vector()),
         planning_cost_w_l=w_mid.w_l,
-        terrain_index=_terrain_index(graph, nodes),
+        terrain_index=terrain_index(nodes),
     )
 
 

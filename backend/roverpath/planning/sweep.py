@@ -36,6 +36,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -49,6 +50,7 @@ from roverpath.planning.graph import (
     shortest_path,
 )
 from roverpath.planning.grid_search import GridSearch
+from roverpath.planning.lattice import Lattice
 
 MAX_SWEEP_POINTS = 10_001
 # two costs this close (relative) are the same number: Dijkstra's and our own summation differ
@@ -213,12 +215,28 @@ def fields_for(n_nodes: int) -> int:
     return LARGE_MAP_FIELDS if n_nodes > LARGE_MAP_NODES else 4
 
 
+class TiledGraph(Protocol):
+    """A graph on a tiled lattice the sweep can search (the coarse-to-fine planner's corridor,
+    :class:`~roverpath.planning.hierarchical.Corridor`): its nodes are the lattice's."""
+
+    @property
+    def lattice(self) -> Lattice: ...
+
+    @property
+    def normalisation(self) -> dict[str, float]: ...
+
+    @property
+    def n_nodes(self) -> int: ...
+
+    def path_feature_sums(self, nodes: NDArray[np.int64]) -> NDArray[np.float64]: ...
+
+
 def _key(nodes: NDArray[np.int64]) -> bytes:
     return np.ascontiguousarray(nodes, dtype=np.int64).tobytes()
 
 
 def parametric_sweep(
-    graph: PlanningGraph,
+    graph: PlanningGraph | TiledGraph,
     spec: SweepSpec,
     start: int,
     goal: int,
@@ -236,6 +254,9 @@ def parametric_sweep(
     ``n_fields`` backward fields (None: :func:`fields_for`) are computed ``threads`` at a time
     (the compiled kernel releases the GIL); the result depends on neither.
 
+    ``graph`` is the whole map's or a :class:`TiledGraph` (``start`` and ``goal`` are then its
+    lattice's node indices); the paths are ``(n, 2)`` map [row, col] either way.
+
     Returns None when the goal cannot be reached from the start at all (the blocked edges do not
     depend on the weights, so then no weight set has a path). ``should_stop`` is asked before
     each search; when it answers True the sweep raises
@@ -249,7 +270,10 @@ def parametric_sweep(
     w0, w1 = spec.affine()
     if n_fields is None:
         n_fields = fields_for(graph.n_nodes)
-    search = GridSearch(graph, w0, w1)
+    if isinstance(graph, PlanningGraph):
+        search = GridSearch(graph, w0, w1)
+    else:
+        search = GridSearch(None, w0, w1, lattice=graph.lattice, normalisation=graph.normalisation)
     tie = np.array([0.0, 0.0, 0.0, TIE_BREAK_LENGTH_WEIGHT])
     grid = spec.w_l_values()
     known: dict[bytes, NDArray[np.int64]] = {}
@@ -342,7 +366,7 @@ def brute_force_sweep(
 
 
 def _assemble(
-    graph: PlanningGraph,
+    graph: PlanningGraph | TiledGraph,
     spec: SweepSpec,
     grid: NDArray[np.float64],
     chosen: list[NDArray[np.int64]],
