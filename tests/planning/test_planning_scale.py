@@ -10,6 +10,7 @@ rover smaller than one cell.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -18,14 +19,16 @@ from roverpath.api.schemas import PlannerOptions
 from roverpath.errors import InputError
 from roverpath.planning import PlannerSpec, plan_candidates
 from roverpath.planning import hierarchical as h
-from roverpath.planning.features import HEADINGS, compute_edge_features
+from roverpath.planning.features import HEADINGS, compute_edge_features, with_soil_effort
 from roverpath.planning.graph import build_graph, shortest_path
 from roverpath.planning.grid_search import GridSearch
 from roverpath.planning.lattice import tabulate_kernel
+from roverpath.planning.soil_cost import soil_costs
 from roverpath.planning.sweep import SweepSpec, brute_force_sweep, parametric_sweep
 from roverpath.rover import Rover
 from roverpath.terrain.fractal import FractalSpec, fractal_terrain
 from roverpath.terrain.model import make_terrain
+from roverpath.terrain.soil_map import make_soil_map
 
 ROVER = Rover()
 
@@ -318,3 +321,156 @@ def test_request_planner_mode_reaches_the_spec() -> None:
     assert planning_inputs({"start_m": [1.0, 1.0], "goal_m": [7.0, 7.0]}).spec.mode == "auto"
     with pytest.raises(InputError, match="planner mode"):
         planning_inputs({**request, "planner": {"mode": "fast"}})
+
+
+def assert_same_plan(hier, exact) -> None:  # type: ignore[no-untyped-def]
+    """The hierarchical plan is the exact one: the same distinct sweep paths, each sweep point
+    on the same path, the same candidates node for node with the same costs."""
+    assert hier.to_dict()["planner"]["mode"] == "hierarchical"
+    assert hier.normalisation == exact.normalisation
+    assert len(hier.sweep.paths) == len(exact.sweep.paths)
+    for a, b in zip(hier.sweep.paths, exact.sweep.paths, strict=True):
+        np.testing.assert_array_equal(a.nodes, b.nodes)
+    np.testing.assert_array_equal(hier.sweep.point_path_ids, exact.sweep.point_path_ids)
+    assert [c.label for c in hier.candidates] == [c.label for c in exact.candidates]
+    for a, b in zip(hier.candidates, exact.candidates, strict=True):
+        np.testing.assert_array_equal(a.nodes, b.nodes)
+        assert a.path_ids == b.path_ids and a.weights == b.weights
+        assert a.planning_cost == pytest.approx(b.planning_cost, rel=1e-12)
+        assert a.terrain_index == b.terrain_index
+
+
+def test_hierarchical_candidate_set_is_the_exact_one() -> None:
+    """Issue 14: the coarse sweep's candidates, refined one weight each, were other paths than
+    the exact planner's. The whole sweep now runs again at full resolution in the corridor,
+    normalised by the whole map's N_*: where the corridor holds every exact sweep path (this
+    map does) the plan is the exact planner's."""
+    terrain = fractal_terrain(FractalSpec(size_m=64.0, nodes=400, sigma_m=1.0, seed=3))
+    start, goal = (3.0, 3.0), (60.0, 60.0)
+    hier = plan_candidates(terrain, start, goal, spec=PlannerSpec(mode="hierarchical"))
+    exact = plan_candidates(terrain, start, goal, spec=PlannerSpec(mode="exact"))
+    assert hier.mode_info["normalisation_of"] == "map" and hier.mode_info["widened"] == 0
+    assert len(exact.candidates) == 6
+    assert_same_plan(hier, exact)
+
+
+def test_map_normalisation_is_the_features_normalisation() -> None:
+    terrain = rough_map(nodes=150)
+    expected = compute_edge_features(terrain, ROVER).normalisation()
+    assert h.map_normalisation(terrain, ROVER, stripe_rows=37) == expected
+
+
+def averaged_away_wall_map():  # type: ignore[no-untyped-def]
+    """Flat 0.1 m cells, 200², and a wall across the straight route: a washboard of columns
+    90–109 at +1 m and −1 m in turn (the rover's contact points cannot span it under 15°),
+    open only at rows 8–39. Every 2 × 2 block holds one cell of each sign, so the coarse level
+    sees flat ground and goes straight, and the first corridors hold no way across."""
+    z = np.zeros((200, 200))
+    z[:, 90:110:2] = 1.0
+    z[:, 91:110:2] = -1.0
+    z[8:40, 90:110] = 0.0
+    return make_terrain(z, 0.1, "npy")
+
+
+def test_a_wall_the_coarse_level_averages_away_widens_the_corridor() -> None:
+    terrain = averaged_away_wall_map()
+    start, goal = (2.0, 10.0), (18.0, 10.0)  # row 99, both sides of the wall
+    spec = PlannerSpec(mode="hierarchical", coarse_factor=2)
+    coarse = h.block_mean(terrain, 2)
+    assert np.all(coarse.elevation_m == 0.0)
+    hier = plan_candidates(terrain, start, goal, spec=spec)
+    planner = hier.to_dict()["planner"]
+    assert planner["mode"] == "hierarchical"  # not the exact fallback
+    assert planner["widened"] >= 1 and planner["corridor_radius_cells"] > 12
+    assert hier.candidates
+    for cand in hier.candidates:
+        crossing = cand.nodes[(cand.nodes[:, 1] >= 90) & (cand.nodes[:, 1] < 110)]
+        assert len(crossing) and np.all((crossing[:, 0] >= 8) & (crossing[:, 0] < 40))
+    exact = plan_candidates(terrain, start, goal, spec=replace(spec, mode="exact"))
+    graph = build_graph(compute_edge_features(terrain, ROVER))
+    s = hier.start.node[0] * 200 + hier.start.node[1]
+    g = hier.goal.node[0] * 200 + hier.goal.node[1]
+    assert exact.goal.node == hier.goal.node
+    for cand in hier.candidates:
+        w = SweepSpec().weights(cand.planning_cost_w_l).vector()
+        best = shortest_path(graph, graph.edge_costs(w), s, g)
+        assert best is not None
+        assert graph.path_cost(cand.nodes, w) == pytest.approx(best.cost, rel=1e-9)
+
+
+HEAVY = Rover().with_overrides(name="heavy", mass_kg=400.0)
+FIRM, LOOSE = "lete-sand", "lunar-regolith-simulant"  # LOOSE cannot carry HEAVY
+
+
+def banded_soil(terrain):  # type: ignore[no-untyped-def]
+    """Firm soil with a band of loose soil the heavy rover cannot drive on across the middle
+    of the map, open at columns 150–229 only (the no-soil routes cross at 127–202)."""
+    classes = np.zeros(terrain.shape, dtype=np.uint8)
+    classes[190:215, :150] = 1
+    classes[190:215, 230:] = 1
+    return make_soil_map(classes, {0: FIRM, 1: LOOSE}, terrain)
+
+
+def test_block_soil_takes_the_costliest_class_of_each_block() -> None:
+    terrain = make_terrain(np.zeros((5, 6)), 1.0, "npy")
+    classes = np.zeros((5, 6), dtype=np.uint8)
+    classes[0, 1] = 1  # one loose cell in block (0, 0)
+    classes[4, 5] = 1  # in the partial block (2, 2)
+    soil_map = make_soil_map(classes, {0: FIRM, 1: LOOSE}, terrain)
+    coarse = h.block_soil(soil_map, 2, soil_costs((FIRM, LOOSE), HEAVY))
+    expected = np.zeros((3, 3), dtype=np.uint8)
+    expected[0, 0] = expected[2, 2] = 1
+    np.testing.assert_array_equal(coarse.classes, expected)
+    assert coarse.resolution_m == 2.0 and coarse.legend == {0: FIRM, 1: LOOSE}
+
+
+def test_a_corridor_of_every_tile_has_the_whole_map_soil_effort() -> None:
+    """The window form of the soil effort (factors and closed edges) is the whole map's."""
+    terrain = rough_map(nodes=150, holes=False)
+    classes = np.zeros(terrain.shape, dtype=np.uint8)
+    classes[20:40, 30:90] = 1
+    classes[100:103, :] = 2
+    soil_map = make_soil_map(classes, {0: FIRM, 1: "dry-sand", 2: LOOSE}, terrain)
+    costs = soil_costs(soil_map.soils_in_use, HEAVY)
+    layer = h.soil_layer(soil_map, costs)
+    rows_of, _ = soil_map.table()
+    whole = with_soil_effort(
+        compute_edge_features(terrain, HEAVY),
+        HEAVY,
+        terrain.resolution_m,
+        layer.factor_of[rows_of],
+        layer.blocked_of[rows_of],
+    )
+    mask = np.ones(h.tile_grid_shape(terrain.shape), dtype=bool)
+    corridor = h.build_corridor(terrain, HEAVY, mask, radius=0, soil=layer)
+    rows, cols = np.indices(terrain.shape)
+    idx = corridor.lattice.node_of(rows.ravel(), cols.ravel())
+    np.testing.assert_array_equal(corridor.lattice.open_bits[idx], whole.open_bits.ravel())
+    assert whole.length_factor is not None
+    for o in range(4):
+        np.testing.assert_array_equal(
+            corridor.lattice.length_factor[idx, o], whole.length_factor[o].ravel()
+        )
+    assert corridor.normalisation == build_graph(whole).normalisation
+    assert h.map_normalisation(terrain, HEAVY, layer) == corridor.normalisation
+
+
+def test_hierarchical_with_a_soil_map_is_the_exact_plan() -> None:
+    """A soil map on both levels: the coarse level by its costliest class per block, the
+    corridor by the full map; here the plan equals the exact planner's with the same map."""
+    terrain = fractal_terrain(FractalSpec(size_m=64.0, nodes=400, sigma_m=1.0, seed=3))
+    soil_map = banded_soil(terrain)
+    start, goal = (3.0, 3.0), (60.0, 60.0)
+    hier = plan_candidates(
+        terrain, start, goal, HEAVY, PlannerSpec(mode="hierarchical"), soil_map=soil_map
+    )
+    exact = plan_candidates(
+        terrain, start, goal, HEAVY, PlannerSpec(mode="exact"), soil_map=soil_map
+    )
+    assert hier.to_dict()["planner"]["soil"]["costs"][LOOSE]["passable"] is False
+    assert_same_plan(hier, exact)
+    for cand in hier.candidates:  # no candidate crosses the band
+        on_band = (cand.nodes[:, 0] >= 190) & (cand.nodes[:, 0] < 215)
+        assert on_band.any() and np.all(
+            (cand.nodes[on_band, 1] >= 150) & (cand.nodes[on_band, 1] < 230)
+        )
