@@ -378,3 +378,43 @@ def test_plan_on_a_terrain_stored_before_tiles_is_checked_and_stored(
     )
     assert store.terrains.tiles_fetched == 1  # the one blob, decoded once
     assert store.plans.get(record.id) is not None
+
+
+def test_block_means_from_the_tiles_are_the_whole_grid_ones_one_tile_row_at_a_time(
+    store: Store, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``max_side`` decimation (GET …/elevation?max_side=N) from the stored tiles: the same
+    block means bit for bit as the whole-array reference (partial blocks, an all-nodata
+    block), each tile fetched once, and never more than one row of tiles decoded at once."""
+    from roverpath.terrain.decimate import block_mean
+
+    terrain = _terrain()
+    tid = store.terrains.save(terrain).id
+    grid = TileGrid(terrain.rows, terrain.cols, TILE)
+    reads: list[tuple[int, int, int, int]] = []
+    fill = store.terrains._fill
+
+    def counted(key, grid_meta, owner, out, window, cache_tiles):  # type: ignore[no-untyped-def]
+        reads.append(window)
+        return fill(key, grid_meta, owner, out, window, cache_tiles)
+
+    monkeypatch.setattr(store.terrains, "_fill", counted)
+    for step in (2, 3, 4, 7, 16, 53):
+        reads.clear()
+        before = store.terrains.tiles_fetched
+        got = store.terrains.block_mean(tid, step)
+        assert got is not None
+        expected = block_mean(terrain.elevation_m, step)
+        assert np.array_equal(_bits(got), _bits(expected)), step
+        assert store.terrains.tiles_fetched - before == grid.count
+        assert reads == [grid.bounds(ti, 0)[:2] + (0, terrain.cols) for ti in range(grid.tile_rows)]
+    assert np.isnan(store.terrains.block_mean(tid, 2)).any()  # the hole's blocks  # type: ignore[arg-type]
+    assert store.terrains.block_mean(uuid.uuid4().hex, 2) is None
+
+
+def test_block_means_of_a_terrain_deleted_midway_are_none(store: Store) -> None:
+    terrain = _terrain()
+    tid = store.terrains.save(terrain).id
+    key = store.terrains.ctx.keys.terrain(tid)
+    store.terrains.ctx.redis.hdel(key, "tile:2:0")  # as if it expired between two bands
+    assert store.terrains.block_mean(tid, 4) is None

@@ -31,6 +31,7 @@ from roverpath.services.idempotency import Idempotency, fingerprint
 from roverpath.store import Store, TerrainRecord
 from roverpath.store.keys import ID_PATTERN
 from roverpath.terrain import Terrain
+from roverpath.terrain.decimate import Decimated, decimated, decimation_step
 from roverpath.terrain.fractal import DEFAULT_DEMO_SPEC, FractalSpec, Hill
 from roverpath.terrain.io import refuse_label_references
 from roverpath.terrain.window import ReadWindow
@@ -238,6 +239,21 @@ class TerrainService:
         if pieces is None:
             raise NotFoundError(unknown_terrain(terrain_id))
         return pieces
+
+    def decimated(self, terrain_id: str, max_side: int) -> Decimated:
+        """The caller's terrain as block means at most ``max_side`` cells a side
+        (:func:`roverpath.terrain.decimate.decimate`), computed from its tiles one row of
+        tiles at a time (:meth:`~roverpath.store.terrains.TerrainRepository.block_mean`), so
+        the whole grid is never decoded here; NotFoundError when it does not exist, is
+        another's, or goes meanwhile."""
+        record = self.get(terrain_id).record
+        rows, cols = int(record["rows"]), int(record["cols"])
+        d = float(record["resolution_m"])
+        step = decimation_step(rows, cols, max_side)
+        z = self.store.terrains.block_mean(terrain_id, step)
+        if z is None:
+            raise NotFoundError(unknown_terrain(terrain_id))
+        return decimated(z, d, step)
 
     def delete(self, terrain_id: str) -> None:
         """Delete the caller's terrain and its soil maps, freeing their storage; ConflictError

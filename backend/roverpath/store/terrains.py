@@ -59,6 +59,7 @@ from roverpath.store.tiles import (
     storage_dtype,
     tile_field,
 )
+from roverpath.terrain.decimate import block_mean, block_mean_of_bands
 from roverpath.terrain.frames import window_origin_m
 from roverpath.terrain.model import Terrain
 from roverpath.terrain.soil_map import SoilMap
@@ -521,6 +522,46 @@ class TerrainRepository:
                 yield band.tobytes()
 
         return pieces()
+
+    def block_mean(self, terrain_id: str, step: int) -> NDArray[np.float64] | None:
+        """:func:`roverpath.terrain.decimate.block_mean` of the terrain's elevations, read one
+        row of tiles at a time (each tile fetched once, and only that row's decoded tiles held
+        beside the result): a reader's memory is one band of the grid, not the grid. None when
+        the terrain is gone (also when it goes midway). A terrain stored before tiles is
+        decoded whole."""
+        key = self.ctx.keys.terrain(terrain_id)
+        meta = self._meta(key)
+        if meta is None:
+            return None
+        grid, owner = meta
+        rows, cols = int(grid["rows"]), int(grid["cols"])
+        whole = self._cached_whole(key, owner)
+        if whole is None and "tile_cells" not in grid:
+            whole = self._load_blob(key, grid)
+            if whole is None:
+                return None
+        if whole is not None:
+            return block_mean(whole.elevation_m, step)
+        tiles = TileGrid(rows, cols, int(grid["tile_cells"]))
+        gone = False
+
+        def bands() -> Iterator[NDArray[np.float64]]:
+            nonlocal gone
+            for ti in range(tiles.tile_rows):
+                r0, r1, _, _ = tiles.bounds(ti, 0)
+                band = np.empty((r1 - r0, cols), dtype=np.float64)
+                if not self._fill(key, grid, owner, band, (r0, r1, 0, cols), False):
+                    gone = True
+                    return
+                yield band
+
+        try:
+            out = block_mean_of_bands(bands(), rows, cols, step)
+        except ValueError:
+            if gone:
+                return None
+            raise
+        return out
 
     def renew(self, pipe: Pipeline, terrain_id: str, soil_map_ids: list[str]) -> None:
         """Queue on ``pipe`` a full ``terrain_ttl_s`` for the terrain, its soil-map index and

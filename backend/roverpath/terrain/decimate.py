@@ -20,6 +20,7 @@ gives it (it may lie up to (step − 1)/2 cells past the source's last cell cent
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -60,6 +61,13 @@ def block_mean(elevation_m: FloatArray, step: int) -> FloatArray:
     pad_north = out_rows * step - rows  # partial blocks: north row and east column
     padded = np.full((out_rows * step, out_cols * step), np.nan)
     padded[pad_north:, :cols] = z
+    return _block_rows(padded, step)
+
+
+def _block_rows(padded: FloatArray, step: int) -> FloatArray:
+    """The block means of whole rows of blocks: ``padded`` is ``(k·step, out_cols·step)``,
+    NaN where a block has no cell."""
+    out_rows, out_cols = padded.shape[0] // step, padded.shape[1] // step
     blocks = padded.reshape(out_rows, step, out_cols, step)
     finite = np.isfinite(blocks)
     count = finite.sum(axis=(1, 3))
@@ -68,9 +76,49 @@ def block_mean(elevation_m: FloatArray, step: int) -> FloatArray:
         return np.where(count > 0, total / np.maximum(count, 1), np.nan)
 
 
+def block_mean_of_bands(bands: Iterable[FloatArray], rows: int, cols: int, step: int) -> FloatArray:
+    """:func:`block_mean` of a ``rows × cols`` grid handed over as bands of whole rows, north
+    to south (any heights that add up to ``rows``): each row of blocks is reduced as soon as
+    its cells are in, so no more than one band and one row of blocks are held at a time (the
+    grid itself never is). The same numbers as :func:`block_mean` of the whole grid (tested).
+    ValueError when the bands do not add up to the grid."""
+    out_rows, out_cols = -(-rows // step), -(-cols // step)
+    pad_north = out_rows * step - rows
+    out = np.empty((out_rows, out_cols))
+    pending = np.full((step, out_cols * step), np.nan)  # the row of blocks being filled
+    filled = pad_north  # rows of ``pending`` holding cells (the padding counts as filled)
+    done = 0  # rows of blocks reduced
+    seen = 0
+    for band in bands:
+        band = np.asarray(band, dtype=np.float64)
+        if band.ndim != 2 or band.shape[1] != cols or seen + band.shape[0] > rows:
+            raise ValueError(f"a band of shape {band.shape} does not continue the grid")
+        seen += band.shape[0]
+        i = 0
+        while i < band.shape[0]:
+            take = min(step - filled, band.shape[0] - i)
+            pending[filled : filled + take, :cols] = band[i : i + take]
+            filled += take
+            i += take
+            if filled == step:
+                out[done] = _block_rows(pending, step)[0]
+                done += 1
+                pending[:, :cols] = np.nan
+                filled = 0
+    if seen != rows:
+        raise ValueError(f"the bands hold {seen} rows, not the grid's {rows}")
+    return out
+
+
 def decimate(elevation_m: FloatArray, resolution_m: float, max_side: int | None) -> Decimated:
     """The grid at most ``max_side`` cells on a side (the grid itself when it already fits)."""
     rows, cols = np.shape(elevation_m)
     step = decimation_step(rows, cols, max_side)
+    return decimated(block_mean(elevation_m, step), resolution_m, step)
+
+
+def decimated(block_means: FloatArray, resolution_m: float, step: int) -> Decimated:
+    """The :class:`Decimated` grid of ``block_means`` (:func:`block_mean` of a DEM of cell
+    size ``resolution_m`` by ``step``): its cell size and offset (module docstring)."""
     half = (step - 1) / 2 * resolution_m
-    return Decimated(block_mean(elevation_m, step), resolution_m * step, step, (half, half))
+    return Decimated(block_means, resolution_m * step, step, (half, half))

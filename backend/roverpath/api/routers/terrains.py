@@ -219,8 +219,12 @@ def get_elevation(
                 "X-Elevation-Offset-M": "0.0,0.0",
             },
         )
-    terrain = service.load(terrain_id)
-    grid = decimate(terrain.elevation_m, terrain.resolution_m, max_side)
+    if whole:
+        terrain = service.load(terrain_id)
+        grid = decimate(terrain.elevation_m, terrain.resolution_m, None)
+    else:  # block means from the stored tiles, one row of tiles at a time
+        assert max_side is not None
+        grid = service.decimated(terrain_id, max_side)
     if format == "npy":
         buffer = io.BytesIO()
         np.save(buffer, np.asarray(grid.elevation_m), allow_pickle=False)
@@ -242,7 +246,7 @@ def get_elevation(
         "rows": int(z.shape[0]),
         "cols": int(z.shape[1]),
         "resolution_m": grid.resolution_m,
-        "origin_m": list(terrain.origin_m),
+        "origin_m": list(record.record.get("origin_m") or [0.0, 0.0]),
         "step": grid.step,
         "offset_m": list(grid.offset_m),
         "z_min_m": record.record["z_min_m"],
