@@ -407,8 +407,10 @@ def test_block_means_from_the_tiles_are_the_whole_grid_ones_one_tile_row_at_a_ti
         expected = block_mean(terrain.elevation_m, step)
         assert np.array_equal(_bits(got), _bits(expected)), step
         assert store.terrains.tiles_fetched - before == grid.count
-        assert reads == [grid.bounds(ti, 0)[:2] + (0, terrain.cols) for ti in range(grid.tile_rows)]
-    assert np.isnan(store.terrains.block_mean(tid, 2)).any()  # the hole's blocks  # type: ignore[arg-type]
+        bands = [(*grid.bounds(ti, 0)[:2], 0, terrain.cols) for ti in range(grid.tile_rows)]
+        assert reads == bands
+    halves = store.terrains.block_mean(tid, 2)
+    assert halves is not None and np.isnan(halves).any()  # the nodata hole's blocks
     assert store.terrains.block_mean(uuid.uuid4().hex, 2) is None
 
 
