@@ -135,7 +135,7 @@ def test_hierarchical_candidates_are_near_optimal() -> None:
     result = plan_candidates(terrain, start, goal, spec=PlannerSpec(mode="hierarchical"))
     planner = result.to_dict()["planner"]
     assert planner["mode"] == "hierarchical" and planner["coarse_factor"] == 2
-    assert planner["coarse_shape"] == [200, 200] and planner["dropped"] == []
+    assert planner["coarse_shape"] == [200, 200] and planner["normalisation_of"] == "map"
     assert result.candidates
     graph = build_graph(compute_edge_features(terrain, ROVER))
     s = result.start.node[0] * 400 + result.start.node[1]

@@ -420,3 +420,94 @@ def test_block_means_of_a_terrain_deleted_midway_are_none(store: Store) -> None:
     key = store.terrains.ctx.keys.terrain(tid)
     store.terrains.ctx.redis.hdel(key, "tile:2:0")  # as if it expired between two bands
     assert store.terrains.block_mean(tid, 4) is None
+
+
+def _corridor_case(store: Store):  # type: ignore[no-untyped-def]
+    """The 96² fBm terrain in 4 × 4 tiles and a candidate across it (as above)."""
+    store.terrains.tile_cells = 24
+    terrain = fractal_terrain(FractalSpec(size_m=15.36, nodes=96, hurst=0.8, sigma_m=0.1, seed=5))
+    tid = store.terrains.save(terrain).id
+    t = np.linspace(0.0, 1.0, 60)
+    x, y = 2.0 + 3.0 * t, 2.0 + 1.5 * t + 0.3 * np.sin(np.pi * t)
+    z = bilinear_elevation(terrain.elevation_m, terrain.resolution_m, x, y)
+    return terrain, tid, {"smoothed_xyz": np.column_stack([x, y, z]).tolist()}
+
+
+def test_monte_carlo_on_its_corridor_is_bit_identical_and_reruns_what_leaves_it(
+    store: Store,
+) -> None:
+    """A Monte Carlo chunk reads its candidate's corridor, as the simulation job does: the
+    records are the whole map's bit for bit; against a corridor too small for the runs, each
+    draw that leaves it is driven again on the whole map, with the same records."""
+    import json
+
+    from roverpath.evaluation.uncertainty import UncertaintySpec
+
+    terrain, tid, candidate = _corridor_case(store)
+    spec = UncertaintySpec(samples=8, seed=2).to_dict()
+    indices = range(2, 6)
+    args = ("default", None, None, spec, indices)
+    whole = json.dumps(stages.monte_carlo_candidate(terrain, candidate, *args))
+    params = DynamicsParams()
+    d = terrain.resolution_m
+    path = np.asarray(candidate["smoothed_xyz"])
+    for windows, fetched in (
+        (corridor_windows(path, terrain.rows, d, margin_m(params, d)), range(1, 16)),
+        ([(0, 1, 0, 1)], range(17, 18)),  # one corner tile; then the whole map, 16 tiles
+    ):
+        before = store.terrains.tiles_fetched
+        loaded = store.terrains.load_in_frame(tid, windows)
+        assert loaded is not None
+        part, filled = loaded
+        corridor = Corridor.of(params, terrain.rows, terrain.cols, d, filled)
+        records = steps._drive_in_corridor(
+            store,
+            tid,
+            part,
+            corridor,
+            lambda on, c=corridor, p=part: stages.monte_carlo_candidate(
+                on,
+                candidate,
+                *args,
+                rerun_on=steps._rerun_outside(store, tid, c, "test") if on is p else None,
+            ),
+            "test",
+            trajectory_of=None,
+        )
+        assert json.dumps(records) == whole
+        assert store.terrains.tiles_fetched - before in fetched
+
+
+def test_operator_path_on_its_corridor_is_bit_identical_to_the_whole_map(store: Store) -> None:
+    """An operator path's job reads the corridor of its waypoints: the same document (path,
+    run, trajectory) as on the whole map; with too small a corridor, run again on the whole."""
+    import json
+
+    terrain, tid, _ = _corridor_case(store)
+    waypoints = [[2.0, 2.0], [3.5, 3.4], [5.0, 3.5]]
+    whole = json.dumps(stages.evaluate_operator_path(terrain, waypoints))
+    params = DynamicsParams()
+    d = terrain.resolution_m
+    for windows, fetched in (
+        (
+            corridor_windows(np.asarray(waypoints), terrain.rows, d, margin_m(params, d)),
+            range(1, 16),
+        ),
+        ([(0, 1, 0, 1)], range(17, 18)),
+    ):
+        before = store.terrains.tiles_fetched
+        loaded = store.terrains.load_in_frame(tid, windows)
+        assert loaded is not None
+        part, filled = loaded
+        corridor = Corridor.of(params, terrain.rows, terrain.cols, d, filled)
+        out = steps._drive_in_corridor(
+            store,
+            tid,
+            part,
+            corridor,
+            lambda on: stages.evaluate_operator_path(on, waypoints),
+            "test",
+            trajectory_of=lambda o: o["simulation"].get("trajectory"),
+        )
+        assert json.dumps(out) == whole
+        assert store.terrains.tiles_fetched - before in fetched

@@ -27,8 +27,11 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
+import numpy as np
+
+from roverpath.dynamics import RunResult
 from roverpath.errors import InputError
 from roverpath.evaluation.uncertainty import summarise_samples
 from roverpath.jobs.failures import (
@@ -85,6 +88,7 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
+R = TypeVar("R")
 
 #: The simulate stage on a candidate's JSON (:func:`roverpath.pipeline.stages.simulate_candidate`)
 Simulator = Callable[..., dict[str, Any]]
@@ -304,24 +308,38 @@ def run_monte_carlo(
     candidate = _candidate(store, plan_id, label)
     if candidate is None:
         return None
-    if inputs.uncertainty is None:
+    spec = inputs.uncertainty
+    if spec is None:
         return None
-    terrain = store.terrains.load(record.terrain_id)
+    terrain, corridor = load_corridor(store, record.terrain_id, candidate, inputs)
     indices = range(start, stop)
     if terrain is None:
         records = _failed_samples(indices, "the terrain expired before the samples ran")
     else:
-        # stage
-        with guarded(f"plan {plan_id}: Monte Carlo of {label}") as outcome:
-            records = runner(
+        # stage: on the candidate's corridor, a draw that leaves it again on the whole map
+        what = f"plan {plan_id}: Monte Carlo of {label}"
+        with guarded(what) as outcome:
+            extra = _soil_map_extra(store, record, inputs, should_stop)
+            records = _drive_in_corridor(
+                store,
+                record.terrain_id,
                 terrain,
-                candidate,
-                inputs.rover_ref,
-                inputs.soil_ref,
-                inputs.simulation_options,
-                inputs.uncertainty.to_dict(),
-                indices,
-                **_soil_map_extra(store, record, inputs, should_stop),
+                corridor,
+                lambda on: runner(
+                    on,
+                    candidate,
+                    inputs.rover_ref,
+                    inputs.soil_ref,
+                    inputs.simulation_options,
+                    spec.to_dict(),
+                    indices,
+                    rerun_on=_rerun_outside(store, record.terrain_id, corridor, what)
+                    if on is terrain
+                    else None,
+                    **extra,
+                ),
+                what,
+                trajectory_of=None,
             )
         if outcome.stopped:
             return None
@@ -381,18 +399,26 @@ def run_sensitivity_chunk(
 
 # --- simulation -------------------------------------------------------------------------------
 def load_corridor(
-    store: Store, terrain_id: str, candidate: dict[str, Any], inputs: PlanningInputs
+    store: Store,
+    terrain_id: str,
+    candidate: dict[str, Any],
+    inputs: PlanningInputs,
+    *,
+    path_of: Callable[[dict[str, Any]], Any] = candidate_path,
 ) -> tuple[Terrain | None, Corridor | None]:
     """The terrain a candidate's run needs: its corridor's tiles only, in the terrain's own
     frame (:mod:`roverpath.pipeline.corridor`), with the corridor to check the run against;
     the whole terrain (no corridor) when the candidate has no usable path (the stage then
-    refuses it); (None, None) when the terrain is gone."""
+    refuses it); (None, None) when the terrain is gone. ``path_of`` reads the path (x, y
+    first) from ``candidate``: its ``smoothed_xyz``, or an operator path's waypoints."""
     grid = store.terrains.grid(terrain_id)
     if grid is None:
         return None, None
     try:
         params = inputs.dynamics_params()
-        path = candidate_path(candidate)
+        path = np.asarray(path_of(candidate), dtype=np.float64)
+        if path.ndim != 2 or path.shape[1] < 2 or not np.isfinite(path[:, :2]).all():
+            raise ValueError("not a path of points")
         d = float(grid["resolution_m"])
         windows = corridor_windows(path, int(grid["rows"]), d, margin_m(params, d))
     except (InputError, KeyError, TypeError, ValueError):
@@ -424,25 +450,55 @@ def _drive_in_corridor(
     terrain_id: str,
     terrain: Terrain,
     corridor: Corridor | None,
-    run: Callable[[Terrain], dict[str, Any]],
+    run: Callable[[Terrain], R],
     what: str,
-) -> dict[str, Any]:
+    *,
+    trajectory_of: Callable[[Any], Any] | None = lambda summary: summary.get("trajectory"),
+) -> R:
     """``run`` on the corridor's terrain; again on the whole terrain when the recorded run
+    (``trajectory_of`` its result; None: ``run`` checks its runs itself, :func:`_rerun_outside`)
     left the corridor, or became numerically unstable on it (the cells outside it read 0.0,
     which the whole map would not show: :mod:`roverpath.pipeline.corridor`)."""
     try:
-        summary: dict[str, Any] | None = run(terrain)
+        out: R | None = run(terrain)
     except RuntimeError:
         if corridor is None:
             raise
-        summary = None
-    if summary is not None and (corridor is None or corridor.holds(summary.get("trajectory"))):
-        return summary
+        out = None
+    if out is not None and (
+        corridor is None or trajectory_of is None or corridor.holds(trajectory_of(out))
+    ):
+        return out
     log.warning("%s: the run left its corridor; running it again on the whole map", what)
+    return run(_whole_terrain(store, terrain_id))
+
+
+def _whole_terrain(store: Store, terrain_id: str) -> Terrain:
     whole = store.terrains.load(terrain_id)
     if whole is None:
         raise InputError("the terrain expired while the simulation ran; submit a new plan.")
-    return run(whole)
+    return whole
+
+
+def _rerun_outside(
+    store: Store, terrain_id: str, corridor: Corridor | None, what: str
+) -> Callable[[RunResult], Terrain | None] | None:
+    """For a batch of runs on a corridor's cells (``rerun_on`` of
+    :func:`~roverpath.pipeline.stages.monte_carlo_samples`): None for a run that stayed inside
+    the corridor, the whole terrain (read once) for one that left it."""
+    if corridor is None:
+        return None
+    whole: list[Terrain] = []
+
+    def rerun_on(run: RunResult) -> Terrain | None:
+        if corridor.holds({"x_m": run.column("x_m"), "y_m": run.column("y_m")}):
+            return None
+        if not whole:
+            log.warning("%s: a run left its corridor; running it again on the whole map", what)
+            whole.append(_whole_terrain(store, terrain_id))
+        return whole[0]
+
+    return rerun_on
 
 
 def run_simulation(
@@ -549,7 +605,10 @@ def run_operator_path(
     if path.get("status") not in CANDIDATE_PENDING:  # a repeat delivery: done already
         return str(path.get("status"))
     store.operator_paths.update(plan_id, path_id, {"status": CANDIDATE_RUNNING})
-    terrain = store.terrains.load(record.terrain_id)
+    # the cells within the corridor of its waypoints only, as a candidate's run reads
+    terrain, corridor = load_corridor(
+        store, record.terrain_id, path, inputs, path_of=lambda p: p["waypoints_m"]
+    )
     if terrain is None:
         store.operator_paths.update(
             plan_id,
@@ -561,14 +620,23 @@ def run_operator_path(
         )
         return CANDIDATE_FAILED
     # stage
-    with guarded(f"plan {plan_id}: operator path {path_id}") as outcome:
-        out = runner(
+    what = f"plan {plan_id}: operator path {path_id}"
+    with guarded(what) as outcome:
+        out = _drive_in_corridor(
+            store,
+            record.terrain_id,
             terrain,
-            path["waypoints_m"],
-            inputs.rover_ref,
-            inputs.soil_ref,
-            inputs.simulation_options,
-            **_soil_map_extra(store, record, inputs, None),
+            corridor,
+            lambda on: runner(
+                on,
+                path["waypoints_m"],
+                inputs.rover_ref,
+                inputs.soil_ref,
+                inputs.simulation_options,
+                **_soil_map_extra(store, record, inputs, None),
+            ),
+            what,
+            trajectory_of=lambda o: o["simulation"].get("trajectory"),
         )
     if not outcome.ok:  # a failure (no stop check is handed to this stage)
         why = _operator_path_failure(outcome.failure) if outcome.failure else "stopped"
@@ -588,23 +656,35 @@ def run_operator_path(
     if spec is not None:
         records: list[dict[str, Any]] = []
         extra = _soil_map_extra(store, record, inputs, None)
-        timed_out: str | None = None  # past the soft limit: the rest fail, the path is stored
-        for a, b in monte_carlo_chunks(spec.samples):
-            indices = range(a, b)
-            if timed_out is not None:
-                records += _failed_samples(indices, timed_out)
-                continue
-            with guarded(f"plan {plan_id}: Monte Carlo of operator path {path_id}") as mc:
-                chunk = mc_runner(
-                    terrain,
+        rerun = _rerun_outside(store, record.terrain_id, corridor, what)
+
+        def samples(indices: range) -> Callable[[Terrain], list[dict[str, Any]]]:
+            def run(on: Terrain) -> list[dict[str, Any]]:
+                return mc_runner(
+                    on,
                     {"smoothed_xyz": out["smoothed_xyz"]},
                     inputs.rover_ref,
                     inputs.soil_ref,
                     inputs.simulation_options,
                     spec.to_dict(),
                     indices,
+                    rerun_on=rerun if on is terrain else None,
                     **extra,
                 )
+
+            return run
+
+        timed_out: str | None = None  # past the soft limit: the rest fail, the path is stored
+        for a, b in monte_carlo_chunks(spec.samples):
+            indices = range(a, b)
+            if timed_out is not None:
+                records += _failed_samples(indices, timed_out)
+                continue
+            with guarded(f"{what}: Monte Carlo") as mc:
+                chunk = _drive_in_corridor(
+                    store, record.terrain_id, terrain, corridor, samples(indices), what,
+                    trajectory_of=None,
+                )  # fmt: skip
             if not mc.ok:
                 why = _samples_failure(mc.failure) if mc.failure else "stopped"
                 chunk = _failed_samples(indices, why)

@@ -95,6 +95,7 @@ def monte_carlo_samples(
     *,
     soil_map: SoilMap | None = None,
     should_stop: StopCheck | None = None,
+    rerun_on: Callable[[RunResult], Terrain | None] | None = None,
 ) -> list[dict[str, Any]]:
     """Drive ``path_xyz_m`` once on each draw ``indices`` of ``uncertainty.seed``.
 
@@ -106,6 +107,10 @@ def monte_carlo_samples(
     (the record holds the drawn values of the soil under the start); the model values are
     the draw's, one set for the whole site. ``should_stop`` is handed to every run
     (:func:`simulate_path`).
+
+    ``rerun_on`` (a job driving on its corridor's cells only, :mod:`roverpath.pipeline.
+    corridor`) is shown every run, time series recorded; where it answers a terrain, that
+    draw is driven again on it (the whole map) and its record is that run's.
     """
     names = soil_map.soils_in_use if soil_map is not None else ()
     dists = {n: run_distribution_from_dict(n, uncertainty.spreads) for n in names}
@@ -131,7 +136,21 @@ def monte_carlo_samples(
         [d[1] if d[2] is None else d[2] for d in draws],
         soil_map=soil_map,
         should_stop=should_stop,
+        record_series=rerun_on is not None,
     )
+    if rerun_on is not None:
+        again = [(k, on) for k, run in enumerate(runs) if (on := rerun_on(run)) is not None]
+        if again:
+            redo = simulate_batch(
+                again[0][1],
+                path_xyz_m,
+                [draws[k][3] for k, _ in again],
+                [draws[k][1] if draws[k][2] is None else draws[k][2] for k, _ in again],
+                soil_map=soil_map,
+                should_stop=should_stop,
+            )
+            for (k, _), run in zip(again, redo, strict=True):
+                runs[k] = run
     return [
         sample_record(i, mobility_index(run).to_dict(), varied_values(recorded), model)
         for (i, _, _, _, recorded, model), run in zip(draws, runs, strict=True)
@@ -221,6 +240,7 @@ def monte_carlo_candidate(
     indices: range | list[int],
     soil_map: SoilMap | None = None,
     should_stop: StopCheck | None = None,
+    rerun_on: Callable[[RunResult], Terrain | None] | None = None,
 ) -> list[dict[str, Any]]:
     """:func:`monte_carlo_samples` for one candidate of a planning result's JSON (one call per
     chunk of samples)."""
@@ -233,6 +253,7 @@ def monte_carlo_candidate(
         indices,
         soil_map=soil_map,
         should_stop=should_stop,
+        rerun_on=rerun_on,
     )
 
 
