@@ -68,6 +68,8 @@ class SoilLayer:
     id: str
     classes: NDArray[np.int64]
     legend: dict[int, str]
+    #: share of the DEM's cells under each preset, kept when ``classes`` are block modes
+    cell_shares: dict[str, float] | None = None
 
     @classmethod
     def from_api(cls, record: dict[str, Any]) -> SoilLayer:
@@ -83,8 +85,28 @@ class SoilLayer:
             out[self.classes == cls_id] = SOIL_RGB.get(name, UNKNOWN_SOIL_RGB)
         return out
 
+    def on_blocks(self, step: int) -> SoilLayer:
+        """The layer on the grid of ``step`` × ``step`` block means of the DEM (the viewer's
+        grid of a terrain over 1024 cells a side): each block the class most of its cells
+        have (ties: the lowest class id), blocks anchored at the south-west corner as the
+        elevations' are (partial blocks along the north and east edges count the cells they
+        have). Shares stay those of the DEM's cells."""
+        if step == 1:
+            return self
+        rows, cols = self.classes.shape
+        out_rows, out_cols = -(-rows // step), -(-cols // step)
+        padded = np.full((out_rows * step, out_cols * step), -1, dtype=np.int64)
+        padded[out_rows * step - rows :, :cols] = self.classes
+        blocks = padded.reshape(out_rows, step, out_cols, step)
+        ids = np.unique(self.classes)
+        counts = np.stack([(blocks == k).sum(axis=(1, 3)) for k in ids])
+        modes = ids[np.argmax(counts, axis=0)]  # argmax takes the first: the lowest id
+        return SoilLayer(self.id, modes, self.legend, self.fractions())
+
     def fractions(self) -> dict[str, float]:
         """Share of the cells under each soil preset."""
+        if self.cell_shares is not None:
+            return dict(self.cell_shares)
         total = max(self.classes.size, 1)
         shares: dict[str, float] = {}
         for cls_id, name in self.legend.items():

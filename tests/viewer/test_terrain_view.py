@@ -187,3 +187,23 @@ def test_the_orthoimage_layer_takes_the_image_where_it_covers() -> None:
     )
     with pytest.raises(ValueError, match="the image is"):
         vertex_colours(grid, mesh, "orthoimage", ortho=rgba[:10])
+
+
+def test_soil_layer_on_blocks_takes_each_blocks_most_common_class() -> None:
+    """A soil map on a terrain read in blocks (over 1024 cells a side) is drawn by block
+    modes on the elevations' blocks: anchored south-west, partial blocks in the north and
+    east, ties to the lowest class id, the DEM's shares kept."""
+    from roverpath.terrain.decimate import block_mean
+
+    classes = np.zeros((5, 7), dtype=np.int64)
+    classes[3:5, 0:3] = 2  # block (1, 0) of 3 × 3 cells below: 6 of its 9 cells
+    classes[0, 6] = 1  # the partial north-east block (DEM rows 0–1, col 6): a tie 1 to 1
+    classes[1, 5] = 1  # one cell of block (0, 1): outvoted
+    layer = SoilLayer("s", classes, {0: "lete-sand", 1: "dry-sand", 2: "apollo-lunar-soil"})
+    blocks = layer.on_blocks(3)
+    assert blocks.classes.shape == block_mean(np.zeros((5, 7)), 3).shape == (2, 3)
+    # block rows: padded north by one row, so block row 0 = DEM rows 0–1, row 1 = rows 2–4
+    expected = np.array([[0, 0, 0], [2, 0, 0]])
+    np.testing.assert_array_equal(blocks.classes, expected)
+    assert blocks.fractions() == layer.fractions()
+    assert layer.on_blocks(1) is layer

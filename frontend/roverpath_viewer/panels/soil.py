@@ -132,6 +132,8 @@ class SoilPanel:
                 return
             layer = SoilLayer.from_api(record)
             grid = state.grid
+            if grid is not None and grid.step > 1:  # a terrain read in blocks: block modes
+                layer = layer.on_blocks(grid.step)
             if grid is not None and layer.classes.shape != grid.elevation_m.shape:
                 rows, cols = layer.classes.shape
                 state.notify(
