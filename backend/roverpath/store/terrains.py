@@ -300,11 +300,9 @@ class TerrainRepository:
                 f"the window rows {row0}–{row1}, cols {col0}–{col1} (step {step}) is not "
                 f"inside the {rows}×{cols} grid"
             )
-        whole = self._cached_whole(key, owner)
+        whole = self._whole_held(key, grid, owner)
         if whole is None and "tile_cells" not in grid:
-            whole = self._load_blob(key, grid)
-            if whole is None:
-                return None
+            return None
         if whole is not None:
             block = np.array(whole.elevation_m[row0:row1, col0:col1], dtype=np.float64)
         else:
@@ -402,6 +400,15 @@ class TerrainRepository:
             return None
         terrain: Terrain = hit[0]
         return terrain
+
+    def _whole_held(self, key: str, grid: dict[str, Any], owner: str) -> Terrain | None:
+        """The whole terrain where a reader takes it instead of tiles: a worker's cached one,
+        or a terrain stored before tiles (decoded whole); None otherwise, or when that one is
+        gone."""
+        whole = self._cached_whole(key, owner)
+        if whole is None and "tile_cells" not in grid:
+            whole = self._load_blob(key, grid)
+        return whole
 
     def _load_blob(self, key: str, grid: dict[str, Any]) -> Terrain | None:
         """A terrain stored before tiles: its one ``elevation`` field, decoded whole."""
@@ -535,11 +542,9 @@ class TerrainRepository:
             return None
         grid, owner = meta
         rows, cols = int(grid["rows"]), int(grid["cols"])
-        whole = self._cached_whole(key, owner)
+        whole = self._whole_held(key, grid, owner)
         if whole is None and "tile_cells" not in grid:
-            whole = self._load_blob(key, grid)
-            if whole is None:
-                return None
+            return None
         if whole is not None:
             return block_mean(whole.elevation_m, step)
         tiles = TileGrid(rows, cols, int(grid["tile_cells"]))
