@@ -7,7 +7,8 @@ run under ``planner`` (``mode``, ``coarse_factor``, the corridor's size, widenin
 
 1. the exact sweep on the coarse level (the DEM block-averaged; a soil map by its costliest
    class per block);
-2. one corridor around **every** distinct path of the coarse sweep;
+2. one corridor around **every** distinct path of the coarse sweep (around the coarse
+   candidates' paths only where that would exceed :data:`CORRIDOR_MAX_CELLS`);
 3. the whole weight sweep again at full resolution inside the corridor, with Eq. (4)'s N_* of
    the whole map where that is affordable (:data:`MAP_NORMALISATION_CELLS`), and the same
    candidate grouping as the exact planner. Where the corridor holds each weight's exact
@@ -62,6 +63,10 @@ EXACT_FALLBACK_CELLS = 4096 * 4096
 #: stripes; about the exact planner's feature time). Larger maps take the corridor's maxima,
 #: which makes the effective weights differ slightly from the exact planner's.
 MAP_NORMALISATION_CELLS = 2048 * 2048
+#: A corridor around every coarse path of more cells than this is drawn around the coarse
+#: candidates' paths instead: the full-resolution sweep costs about 200 bytes a corridor cell
+#: (docs/planning.md, "Planning at scale"), so this bounds it to about 1.6 GiB.
+CORRIDOR_MAX_CELLS = 8 * 2**20
 
 
 def _endpoint(terrain: Terrain, xy_m: tuple[float, float], which: str) -> Endpoint:
@@ -207,7 +212,13 @@ def plan_hierarchical(
         normalisation = h.map_normalisation(terrain, rover, soil)
     info["normalisation_of"] = "map" if normalisation is not None else "corridor"
     radius = h.corridor_radius_for(factor)
+    # around every coarse path while that fits the cell budget, else the candidates' own
     coarse_paths = [p.nodes for p in coarse_plan.sweep.paths]
+    info["corridor_around"] = "every coarse path"
+    first = h.corridor_tiles(coarse_paths, factor, radius, terrain.shape)
+    if int(first.sum()) * h.TILE * h.TILE > CORRIDOR_MAX_CELLS:
+        coarse_paths = [c.nodes for c in coarse_plan.candidates]
+        info["corridor_around"] = "the coarse candidates"
     extra = np.zeros(h.tile_grid_shape(terrain.shape), dtype=bool)  # tiles added by widening
     widened = 0
     while True:
