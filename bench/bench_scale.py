@@ -12,7 +12,7 @@ cost on the full-resolution graph (Eq. (4) with the full map's N_*) against the 
 optimum for the same weights, and whether each exact candidate has a hierarchical one within
 the similarity distance (Hausdorff) and whether it has an identical one (node for node) — the
 "same candidate set" figures — and how many of the exact sweep's distinct paths the
-hierarchical sweep found.
+hierarchical sweep found. ``python -m bench scale --quality`` prints this figure alone.
 
 :func:`service_cases` is where the service path (upload, plan, API and worker memory) is to be
 measured; it prints nothing yet.
