@@ -474,3 +474,24 @@ def test_hierarchical_with_a_soil_map_is_the_exact_plan() -> None:
         assert on_band.any() and np.all(
             (cand.nodes[on_band, 1] >= 150) & (cand.nodes[on_band, 1] < 230)
         )
+
+
+def test_maps_over_the_full_sweep_size_refine_each_coarse_candidate(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """Above FULL_SWEEP_CELLS (lowered here) each coarse candidate is refined at its own
+    weights in the corridor (the 8192² time bar): near-optimal, the coarse weight ranges."""
+    from roverpath.planning import coarse_to_fine
+
+    monkeypatch.setattr(coarse_to_fine, "FULL_SWEEP_CELLS", 0)
+    terrain = fractal_terrain(FractalSpec(size_m=64.0, nodes=400, sigma_m=1.0, seed=3))
+    start, goal = (3.0, 3.0), (60.0, 60.0)
+    result = plan_candidates(terrain, start, goal, spec=PlannerSpec(mode="hierarchical"))
+    planner = result.to_dict()["planner"]
+    assert planner["mode"] == "hierarchical" and planner["dropped"] == []
+    assert planner["normalisation_of"] == "corridor" and result.candidates
+    graph = build_graph(compute_edge_features(terrain, ROVER))
+    s = result.start.node[0] * 400 + result.start.node[1]
+    g = result.goal.node[0] * 400 + result.goal.node[1]
+    for cand in result.candidates:
+        w = SweepSpec().weights(cand.planning_cost_w_l).vector()
+        best = shortest_path(graph, graph.edge_costs(w), s, g)
+        assert best is not None and graph.path_cost(cand.nodes, w) <= 1.01 * best.cost

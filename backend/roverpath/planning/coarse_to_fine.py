@@ -39,13 +39,16 @@ from roverpath.planning.candidates import GridXY, group_candidates
 from roverpath.planning.features import HEADINGS
 from roverpath.planning.planner import (
     SOIL_NOTE,
+    Candidate,
     Endpoint,
     PlannerSpec,
     PlanningResult,
     candidate_of,
     cell_of_point,
+    path_length_m,
     plan_candidates,
 )
+from roverpath.planning.smoothing import smoothed_path_xyz
 from roverpath.planning.soil_cost import SoilCost, soil_costs
 from roverpath.planning.sweep import SweepResult, parametric_sweep
 from roverpath.rover import Rover
@@ -63,6 +66,11 @@ EXACT_FALLBACK_CELLS = 4096 * 4096
 #: stripes; about the exact planner's feature time). Larger maps take the corridor's maxima,
 #: which makes the effective weights differ slightly from the exact planner's.
 MAP_NORMALISATION_CELLS = 2048 * 2048
+#: Maps of more cells than this skip the full-resolution sweep: each coarse candidate is refined
+#: at its own weights only (:func:`_refined_candidates`), as before the sweep in the corridor
+#: was built; on 8192² the sweep in the corridor took several times the 60 s bar
+#: (docs/planning.md, "Figures").
+FULL_SWEEP_CELLS = 4096 * 4096
 #: A corridor around every coarse path of more cells than this is drawn around the coarse
 #: candidates' paths instead: the full-resolution sweep costs about 200 bytes a corridor cell
 #: (docs/planning.md, "Planning at scale"), so this bounds it to about 1.6 GiB.
@@ -207,6 +215,25 @@ def plan_hierarchical(
     info["coarse_paths"] = len(coarse_plan.sweep.paths)
     info["coarse_dijkstra_runs"] = coarse_plan.sweep.dijkstra_runs
 
+    if terrain.rows * terrain.cols > FULL_SWEEP_CELLS:
+
+        def check(corridor: h.Corridor) -> None:
+            _check_usable(corridor, start, "start", soil_note)
+            _check_usable(corridor, goal, "goal", soil_note)
+
+        ends = (start.node, goal.node)
+        found = _refined_candidates(
+            terrain, rover, spec, coarse_plan, factor, soil, ends, check, info
+        )
+        info["normalisation_of"] = "corridor"
+        if found is None:
+            return fall_back(
+                f"no candidate of the coarse level ({factor}× cells) has a full-resolution "
+                f"path inside its corridor, even widened to {info['corridor_radius_cells']} "
+                "cells: the coarse level saw a passage the full-resolution map does not have."
+            )
+        refined, fine_sweep, norm = found
+        return result(fine_sweep, refined, None, normalisation=norm)
     normalisation = None
     if terrain.rows * terrain.cols <= MAP_NORMALISATION_CELLS:
         normalisation = h.map_normalisation(terrain, rover, soil)
@@ -279,3 +306,80 @@ def plan_hierarchical(
         for grp in groups
     ]
     return result(sweep, candidates, None, normalisation=corridor.normalisation)
+
+
+def _refined_candidates(
+    terrain: Terrain,
+    rover: Rover,
+    spec: PlannerSpec,
+    coarse_plan: PlanningResult,
+    factor: int,
+    soil: h.SoilLayer | None,
+    ends: tuple[tuple[int, int], tuple[int, int]],
+    check: Callable[[h.Corridor], None],
+    info: dict[str, Any],
+) -> tuple[list[Candidate], SweepResult, dict[str, float]] | None:
+    """Maps over :data:`FULL_SWEEP_CELLS`: each coarse candidate refined at full resolution in
+    a corridor around the coarse candidates, for its middle sweep point's weights only (one
+    Dijkstra each, no sweep: the time bar of the largest maps). Its weight ranges and the
+    result's sweep are the coarse level's; None when no candidate has a path in the widest
+    corridor."""
+    assert coarse_plan.sweep is not None
+    radius = h.corridor_radius_for(factor)
+    coarse_paths = [c.nodes for c in coarse_plan.candidates]
+    widened = 0
+    while True:
+        mask = h.corridor_tiles(coarse_paths, factor, radius, terrain.shape)
+        corridor = h.build_corridor(terrain, rover, mask, radius, soil=soil)
+        check(corridor)
+        refined = {}
+        for cand in coarse_plan.candidates:
+            w = spec.sweep.weights(cand.planning_cost_w_l).vector()
+            found = h.refine(corridor, ends[0], ends[1], w)
+            if found is not None:
+                refined[cand.label] = found
+        if len(refined) == len(coarse_plan.candidates) or widened >= h.MAX_WIDENINGS:
+            break
+        radius *= 2
+        widened += 1
+    info.update(
+        corridor_around="the coarse candidates, refined one weight each",
+        corridor_radius_cells=radius,
+        corridor_tiles=corridor.tiles,
+        corridor_cells=corridor.cells,
+        widened=widened,
+        dropped=[c.label for c in coarse_plan.candidates if c.label not in refined],
+    )
+    if not refined:
+        return None
+    spacing = spec.resample_spacing_m or min(0.5 * terrain.resolution_m, 0.1)
+    candidates: list[Candidate] = []
+    for cand in coarse_plan.candidates:
+        if cand.label not in refined:
+            continue
+        _, nodes = refined[cand.label]
+        x, y = terrain.node_xy_m(nodes[:, 0], nodes[:, 1])
+        z = terrain.elevation_m[nodes[:, 0], nodes[:, 1]]
+        candidates.append(
+            replace(
+                cand,
+                nodes=nodes,
+                path_xyz_m=np.column_stack([x, y, z]).astype(np.float64),
+                smoothed_xyz_m=np.round(smoothed_path_xyz(terrain, nodes, spacing), 6),
+                length_m=path_length_m(terrain, nodes),
+                planning_cost=corridor.path_cost(
+                    nodes, spec.sweep.weights(cand.planning_cost_w_l).vector()
+                ),
+                terrain_index=corridor.terrain_index(nodes),
+            )
+        )
+    # the sweep's paths, in full-resolution cells (the centre cell of each coarse block)
+    sweep = coarse_plan.sweep
+    fine_sweep = replace(
+        sweep,
+        paths=[
+            replace(p, nodes=h.coarse_to_fine_nodes(p.nodes, factor, terrain.shape))
+            for p in sweep.paths
+        ],
+    )
+    return candidates, fine_sweep, corridor.normalisation
