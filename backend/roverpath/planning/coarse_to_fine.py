@@ -12,8 +12,9 @@ run under ``planner`` (``mode``, ``coarse_factor``, the corridor's size, widenin
 3. on maps of at most :data:`FULL_SWEEP_CELLS`, the whole weight sweep again at full
    resolution inside the corridor (larger maps: each coarse candidate refined at its own
    weights only), with Eq. (4)'s N_* of the whole map where that is affordable
-   (:data:`MAP_NORMALISATION_CELLS`), and the same candidate grouping as the exact planner. Where the corridor holds each weight's exact
-   optimum, the sweep's paths, and so the candidates, are the exact planner's;
+   (:data:`MAP_NORMALISATION_CELLS`), and the same candidate grouping as the exact planner.
+   Where the corridor holds each weight's exact optimum, the sweep's paths, and so the
+   candidates, are the exact planner's;
 4. a corridor without a path, or with a sweep path running along its edge (where the corridor
    may be what keeps it from a cheaper route), is widened: its radius doubled and the tiles
    around those paths added, up to :data:`~roverpath.planning.hierarchical.MAX_WIDENINGS`
