@@ -37,7 +37,6 @@ import numpy as np
 
 from roverpath.errors import PlacementError
 from roverpath.planning import hierarchical as h
-from roverpath.planning.candidates import GridXY, group_candidates
 from roverpath.planning.features import HEADINGS
 from roverpath.planning.planner import (
     SOIL_NOTE,
@@ -45,10 +44,10 @@ from roverpath.planning.planner import (
     Endpoint,
     PlannerSpec,
     PlanningResult,
-    candidate_of,
     cell_of_point,
     path_length_m,
     plan_candidates,
+    sweep_candidates,
 )
 from roverpath.planning.smoothing import smoothed_path_xyz
 from roverpath.planning.soil_cost import SoilCost, soil_costs
@@ -289,24 +288,14 @@ def plan_hierarchical(
             "passage the full-resolution map does not have."
         )
     similarity = spec.similarity_m if spec.similarity_m is not None else rover.footprint_width_m
-    groups = group_candidates(
+    candidates = sweep_candidates(
+        terrain,
         sweep,
-        GridXY(terrain.rows, terrain.resolution_m),
-        similarity_m=similarity,
-        max_candidates=spec.max_candidates,
+        spec,
+        similarity,
+        path_cost=corridor.path_cost,
+        terrain_index=corridor.terrain_index,
     )
-    spacing = spec.resample_spacing_m or min(0.5 * terrain.resolution_m, 0.1)
-    candidates = [
-        candidate_of(
-            terrain,
-            sweep,
-            grp,
-            spacing,
-            path_cost=corridor.path_cost,
-            terrain_index=corridor.terrain_index,
-        )
-        for grp in groups
-    ]
     return result(sweep, candidates, None, normalisation=corridor.normalisation)
 
 

@@ -361,24 +361,14 @@ def plan_candidates(
 
     if sweep is None:
         return result(None, [], _explain_no_path(graph, s, g, soil_note))
-    groups = group_candidates(
+    candidates = sweep_candidates(
+        terrain,
         sweep,
-        GridXY(terrain.rows, terrain.resolution_m),
-        similarity_m=similarity,
-        max_candidates=spec.max_candidates,
+        spec,
+        similarity,
+        path_cost=graph.path_cost,
+        terrain_index=lambda nodes: _terrain_index(graph, nodes),
     )
-    spacing = spec.resample_spacing_m or min(0.5 * terrain.resolution_m, 0.1)
-    candidates = [
-        candidate_of(
-            terrain,
-            sweep,
-            grp,
-            spacing,
-            path_cost=graph.path_cost,
-            terrain_index=lambda nodes: _terrain_index(graph, nodes),
-        )
-        for grp in groups
-    ]
     return result(sweep, candidates, None)
 
 
@@ -403,6 +393,30 @@ def _apply_soil_map(
     return with_soil_effort(
         features, rover, terrain.resolution_m, factor_of[rows_of], blocked_of[rows_of]
     )
+
+
+def sweep_candidates(
+    terrain: Terrain,
+    sweep: SweepResult,
+    spec: PlannerSpec,
+    similarity_m: float,
+    *,
+    path_cost: Callable[[NDArray[np.int64], NDArray[np.float64]], float],
+    terrain_index: Callable[[NDArray[np.int64]], dict[str, float]],
+) -> list[Candidate]:
+    """The sweep's distinct paths grouped into candidates (:func:`group_candidates`), each
+    built by :func:`candidate_of`."""
+    groups = group_candidates(
+        sweep,
+        GridXY(terrain.rows, terrain.resolution_m),
+        similarity_m=similarity_m,
+        max_candidates=spec.max_candidates,
+    )
+    spacing = spec.resample_spacing_m or min(0.5 * terrain.resolution_m, 0.1)
+    return [
+        candidate_of(terrain, sweep, grp, spacing, path_cost=path_cost, terrain_index=terrain_index)
+        for grp in groups
+    ]
 
 
 def candidate_of(
