@@ -16,6 +16,7 @@ from pyproj import CRS, Transformer
 
 from frame_helpers import MARS_ORIGIN_LONLAT, UTM_ORIGIN_M, mars_dem, utm_dem
 from roverpath import cli
+from roverpath.api.results import PlanResult
 from roverpath.terrain.io import read_dem
 
 
@@ -215,6 +216,8 @@ def test_plan_with_samples_an_operator_path_and_exports(
     assert run([*argv, "--export", str(out)]) == 0
     captured = capsys.readouterr()
     payload = json.loads(captured.out)
+    # the CLI's result document is the service's, typed by roverpath/api/results.py
+    PlanResult.model_validate(payload, extra="forbid")
     for cand in payload["candidates"]:
         assert cand["uncertainty"]["samples"] == 2
     assert payload["uncertainty"]["seed"] == 1

@@ -17,7 +17,7 @@ from service_helpers import (
     wait_for_plan,
 )
 
-from roverpath.api.schemas import SensitivityResult
+from roverpath.api.results import SensitivityResult
 from roverpath.evaluation.sensitivity import SensitivitySpec
 from roverpath.pipeline.sensitivity import run_sensitivity
 from roverpath.terrain import read_dem_bytes, write_dem

@@ -7,6 +7,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Discriminator, Field, FiniteFloat, Tag
 
+from roverpath.api.results import PlanResult, PressureSinkage, TerrainSource
 from roverpath.evaluation.model_parameters import PARAMETER_NAMES
 from roverpath.evaluation.sensitivity import (
     MAX_RUNS_PER_CANDIDATE,
@@ -52,27 +53,6 @@ class Problem(BaseModel):
     request_id: str | None = Field(
         default=None, description="the request's X-Request-ID (also in the answer's headers)"
     )
-
-
-class TerrainSource(BaseModel):
-    """The part of the file a terrain was read from (upload fields ``bbox``, ``resample_m``)."""
-
-    bbox: tuple[float, float, float, float] | None = Field(
-        description="the bbox asked for (xmin, ymin, xmax, ymax), null without one"
-    )
-    bbox_frame: Literal["map", "dem"] = Field(
-        description="map: the DEM's CRS; dem: the DEM frame of the whole file (no CRS)"
-    )
-    window_rc: tuple[int, int, int, int] = Field(
-        description="first row, first column, rows, columns of the cells read, in the file's "
-        "north-up grid (row 0 its northern edge)"
-    )
-    resample_m: float | None = Field(description="the cell size asked for, null without one")
-    resampling: Literal["average"] | None = Field(
-        description="average: area-weighted mean of the valid fine cells; null: not resampled"
-    )
-    source_shape: tuple[int, int] = Field(description="rows, columns of the whole file")
-    source_resolution_m: float = Field(description="the file's own cell size")
 
 
 class Terrain(BaseModel):
@@ -381,71 +361,6 @@ class SensitivityOptions(BaseModel):
     )
 
 
-class SensitivityIndices(BaseModel):
-    """One parameter's indices for one output: Sobol' (S1, ST with their 95 % bootstrap
-    half-widths) or Morris (μ, μ*, its 95 % half-width, σ; in the output's unit)."""
-
-    S1: float | None = Field(default=None, description="first-order Sobol' index")
-    S1_conf: float | None = Field(default=None, description="95 % half-width of S1")
-    ST: float | None = Field(default=None, description="total-order Sobol' index")
-    ST_conf: float | None = Field(default=None, description="95 % half-width of ST")
-    mu: float | None = Field(default=None, description="Morris mean elementary effect")
-    mu_star: float | None = Field(default=None, description="Morris mean |elementary effect|")
-    mu_star_conf: float | None = Field(default=None, description="95 % half-width of μ*")
-    sigma: float | None = Field(default=None, description="Morris std of the effects")
-
-
-class SensitivityOutput(BaseModel):
-    """The indices of one output of the sensitivity analysis."""
-
-    output: Literal["energy_wh", "energy_gap_wh"] = Field(
-        description="a candidate's energy, or E(second) − E(best) of the two least-energy "
-        "candidates by nominal energy among those that reached"
-    )
-    candidate: str | None = Field(default=None, description="the candidate (energy_wh)")
-    best: str | None = Field(default=None, description="the best candidate (energy_gap_wh)")
-    second: str | None = Field(default=None, description="the second (energy_gap_wh)")
-    ranking_swaps: int | None = Field(
-        default=None, description="runs in which the gap was negative (the two swapped)"
-    )
-    method: Literal["sobol", "morris"]
-    samples_used: int = Field(
-        description="complete Sobol' blocks (D + 2 runs) or Morris trajectories (D + 1) used"
-    )
-    excluded_groups: int = Field(
-        description="blocks or trajectories left out because one of their runs did not reach"
-    )
-    excluded_runs: int = Field(description="runs that did not reach (or did not run)")
-    indices: dict[str, SensitivityIndices] | None = Field(
-        description="parameter → indices; None with fewer than 2 complete groups"
-    )
-    ranking: list[str] = Field(description="the parameters by ST (Morris: μ*), largest first")
-    deciding: list[str] | None = Field(
-        default=None, description="energy_gap_wh: the parameters deciding the ranking"
-    )
-    reason: str | None = Field(default=None, description="why there are no indices")
-
-
-class SensitivityResult(BaseModel):
-    """The ``sensitivity`` block of a finished plan's result."""
-
-    samples: int
-    seed: int
-    method: str = Field(description="as asked (auto, sobol, morris)")
-    resolved_method: Literal["sobol", "morris"]
-    parameters: list[dict[str, Any]] = Field(
-        description="each varied parameter: name, unit, nominal, low, high (uniform interval)"
-    )
-    held_fixed: list[str] = Field(description="asked for but with a zero-width interval")
-    runs_per_candidate: int
-    outputs: list[SensitivityOutput]
-    deciding: list[str] = Field(
-        description="the parameters with ST ≥ 0.1 of the gap (Morris: μ* ≥ 10 % of the "
-        "largest), largest first; [] when fewer than two candidates reached nominally"
-    )
-    rule: str = Field(description="the intervals and the exclusion rule, in words")
-
-
 class SimulationOptions(BaseModel):
     """Options of each candidate's dynamic simulation; every one bounded.
 
@@ -634,22 +549,6 @@ class RoverSpec(BaseModel):
     static_wheel_load_n: FiniteFloat | None = Field(default=None, description="ignored (derived)")
 
 
-class BekkerLaw(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-
-    form: Literal["bekker"]
-    kc_n_per_m_np1: FiniteFloat = Field(ge=0, le=1e9, description="kc in N/m^(n+1)")
-    kphi_n_per_m_np2: FiniteFloat = Field(ge=0, le=1e12, description="kφ in N/m^(n+2)")
-
-
-class ReeceLaw(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-
-    form: Literal["reece"]
-    kc_prime: FiniteFloat = Field(ge=0, le=1e6, description="k′c (dimensionless)")
-    kphi_prime: FiniteFloat = Field(ge=0, le=1e6, description="k′φ (dimensionless)")
-
-
 class SoilSpec(BaseModel):
     """A soil described in full: the fields of a soil of ``GET /api/v1/presets``
     (docs/terramechanics.md)."""
@@ -660,10 +559,7 @@ class SoilSpec(BaseModel):
     cohesion_pa: FiniteFloat = Field(ge=0, le=1e6, description="c in Pa")
     friction_angle_deg: FiniteFloat = Field(ge=0, le=60, description="φ in degrees")
     sinkage_exponent_n: FiniteFloat = Field(gt=0, le=3, description="n")
-    pressure_sinkage: Annotated[
-        Annotated[BekkerLaw, Tag("bekker")] | Annotated[ReeceLaw, Tag("reece")],
-        Discriminator(lambda v: v.get("form") if isinstance(v, dict) else getattr(v, "form", None)),
-    ]
+    pressure_sinkage: PressureSinkage
     bulk_density_kg_m3: FiniteFloat = Field(gt=0, le=10_000, description="ρ in kg/m³")
     shear_modulus_x_m: FiniteFloat = Field(gt=0, le=10, description="kx in m")
     shear_modulus_y_m: FiniteFloat = Field(gt=0, le=10, description="ky in m")
@@ -823,26 +719,17 @@ class Plan(BaseModel):
     updated_at: float
     version: int = Field(description="bumped on every change; the events stream's id")
     progress: Progress
-    request: dict[str, Any]
+    request: PlanRequest = Field(description="the request as it was accepted (defaults left out)")
     request_id: str | None = Field(
         default=None,
         description="the X-Request-ID of the request that created the plan; its jobs' log "
         "lines carry it",
     )
     error: Problem | None = None
-    result: dict[str, Any] | None = Field(
+    result: PlanResult | None = Field(
         default=None,
-        description="the finished plan: terrain, sweep, candidates (each with its simulation), "
-        "recommended and recommendation (a sentence saying why), the Pareto view (pareto; "
-        "pareto.operator_paths names the operator paths in it) and, once operator paths were "
-        "driven, operator_paths (each with its simulation, pareto_optimal and, with "
-        "uncertainty, its uncertainty block). With uncertainty, every candidate's and operator "
-        "path's uncertainty block has p_least_energy: the share of the draws in which it used "
-        "the least energy of the paths that reached (ties to the first listed: candidates in "
-        "order, then operator paths), least_energy_draws (the count); the top-level "
-        "uncertainty block has recommendation_stability: the share of draws in which the "
-        "deterministic recommendation is the least-energy candidate (None without one, "
-        "recommendation_stability_explanation says why), and any_reached_draws",
+        description="the finished plan (PlanResult); null until it has succeeded and with "
+        "result=false",
     )
     links: dict[str, str]
 
