@@ -7,7 +7,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Discriminator, Field, FiniteFloat, Tag
 
-from roverpath.api.results import PlanResult, PressureSinkage, TerrainSource
+from roverpath.api.results import PlanResult, PressureSinkage, TerrainSource, absent_or
 from roverpath.evaluation.model_parameters import PARAMETER_NAMES
 from roverpath.evaluation.sensitivity import (
     MAX_RUNS_PER_CANDIDATE,
@@ -671,6 +671,26 @@ class Progress(BaseModel):
     )
 
 
+class AcceptedRequest(BaseModel):
+    """A plan's request as it was stored: the fields of PlanRequest that were given, with
+    the start and goal in the DEM frame; one given in the map or lon/lat frame is kept under
+    ``endpoints_given``."""
+
+    model_config = ConfigDict(extra="allow")
+
+    terrain_id: str
+    start_m: list[float] = Field(
+        min_length=2, max_length=2, description="start (x, y) in metres in the DEM frame"
+    )
+    goal_m: list[float] = Field(
+        min_length=2, max_length=2, description="goal (x, y) in metres in the DEM frame"
+    )
+    endpoints_given: dict[str, list[float]] = absent_or(
+        "the start and goal as given (start_map, goal_map or start_lonlat, goal_lonlat), when "
+        "they came in another frame"
+    )
+
+
 class Plan(BaseModel):
     """A plan and where it stands; ``result`` once it has succeeded."""
 
@@ -719,7 +739,7 @@ class Plan(BaseModel):
     updated_at: float
     version: int = Field(description="bumped on every change; the events stream's id")
     progress: Progress
-    request: PlanRequest = Field(description="the request as it was accepted (defaults left out)")
+    request: AcceptedRequest
     request_id: str | None = Field(
         default=None,
         description="the X-Request-ID of the request that created the plan; its jobs' log "
