@@ -11,7 +11,8 @@ JSON as it is), and tests/service/test_result_schema.py holds them to real resul
 
 Conventions: a field that is always present is required; ``X | None`` without a default is
 present and may be null; :func:`absent_or` marks a field that some results leave out (a failed
-run's index values, ``path_map`` without a CRS) and that is never null when present. Fixed-size
+run's index values, ``path_map`` without a CRS) and that is never null when present; ``X |
+None`` with a default of None, one that may be left out or null. Fixed-size
 tuples are lists with ``minItems``/``maxItems`` (no ``prefixItems``, which generators read
 poorly). Unknown fields are allowed (``extra="allow"``): a newer service may add some.
 """
@@ -27,12 +28,17 @@ def _no_default(schema: dict[str, Any]) -> None:
     schema.pop("default", None)
 
 
+def _is_none(value: Any) -> bool:
+    return value is None
+
+
 def absent_or(description: str = "", **kwargs: Any) -> Any:
     """A field a result may leave out but never sets to null: not required, and its schema
-    has no null and no default (the Python attribute reads None when it was left out)."""
+    has no null and no default. The Python attribute reads None when it was left out, and a
+    model written out (a route's ``response_model``) leaves it out again."""
     if description:
         kwargs["description"] = description
-    return Field(default=None, json_schema_extra=_no_default, **kwargs)
+    return Field(default=None, exclude_if=_is_none, json_schema_extra=_no_default, **kwargs)
 
 
 def fixed_list(n: int, description: str) -> Any:
@@ -288,9 +294,10 @@ class MaxInclination(ResultModel):
     mode: Literal["given", "auto"]
     max_inclination_deg: float
     limited_by: Literal["climbing slip", "static stability"] = absent_or("auto only")
-    climb_slope_deg: float | None = absent_or(
-        "auto only: the slope where the climbing slip reaches slip_limit; null when the wheel "
-        "still climbs at the stability limit"
+    climb_slope_deg: float | None = Field(
+        default=None,
+        description="auto only: the slope where the climbing slip reaches slip_limit; null "
+        "when the wheel still climbs at the stability limit",
     )
     slip_limit: float = absent_or("auto only")
     stability_limit_deg: float = absent_or("auto only")
@@ -352,8 +359,10 @@ class ResultPlanner(ResultModel):
     sweep_points: int
     mode_requested: Literal["exact", "hierarchical", "auto"]
     mode: Literal["exact", "hierarchical"] = Field(description="the planner that ran")
-    fallback: str | None = absent_or(
-        "a hierarchical request: why it fell back to exact (or planned nothing); null: it did not"
+    fallback: str | None = Field(
+        default=None,
+        description="a hierarchical request: why it fell back to exact (or planned nothing); "
+        "null or absent: it did not",
     )
     coarse_factor: int = absent_or("hierarchical: fine cells per coarse cell side")
     coarse_shape: list[int] = absent_or("hierarchical: rows, columns of the coarse level")
@@ -534,7 +543,9 @@ class ResultOperatorPath(ResultModel):
     path itself instead (``smoothed_xyz`` and, georeferenced, ``path_map``)."""
 
     label: str
-    name: str | None = absent_or("the service: the name it was given (null: none)")
+    name: str | None = Field(
+        default=None, description="the service: the name it was given (null: none)"
+    )
     source: Literal["operator"]
     status: str = absent_or("the service: the run's outcome, as its simulation's status")
     smoothed_xyz: list[list[float]] = absent_or("roverpath plan: the path driven, metres")
