@@ -657,6 +657,10 @@ class ContactSettings(ResultModel):
     jacobian_every: int
     slip_step: float
     slip_angle_step_rad: float
+    wheel_model: Literal["table", "direct"] = Field(
+        description="table: the wheel model's forces read from a table filled as the run "
+        "needs them; direct: integrated at every step (the reference)"
+    )
 
 
 class FollowerSettings(ResultModel):
