@@ -7,6 +7,7 @@ client")."""
 from __future__ import annotations
 
 import importlib
+import inspect
 import json
 import subprocess
 import sys
@@ -27,6 +28,17 @@ from roverpath.terrain.fractal import (
 
 GENERATOR = [sys.executable, "-m", "openapi_python_client"]
 PACKAGE = "roverpath_generated_client"
+#: The generator's settings, as docs/operations.md gives them. openapi-python-client reads
+#: only JSON, text and application/octet-stream bodies; the binary types the API answers
+#: (PNG, .npy) are mapped to bytes with its ``content_type_overrides``, so the pixel and
+#: elevation operations are generated too rather than dropped with a warning.
+GENERATOR_CONFIG = {
+    "post_hooks": [],
+    "content_type_overrides": {
+        "image/png": "application/octet-stream",
+        "application/x-npy": "application/octet-stream",
+    },
+}
 
 
 def generate(http: httpx.Client, out: Path) -> subprocess.CompletedProcess[str]:
@@ -35,7 +47,7 @@ def generate(http: httpx.Client, out: Path) -> subprocess.CompletedProcess[str]:
     spec = out / "openapi.json"
     spec.write_text(json.dumps(http.get("/openapi.json").json()))
     config = out / "config.json"  # YAML the generator reads; JSON is YAML
-    config.write_text(json.dumps({"post_hooks": []}))
+    config.write_text(json.dumps(GENERATOR_CONFIG))
     return subprocess.run(
         [
             *GENERATOR,
@@ -79,6 +91,9 @@ def test_a_generated_client_builds_without_warnings_and_runs_the_demo_plan(
     upload_terrain = importlib.import_module(f"{PACKAGE}.api.terrains.upload_terrain")
     submit_plan = importlib.import_module(f"{PACKAGE}.api.plans.submit_plan")
     get_plan = importlib.import_module(f"{PACKAGE}.api.plans.get_plan")
+    # the binary answers are generated as bytes, not dropped
+    pixels = importlib.import_module(f"{PACKAGE}.api.terrains.get_image_pixels")
+    assert "File(" in inspect.getsource(pixels._parse_response)  # a File holding the bytes
 
     dem = tmp_path / "demo.tif"
     write_dem(default_demo_terrain(), dem)

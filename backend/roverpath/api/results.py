@@ -370,6 +370,18 @@ class ResultPlanner(ResultModel):
     corridor_radius_cells: int = absent_or("hierarchical")
     corridor_tiles: int = absent_or("hierarchical")
     corridor_cells: int = absent_or("hierarchical")
+    coarse_paths: int = absent_or("hierarchical: distinct paths of the coarse sweep")
+    coarse_dijkstra_runs: int = absent_or("hierarchical: Dijkstra runs of the coarse sweep")
+    corridor_around: Literal["every coarse path", "the coarse candidates"] = absent_or(
+        "hierarchical: what the fine corridor surrounds (the candidates when every path's "
+        "corridor is over budget)"
+    )
+    normalisation_of: Literal["map", "corridor"] = absent_or(
+        "hierarchical: whose maxima normalise the fine costs (Eq. 4)"
+    )
+    paths_along_corridor_edge: int = absent_or(
+        "hierarchical: fine sweep paths along the corridor's edge after the last widening"
+    )
     widened: int = absent_or("hierarchical: times the corridor was widened")
     dropped: list[str] = absent_or("hierarchical: coarse candidates without a fine path")
     soil: PlannerSoilMap = absent_or("with a soil map")

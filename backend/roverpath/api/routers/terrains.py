@@ -37,6 +37,8 @@ from roverpath.terrain.window import parse_bbox
 router = APIRouter(prefix="/terrains", tags=["terrains"])
 
 _PROBLEM = {"model": Problem, "content": {"application/problem+json": {}}}
+#: a binary answer (PNG, .npy): bytes, in the form client generators read
+_BINARY = {"schema": {"type": "string", "format": "binary"}}
 MAX_LIST = 500
 ListLimit = Annotated[
     int, Query(ge=1, le=MAX_LIST, description=f"how many, newest first (1–{MAX_LIST})")
@@ -195,7 +197,7 @@ def delete_terrain(service: TerrainServiceDep, terrain_id: str) -> Response:
     "DEM-frame position of the centre of its lower-left cell) are in the JSON, and in the "
     "headers `X-Elevation-Step`, `X-Elevation-Resolution-M` and `X-Elevation-Offset-M` (x,y) "
     "of the npy answer.",
-    responses={404: _PROBLEM, 200: {"content": {"application/x-npy": {}}}},
+    responses={404: _PROBLEM, 200: {"content": {"application/x-npy": _BINARY}}},
 )
 def get_elevation(
     service: TerrainServiceDep,
@@ -386,7 +388,10 @@ def get_image(service: ImageServiceDep, terrain_id: str, image_id: str) -> dict[
     "cover the cell): a PNG, or with `format=npy` a (rows, cols, 4) uint8 array. With "
     "`max_side=N` on the same coarser grid as `GET …/elevation?max_side=N` (the mean colour of "
     "each block's covered cells; header `X-Image-Step`).",
-    responses={404: _PROBLEM, 200: {"content": {"image/png": {}, "application/x-npy": {}}}},
+    responses={
+        404: _PROBLEM,
+        200: {"content": {"image/png": _BINARY, "application/x-npy": _BINARY}},
+    },
     response_class=Response,
 )
 def get_image_pixels(
