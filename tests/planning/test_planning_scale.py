@@ -53,20 +53,22 @@ def test_striped_features_are_the_whole_map_features() -> None:
 
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
 def test_lattice_edge_costs_equal_the_tabulated_reference(dtype: type[np.floating]) -> None:
-    """Every open edge's base and slope, formed per edge from the node data, is the same
+    """Every open edge's base and slope, formed per edge from the node data (lengths from the
+    elevations, and from the per-node length table the fast searches read), is the same
     float64 number as PlanningGraph.dense_costs gives (the reference's edge_costs)."""
     graph = build_graph(compute_edge_features(rough_map(), ROVER, dtype=dtype))
     w0, w1 = SweepSpec().affine()
     search = GridSearch(graph, w0, w1)
-    base, slope = tabulate_kernel(
-        search._geom, search._data, search._partial, search._w0, search._w1
+    bases, slopes = tabulate_kernel(
+        search._geom, search._data, search._partial, search._w0, search._w1, search._length4
     )
     open_ = graph.features.traversable.reshape(8, -1).T
     ref_base = graph.dense_costs(w0, tie_break=True).reshape(8, -1).T
     ref_slope = graph.dense_costs(w1, tie_break=False).reshape(8, -1).T
-    assert np.array_equal(np.isfinite(base), open_)
-    np.testing.assert_array_equal(base[open_], ref_base[open_])
-    np.testing.assert_array_equal(slope[open_], ref_slope[open_])
+    for base, slope in zip(bases, slopes, strict=True):
+        assert np.array_equal(np.isfinite(base), open_)
+        np.testing.assert_array_equal(base[open_], ref_base[open_])
+        np.testing.assert_array_equal(slope[open_], ref_slope[open_])
 
 
 def test_lazy_backward_field_equals_the_indexed_heap_one() -> None:

@@ -39,6 +39,7 @@ from roverpath.planning.lattice import (
     astar_work,
     backward_kernel,
     backward_lazy_kernel,
+    length_table,
     partial_kernel,
     trace_kernel,
 )
@@ -90,7 +91,9 @@ class GridSearch:
         self._w0 = normalised_weights(normalisation, w0, tie_break=True)
         self._w1 = normalised_weights(normalisation, w1, tie_break=False)
         self._partial = partial_kernel(lattice.features, self._w0, self._w1)
-        self._work: tuple | None = None
+        self._length4 = length_table(lattice)
+        # one set of A* work arrays per search that runs at once (:meth:`astar_many`)
+        self._works: list[tuple] = []
         self.settled_nodes = 0
 
     def backward_field(self, t: float, goal: int) -> tuple[NDArray[np.float64], NDArray[np.int8]]:
@@ -98,7 +101,7 @@ class GridSearch:
         is unreachable. The lazy-deletion kernel; :meth:`backward_field_indexed` is the
         indexed-heap one it is tested against."""
         dist, hop = backward_lazy_kernel(
-            self._geom, self._data, self._partial, self._w0, self._w1, float(t), goal
+            self._geom, self._data, self._partial, self._w0, self._w1, float(t), goal, self._length4
         )
         self.settled_nodes += int(np.isfinite(dist).sum())
         return dist, hop
@@ -141,9 +144,53 @@ class GridSearch:
         beta: float,
     ) -> tuple[float, NDArray[np.int64]] | None:
         """Least cost and path start → goal at t, heuristic α·h1 + β·h2 (module docstring)."""
+        found, settled = self._astar(0, t, start, goal, h1, h2, alpha, beta)
+        self.settled_nodes += settled
+        return found
+
+    def astar_many(
+        self,
+        probes: Sequence[tuple[float, NDArray[np.float64], NDArray[np.float64], float, float]],
+        start: int,
+        goal: int,
+        *,
+        threads: int = 2,
+    ) -> list[tuple[float, NDArray[np.int64]] | None]:
+        """:meth:`astar` for each probe ``(t, h1, h2, α, β)``, ``threads`` at a time (the kernel
+        releases the GIL; each search has its own work arrays, so each answer is the same as
+        when searched alone)."""
+        if threads <= 1 or len(probes) <= 1:
+            return [self.astar(t, start, goal, h1, h2, a, b) for t, h1, h2, a, b in probes]
+        threads = min(threads, len(probes))
+        while len(self._works) < threads:
+            self._works.append(astar_work(self.lattice.n_nodes))
+        out: list[tuple[tuple[float, NDArray[np.int64]] | None, int]] = []
+        with ThreadPoolExecutor(max_workers=threads) as pool:
+            # ``threads`` probes at a time, each on its own work arrays
+            for first in range(0, len(probes), threads):
+                chunk = probes[first : first + threads]
+                out += pool.map(
+                    lambda job: self._astar(job[0], job[1][0], start, goal, *job[1][1:]),
+                    enumerate(chunk),
+                )
+        self.settled_nodes += sum(settled for _, settled in out)
+        return [found for found, _ in out]
+
+    def _astar(
+        self,
+        slot: int,
+        t: float,
+        start: int,
+        goal: int,
+        h1: NDArray[np.float64],
+        h2: NDArray[np.float64],
+        alpha: float,
+        beta: float,
+    ) -> tuple[tuple[float, NDArray[np.int64]] | None, int]:
+        """One A* search on work arrays ``slot``: (cost and path or None, settled nodes)."""
+        while len(self._works) <= slot:
+            self._works.append(astar_work(self.lattice.n_nodes))
         # shave the heuristic by a relative 1e-12 so rounding never makes it overestimate
-        if self._work is None:
-            self._work = astar_work(self.lattice.n_nodes)
         cost, nodes, settled = astar_kernel(
             self._geom,
             self._data,
@@ -157,9 +204,9 @@ class GridSearch:
             h2,
             alpha * (1 - 1e-12),
             beta * (1 - 1e-12),
-            self._work,
+            self._works[slot],
+            self._length4,
         )
-        self.settled_nodes += int(settled)
         if not np.isfinite(cost):
-            return None
-        return float(cost), self.lattice.rc_of(nodes)
+            return None, int(settled)
+        return (float(cost), self.lattice.rc_of(nodes)), int(settled)

@@ -213,6 +213,48 @@ def _edge_cost(data, partial, u, v, k, w0, w1):  # type: ignore[no-untyped-def]
     return partial[u, o] + w0[3] * length, partial[u, o + 1] + w1[3] * length
 
 
+def length_table(lattice: Lattice) -> NDArray[np.floating]:
+    """``(nodes, 4)`` L_ij of Eq. (3) of headings 0–3 (E, NE, N, NW) from every node, before
+    the soil factor, in the feature type, so rounded exactly as :func:`_edge_length` rounds it
+    (0 where the neighbour is not held). Heading k + 4 of a node is heading k of the neighbour
+    it leads to, read backwards: the same planar step and the same dz² (fl(a − b) = −fl(b − a)),
+    so the same number. 16 bytes a node (float32), built once per search object."""
+    out = np.zeros((lattice.n_nodes, 4), dtype=lattice.features.dtype)
+    length_kernel(lattice.geometry(), lattice.data(), out)
+    return out
+
+
+@nb.njit(cache=True)
+def length_kernel(geom, data, out):  # type: ignore[no-untyped-def]
+    """Fill :func:`length_table`'s ``out``."""
+    _, _, z, _, _, _, planar = data
+    for u in range(out.shape[0]):
+        r, c = _rc_fast(geom, u)
+        for k in range(4):
+            v = _neighbour(geom, u, r, c, k, True)
+            if v >= 0:
+                dz = z[v] - z[u]
+                out[u, k] = math.sqrt(planar[k] * planar[k] + dz * dz)
+
+
+@nb.njit(cache=True, inline="always")
+def _edge_cost_tab(data, partial, length4, u, v, k, w0, w1):  # type: ignore[no-untyped-def]
+    """:func:`_edge_cost` with L_ij read from :func:`length_kernel`'s table instead of formed
+    from the elevations (no square root in the search loop; the same float64 numbers)."""
+    _, _, _, factor, has_factor, round32, _ = data
+    stored = length4[u, k] if k < 4 else length4[v, k - 4]
+    if round32:
+        length = np.float64(stored)
+        if has_factor:
+            length = np.float64(np.float32(stored) * np.float32(factor[u, k & 3]))
+    else:
+        length = stored
+        if has_factor:
+            length = length * factor[u, k & 3]
+    o = 2 * (k & 3)
+    return partial[u, o] + w0[3] * length, partial[u, o + 1] + w1[3] * length
+
+
 @nb.njit(cache=True)
 def partial_kernel(feats, w0, w1):  # type: ignore[no-untyped-def]
     """``(nodes, 8)`` float64: per orientation o, the footprint part of the base (column 2o)
@@ -338,17 +380,19 @@ def backward_kernel(geom, data, partial, w0, w1, t, goal):  # type: ignore[no-un
 
 
 @nb.njit(cache=True, inline="always")
-def _lazy_push(keys, nodes, size, key, node):  # type: ignore[no-untyped-def]
-    """Push onto a plain binary min-heap (no decrease-key: a node may sit in it more than
-    once; the stale entries are skipped when popped). Returns the arrays (grown when full)
-    and the new size."""
-    if size == keys.shape[0]:
-        bigger_k = np.empty(2 * size)
-        bigger_n = np.empty(2 * size, dtype=np.int32)
-        bigger_k[:size] = keys
-        bigger_n[:size] = nodes
-        keys, nodes = bigger_k, bigger_n
-    slot = size
+def _grown(a):  # type: ignore[no-untyped-def]
+    """``a`` in an array of twice its length."""
+    b = np.empty(2 * a.shape[0], dtype=a.dtype)
+    b[: a.shape[0]] = a
+    return b
+
+
+@nb.njit(cache=True, inline="always")
+def _lazy_sift_up(keys, nodes, slot, key, node):  # type: ignore[no-untyped-def]
+    """Put (key, node) at ``slot`` of a plain binary min-heap and sift it up. A plain heap has
+    no decrease-key: a node may sit in it more than once, and the stale entries are skipped
+    when popped. The caller grows the arrays (so the helpers never return an array: returning
+    one costs reference counting at every push)."""
     while slot > 0:
         parent = (slot - 1) >> 1
         if keys[parent] <= key:
@@ -358,40 +402,42 @@ def _lazy_push(keys, nodes, size, key, node):  # type: ignore[no-untyped-def]
         slot = parent
     keys[slot] = key
     nodes[slot] = node
-    return keys, nodes, size + 1
 
 
 @nb.njit(cache=True, inline="always")
 def _lazy_pop(keys, nodes, size):  # type: ignore[no-untyped-def]
-    """(key, node, new size) of the smallest entry of a :func:`_lazy_push` heap."""
-    top_k = keys[0]
-    top_n = nodes[0]
+    """Remove the root of a :func:`_lazy_sift_up` heap (read it first); returns the new size.
+
+    Bottom-up (Wegener 1993, "Bottom-up heapsort", Theor. Comput. Sci. 118): the hole walks
+    down to a leaf along the smaller children, one comparison a level, and the last entry
+    sifts up from there, usually a level or two, instead of two comparisons a level on the way
+    down. Same heap order, so the same pops."""
     size -= 1
-    if size > 0:
-        key = keys[size]
-        node = nodes[size]
-        slot = 0
-        while True:
-            child = 2 * slot + 1
-            if child >= size:
-                break
-            if child + 1 < size and keys[child + 1] < keys[child]:
-                child += 1
-            if keys[child] >= key:
-                break
-            keys[slot] = keys[child]
-            nodes[slot] = nodes[child]
-            slot = child
-        keys[slot] = key
-        nodes[slot] = node
-    return top_k, top_n, size
+    key = keys[size]
+    node = nodes[size]
+    slot = 0
+    child = 1
+    while child + 1 < size:
+        if keys[child + 1] < keys[child]:
+            child += 1
+        keys[slot] = keys[child]
+        nodes[slot] = nodes[child]
+        slot = child
+        child = 2 * slot + 1
+    if child < size:
+        keys[slot] = keys[child]
+        nodes[slot] = nodes[child]
+        slot = child
+    _lazy_sift_up(keys, nodes, slot, key, node)
+    return size
 
 
 @nb.njit(cache=True, nogil=True)
-def backward_lazy_kernel(geom, data, partial, w0, w1, t, goal):  # type: ignore[no-untyped-def]
-    """:func:`backward_kernel` with a plain heap and lazy deletion: the heap holds only the
-    frontier (no per-node slot index), and a settled node is one byte. Same costs; the same
-    next hops except between exactly tied routes (tested against the indexed heap)."""
+def backward_lazy_kernel(geom, data, partial, w0, w1, t, goal, length4):  # type: ignore[no-untyped-def]
+    """:func:`backward_kernel` with a plain heap and lazy deletion (the heap holds only the
+    frontier, no per-node slot index, and a settled node is one byte) and the edge lengths
+    from :func:`length_kernel`'s table. Same costs; the same next hops except between exactly
+    tied routes (tested against the indexed heap)."""
     n = data[1].shape[0]
     bits = data[1]
     dist = np.full(n, np.inf)
@@ -400,9 +446,13 @@ def backward_lazy_kernel(geom, data, partial, w0, w1, t, goal):  # type: ignore[
     keys = np.empty(4096)
     nodes = np.empty(4096, dtype=np.int32)
     dist[goal] = 0.0
-    keys, nodes, size = _lazy_push(keys, nodes, 0, 0.0, goal)
+    keys[0] = 0.0
+    nodes[0] = goal
+    size = 1
     while size > 0:
-        dv, v, size = _lazy_pop(keys, nodes, size)
+        dv = keys[0]
+        v = nodes[0]
+        size = _lazy_pop(keys, nodes, size)
         if done[v]:
             continue
         done[v] = 1
@@ -411,18 +461,23 @@ def backward_lazy_kernel(geom, data, partial, w0, w1, t, goal):  # type: ignore[
             u = _neighbour(geom, v, rv, cv, k, False)
             if u < 0 or not (bits[u] >> k) & 1 or done[u]:
                 continue
-            base, slope = _edge_cost(data, partial, u, v, k, w0, w1)
+            base, slope = _edge_cost_tab(data, partial, length4, u, v, k, w0, w1)
             du = dv + base + t * slope
             if du < dist[u]:
                 dist[u] = du
                 hop[u] = k
-                keys, nodes, size = _lazy_push(keys, nodes, size, du, u)
+                if size == keys.shape[0]:
+                    keys = _grown(keys)
+                    nodes = _grown(nodes)
+                _lazy_sift_up(keys, nodes, size, du, u)
+                size += 1
     return dist, hop
 
 
 @nb.njit(cache=True, nogil=True)
-def astar_kernel(geom, data, partial, w0, w1, t, start, goal, h1, h2, alpha, beta, work):  # type: ignore[no-untyped-def]
-    """A* start → goal at t with heuristic α·h1 + β·h2 (h arrays may be all zero: Dijkstra).
+def astar_kernel(geom, data, partial, w0, w1, t, start, goal, h1, h2, alpha, beta, work, length4):  # type: ignore[no-untyped-def]
+    """A* start → goal at t with heuristic α·h1 + β·h2 (h arrays may be all zero: Dijkstra),
+    edge lengths from :func:`length_kernel`'s table.
 
     ``work`` is (g, via, pos, heap_node, heap_key, touched) from :func:`astar_work`: reused
     from search to search, so a search costs what it settles, not the map's size; the entries
@@ -454,7 +509,7 @@ def astar_kernel(geom, data, partial, w0, w1, t, start, goal, h1, h2, alpha, bet
             hv = alpha * h1[v] + beta * h2[v]
             if not hv < np.inf:  # v cannot reach the goal (inf, or 0·inf = NaN when α or β is 0)
                 continue
-            base, slope = _edge_cost(data, partial, u, v, k, w0, w1)
+            base, slope = _edge_cost_tab(data, partial, length4, u, v, k, w0, w1)
             gv = gu + base + t * slope
             if gv < g[v]:
                 if g[v] == np.inf:
@@ -567,18 +622,23 @@ def max_open_length(f: EdgeFeatures) -> float:
 
 
 @nb.njit(cache=True)
-def tabulate_kernel(geom, data, partial, w0, w1):  # type: ignore[no-untyped-def]
+def tabulate_kernel(geom, data, partial, w0, w1, length4):  # type: ignore[no-untyped-def]
     """``(nodes, 8)`` base and slope of every open edge as the searches form them (inf where
-    closed): the bridge by which the tests hold the per-edge costs to the reference's."""
+    closed), twice: with the lengths formed from the elevations (:func:`_edge_cost`, the
+    indexed-heap field's) and read from ``length4`` (:func:`_edge_cost_tab`, the lazy field's
+    and A*'s). The bridge by which the tests hold both to the reference's per-edge costs."""
     bits = data[1]
     n = bits.shape[0]
-    base = np.full((n, 8), np.inf)
-    slope = np.full((n, 8), np.inf)
+    base = np.full((2, n, 8), np.inf)
+    slope = np.full((2, n, 8), np.inf)
     for u in range(n):
         r, c = _rc_fast(geom, u)
         for k in range(8):
             if (bits[u] >> k) & 1:
                 v = _neighbour(geom, u, r, c, k, True)
                 if v >= 0:
-                    base[u, k], slope[u, k] = _edge_cost(data, partial, u, v, k, w0, w1)
+                    base[0, u, k], slope[0, u, k] = _edge_cost(data, partial, u, v, k, w0, w1)
+                    base[1, u, k], slope[1, u, k] = _edge_cost_tab(
+                        data, partial, length4, u, v, k, w0, w1
+                    )
     return base, slope

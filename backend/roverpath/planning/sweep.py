@@ -201,6 +201,9 @@ class _Solver:
         return shortest_path(self.graph, costs, self.start, self.goal)
 
 
+#: Intervals of the breakpoint search probed at once (their A* searches run side by side).
+PROBES_AT_ONCE = 2
+
 #: Maps of more nodes than this get :data:`LARGE_MAP_FIELDS` backward fields instead of 4.
 LARGE_MAP_NODES = 2**21
 LARGE_MAP_FIELDS = 6
@@ -234,7 +237,8 @@ def parametric_sweep(
     them directly), then A* guided by those fields for every other point probed.
 
     ``n_fields`` backward fields (None: :func:`fields_for`) are computed ``threads`` at a time
-    (the compiled kernel releases the GIL); the result depends on neither.
+    (the compiled kernel releases the GIL), and the A* searches of :data:`PROBES_AT_ONCE`
+    intervals run ``threads`` at a time; the result depends on neither.
 
     Returns None when the goal cannot be reached from the start at all (the blocked edges do not
     depend on the weights, so then no weight set has a path). ``should_stop`` is asked before
@@ -284,40 +288,51 @@ def parametric_sweep(
             fields.append(dist)
             field_keys.append(add(search.follow(hop, start, goal)))
 
-    def solve(t: float) -> tuple[float, NDArray[np.int64]]:
-        check_stop()
+    def probe(t: float) -> tuple[float, NDArray[np.float64], NDArray[np.float64], float, float]:
+        """The A* search at t: t and the heuristic of the two fields bracketing it."""
         j = int(np.clip(np.searchsorted(field_t, t), 1, len(field_t) - 1))
         t1, t2 = float(field_t[j - 1]), float(field_t[j])
         alpha = (t2 - t) / (t2 - t1)
-        found = search.astar(t, start, goal, fields[j - 1], fields[j], alpha, 1.0 - alpha)
-        assert found is not None  # the goal is reachable: the fields said so
-        return found
+        return t, fields[j - 1], fields[j], alpha, 1.0 - alpha
 
     stack = [
         (float(field_t[i]), field_keys[i], float(field_t[i + 1]), field_keys[i + 1])
         for i in range(len(field_t) - 1)
     ]
     while stack:
-        ta, ka, tb, kb = stack.pop()
-        if ka == kb:
-            continue  # optimal at both ends, so on all of [ta, tb]
-        interior = grid[(grid > ta + 1e-12) & (grid < tb - 1e-12)]
-        if len(interior) == 0:
+        # the top PROBES_AT_ONCE intervals that still need a probe, searched at once (in
+        # ``threads`` threads); their answers are then taken in this order, so the result does
+        # not depend on ``threads``
+        probes: list[tuple[float, bytes, float, bytes, float]] = []
+        while stack and len(probes) < PROBES_AT_ONCE:
+            ta, ka, tb, kb = stack.pop()
+            if ka == kb:
+                continue  # optimal at both ends, so on all of [ta, tb]
+            interior = grid[(grid > ta + 1e-12) & (grid < tb - 1e-12)]
+            if len(interior) == 0:
+                continue
+            (a_a, b_a), (a_b, b_b) = lines[ka], lines[kb]
+            crossing = (a_b - a_a) / (b_a - b_b) if b_a != b_b else 0.5 * (ta + tb)
+            # probe the sweep point nearest to where the two lines cross: the likeliest place
+            # of the breakpoint, and every probe settles one point, so runs never outnumber
+            # points
+            t_eval = float(interior[np.argmin(np.abs(interior - crossing))])
+            probes.append((ta, ka, tb, kb, t_eval))
+        if not probes:
             continue
-        (a_a, b_a), (a_b, b_b) = lines[ka], lines[kb]
-        crossing = (a_b - a_a) / (b_a - b_b) if b_a != b_b else 0.5 * (ta + tb)
-        # probe the sweep point nearest to where the two lines cross: the likeliest place of
-        # the breakpoint, and every probe settles one point, so runs never outnumber points
-        t_eval = float(interior[np.argmin(np.abs(interior - crossing))])
-        runs += 1
-        cost, nodes = solve(t_eval)
-        best = min(lines, key=lambda k: lines[k][0] + lines[k][1] * t_eval)
-        if cost >= lines[best][0] + lines[best][1] * t_eval - _COST_RTOL * abs(cost) - 1e-12:
-            km = best  # a known path is optimal at t_eval
-        else:
-            km = add(nodes)
-        stack.append((ta, ka, t_eval, km))
-        stack.append((t_eval, km, tb, kb))
+        check_stop()
+        found = search.astar_many([probe(p[4]) for p in probes], start, goal, threads=threads)
+        for (ta, ka, tb, kb, t_eval), result in zip(probes, found, strict=True):
+            assert result is not None  # the goal is reachable: the fields said so
+            cost, nodes = result
+            runs += 1
+            best = min(lines, key=lambda k: lines[k][0] + lines[k][1] * t_eval)
+            if cost >= lines[best][0] + lines[best][1] * t_eval - _COST_RTOL * abs(cost) - 1e-12:
+                km = best  # a known path is optimal at t_eval
+            else:
+                km = add(nodes)
+            stack.append((ta, ka, t_eval, km))
+            stack.append((t_eval, km, tb, kb))
 
     keys = list(lines)
     intercepts = np.array([lines[k][0] for k in keys])
