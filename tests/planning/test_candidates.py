@@ -11,7 +11,12 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from roverpath.planning.candidates import group_candidates, hausdorff_m, label_for
+from roverpath.planning.candidates import (
+    group_candidates,
+    hausdorff_m,
+    hausdorff_path_m,
+    label_for,
+)
 from roverpath.planning.features import compute_edge_features
 from roverpath.planning.graph import build_graph
 from roverpath.planning.smoothing import elevation_at, resample_xy, smooth_xy
@@ -81,6 +86,20 @@ def test_hausdorff_distance_of_parallel_lines_is_their_offset() -> None:
     d1 = hausdorff_m(xy[a[:, 0], a[:, 1]], xy[short[:, 0], short[:, 1]])
     d2 = hausdorff_m(xy[short[:, 0], short[:, 1]], xy[a[:, 0], a[:, 1]])
     assert d1 == d2 == pytest.approx(len(a) - 4)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_early_break_hausdorff_equals_the_readable_one(seed: int) -> None:
+    """The grouping's Hausdorff (early-break scan) is scipy's, to the bit, on random walks:
+    crossing, far apart, one inside the other, single points, repeated points."""
+    rng = np.random.default_rng(seed)
+    for _ in range(200):
+        n, m = rng.integers(1, 80, 2)
+        a = np.cumsum(rng.integers(-1, 2, (n, 2)), axis=0) * 0.16
+        b = np.cumsum(rng.integers(-1, 2, (m, 2)), axis=0) * 0.16 + rng.integers(-4, 4, 2) * 0.16
+        assert hausdorff_path_m(a, b) == hausdorff_m(a, b)
+        assert hausdorff_path_m(a, a[rng.permutation(n)]) == 0.0
+        assert hausdorff_path_m(a, a[: max(1, n // 2)]) == hausdorff_m(a, a[: max(1, n // 2)])
 
 
 def test_paths_closer_than_the_threshold_merge_and_far_ones_stay_apart() -> None:

@@ -28,9 +28,9 @@ from __future__ import annotations
 import string
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 from scipy.spatial.distance import directed_hausdorff
 
 from roverpath.planning.sweep import SweepPath, SweepResult
@@ -38,14 +38,55 @@ from roverpath.planning.sweep import SweepPath, SweepResult
 
 def hausdorff_m(a_xy: NDArray[np.float64], b_xy: NDArray[np.float64]) -> float:
     """Symmetric Hausdorff distance between two point sequences ``(n, 2)``, same units
-    (the readable definition; :func:`hausdorff_tree_m` is the fast one the grouping uses)."""
+    (the readable definition; :func:`hausdorff_path_m` is the fast one the grouping uses)."""
     return max(directed_hausdorff(a_xy, b_xy)[0], directed_hausdorff(b_xy, a_xy)[0])
 
 
-def hausdorff_tree_m(a: cKDTree, b: cKDTree) -> float:
-    """:func:`hausdorff_m` of two paths from their k-d trees: each point's nearest neighbour
-    on the other path, O(n log m) instead of O(n·m) (tested equal to it)."""
-    return float(max(np.max(b.query(a.data)[0]), np.max(a.query(b.data)[0])))
+@nb.njit(cache=True, nogil=True)
+def _directed_sq(a, b):  # type: ignore[no-untyped-def]
+    """max over a of the squared distance to the nearest point of b, both ``(n, 2)`` paths.
+
+    Early break (Taha & Hanbury 2015, "An efficient algorithm for calculating the exact
+    Hausdorff distance", IEEE TPAMI 37(11)): a point of a cannot raise the maximum once some
+    point of b lies closer than it, so its scan stops there. The scan of b starts where the
+    previous point of a found its close point and widens both ways: along two paths that run
+    side by side that is a step or two, so the cost is near linear in the path length; only a
+    point that raises the maximum scans all of b."""
+    best = 0.0
+    m = b.shape[0]
+    j0 = 0
+    for i in range(a.shape[0]):
+        ax = a[i, 0]
+        ay = a[i, 1]
+        low = np.inf
+        hit = j0
+        r = 0
+        while low > best:  # (stop once a point of b is as close as the maximum or closer)
+            inside = False
+            for j in (j0 + r, j0 - r):
+                if 0 <= j < m and (r > 0 or j == j0 + r):
+                    inside = True
+                    dx = ax - b[j, 0]
+                    dy = ay - b[j, 1]
+                    d = dx * dx + dy * dy
+                    if d < low:
+                        low = d
+                        hit = j
+            if not inside:
+                break  # all of b seen: low is the exact nearest distance
+            r += 1
+        if low > best:
+            best = low
+        j0 = hit
+    return best
+
+
+def hausdorff_path_m(a_xy: NDArray[np.float64], b_xy: NDArray[np.float64]) -> float:
+    """:func:`hausdorff_m` by the early-break scan of :func:`_directed_sq` (tested equal to it):
+    the fast one the grouping uses."""
+    a = np.ascontiguousarray(a_xy, dtype=np.float64)
+    b = np.ascontiguousarray(b_xy, dtype=np.float64)
+    return float(np.sqrt(max(_directed_sq(a, b), _directed_sq(b, a))))
 
 
 @dataclass(frozen=True, eq=False)
@@ -97,7 +138,7 @@ def group_candidates(
     """
     # paths in order of decreasing W_L (their point indices are contiguous and disjoint)
     paths = sorted(sweep.paths, key=lambda p: -max(p.point_indices))
-    trees = [cKDTree(node_xy_m[p.nodes[:, 0], p.nodes[:, 1]]) for p in paths]
+    xys = [node_xy_m[p.nodes[:, 0], p.nodes[:, 1]] for p in paths]
     n = len(paths)
     memo: dict[tuple[int, int], float] = {}
 
@@ -107,7 +148,7 @@ def group_candidates(
             return 0.0
         key = (min(i, j), max(i, j))
         if key not in memo:
-            memo[key] = hausdorff_tree_m(trees[i], trees[j])
+            memo[key] = hausdorff_path_m(xys[i], xys[j])
         return memo[key]
 
     groups: list[list[int]] = [[i] for i in range(n)]
