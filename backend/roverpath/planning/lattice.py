@@ -238,21 +238,22 @@ def length_kernel(geom, data, out):  # type: ignore[no-untyped-def]
 
 
 @nb.njit(cache=True, inline="always")
-def _edge_cost_tab(data, partial, length4, u, v, k, w0, w1):  # type: ignore[no-untyped-def]
-    """:func:`_edge_cost` with L_ij read from :func:`length_kernel`'s table instead of formed
-    from the elevations (no square root in the search loop; the same float64 numbers)."""
-    _, _, _, factor, has_factor, round32, _ = data
+def _edge_cost_tab(partial, length4, factor, has_factor, round32, u, v, k, wl0, wl1):  # type: ignore[no-untyped-def]
+    """:func:`_edge_cost` with L_ij read from :func:`length_table`'s table instead of formed
+    from the elevations (no square root in the search loop; the same float64 numbers).
+    ``factor, has_factor, round32`` are the lattice data's, ``wl0, wl1`` the W_L entries of
+    w0 and w1, read once by the caller outside its loop (read here at every edge, they cost a
+    quarter of a field: a store to the float64 distances may alias them, so they are
+    reloaded)."""
     stored = length4[u, k] if k < 4 else length4[v, k - 4]
-    if round32:
-        length = np.float64(stored)
-        if has_factor:
+    length = np.float64(stored)
+    if has_factor:
+        if round32:
             length = np.float64(np.float32(stored) * np.float32(factor[u, k & 3]))
-    else:
-        length = stored
-        if has_factor:
+        else:
             length = length * factor[u, k & 3]
     o = 2 * (k & 3)
-    return partial[u, o] + w0[3] * length, partial[u, o + 1] + w1[3] * length
+    return partial[u, o] + wl0 * length, partial[u, o + 1] + wl1 * length
 
 
 @nb.njit(cache=True)
@@ -418,8 +419,7 @@ def _lazy_pop(keys, nodes, size):  # type: ignore[no-untyped-def]
     slot = 0
     child = 1
     while child + 1 < size:
-        if keys[child + 1] < keys[child]:
-            child += 1
+        child += keys[child + 1] < keys[child]  # (no branch: which child wins is a coin toss)
         keys[slot] = keys[child]
         nodes[slot] = nodes[child]
         slot = child
@@ -445,6 +445,8 @@ def backward_lazy_kernel(geom, data, partial, w0, w1, t, goal, length4):  # type
     done = np.zeros(n, dtype=np.uint8)
     keys = np.empty(4096)
     nodes = np.empty(4096, dtype=np.int32)
+    factor, has_factor, round32 = data[3], data[4], data[5]
+    wl0, wl1 = w0[3], w1[3]
     dist[goal] = 0.0
     keys[0] = 0.0
     nodes[0] = goal
@@ -461,7 +463,9 @@ def backward_lazy_kernel(geom, data, partial, w0, w1, t, goal, length4):  # type
             u = _neighbour(geom, v, rv, cv, k, False)
             if u < 0 or not (bits[u] >> k) & 1 or done[u]:
                 continue
-            base, slope = _edge_cost_tab(data, partial, length4, u, v, k, w0, w1)
+            base, slope = _edge_cost_tab(
+                partial, length4, factor, has_factor, round32, u, v, k, wl0, wl1
+            )
             du = dv + base + t * slope
             if du < dist[u]:
                 dist[u] = du
@@ -486,6 +490,8 @@ def astar_kernel(geom, data, partial, w0, w1, t, start, goal, h1, h2, alpha, bet
     """
     g, via, pos, heap_node, heap_key, touched = work
     bits = data[1]
+    factor, has_factor, round32 = data[3], data[4], data[5]
+    wl0, wl1 = w0[3], w1[3]
     n_touched = 0
     g[start] = 0.0
     touched[n_touched] = start
@@ -509,7 +515,9 @@ def astar_kernel(geom, data, partial, w0, w1, t, start, goal, h1, h2, alpha, bet
             hv = alpha * h1[v] + beta * h2[v]
             if not hv < np.inf:  # v cannot reach the goal (inf, or 0·inf = NaN when α or β is 0)
                 continue
-            base, slope = _edge_cost_tab(data, partial, length4, u, v, k, w0, w1)
+            base, slope = _edge_cost_tab(
+                partial, length4, factor, has_factor, round32, u, v, k, wl0, wl1
+            )
             gv = gu + base + t * slope
             if gv < g[v]:
                 if g[v] == np.inf:
@@ -639,6 +647,6 @@ def tabulate_kernel(geom, data, partial, w0, w1, length4):  # type: ignore[no-un
                 if v >= 0:
                     base[0, u, k], slope[0, u, k] = _edge_cost(data, partial, u, v, k, w0, w1)
                     base[1, u, k], slope[1, u, k] = _edge_cost_tab(
-                        data, partial, length4, u, v, k, w0, w1
+                        partial, length4, data[3], data[4], data[5], u, v, k, w0[3], w1[3]
                     )
     return base, slope
