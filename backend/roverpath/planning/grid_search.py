@@ -44,6 +44,9 @@ from roverpath.planning.lattice import (
     trace_kernel,
 )
 
+#: One A* search of :meth:`GridSearch.astar_many`: (t, h1, h2, α, β).
+Probe = tuple[float, NDArray[np.float64], NDArray[np.float64], float, float]
+
 
 def normalised_weights(
     normalisation: dict[str, float], weight_vector: NDArray[np.float64], *, tie_break: bool
@@ -144,13 +147,13 @@ class GridSearch:
         beta: float,
     ) -> tuple[float, NDArray[np.int64]] | None:
         """Least cost and path start → goal at t, heuristic α·h1 + β·h2 (module docstring)."""
-        found, settled = self._astar(0, t, start, goal, h1, h2, alpha, beta)
+        found, settled = self._astar(0, (t, h1, h2, alpha, beta), start, goal)
         self.settled_nodes += settled
         return found
 
     def astar_many(
         self,
-        probes: Sequence[tuple[float, NDArray[np.float64], NDArray[np.float64], float, float]],
+        probes: Sequence[Probe],
         start: int,
         goal: int,
         *,
@@ -160,7 +163,7 @@ class GridSearch:
         releases the GIL; each search has its own work arrays, so each answer is the same as
         when searched alone)."""
         if threads <= 1 or len(probes) <= 1:
-            return [self.astar(t, start, goal, h1, h2, a, b) for t, h1, h2, a, b in probes]
+            return [self.astar(p[0], start, goal, *p[1:]) for p in probes]
         threads = min(threads, len(probes))
         while len(self._works) < threads:
             self._works.append(astar_work(self.lattice.n_nodes))
@@ -170,24 +173,18 @@ class GridSearch:
             for first in range(0, len(probes), threads):
                 chunk = probes[first : first + threads]
                 out += pool.map(
-                    lambda job: self._astar(job[0], job[1][0], start, goal, *job[1][1:]),
+                    lambda job: self._astar(job[0], job[1], start, goal),
                     enumerate(chunk),
                 )
         self.settled_nodes += sum(settled for _, settled in out)
         return [found for found, _ in out]
 
     def _astar(
-        self,
-        slot: int,
-        t: float,
-        start: int,
-        goal: int,
-        h1: NDArray[np.float64],
-        h2: NDArray[np.float64],
-        alpha: float,
-        beta: float,
+        self, slot: int, probe: Probe, start: int, goal: int
     ) -> tuple[tuple[float, NDArray[np.int64]] | None, int]:
-        """One A* search on work arrays ``slot``: (cost and path or None, settled nodes)."""
+        """One A* search ``(t, h1, h2, α, β)`` on work arrays ``slot``: (cost and path or
+        None, settled nodes)."""
+        t, h1, h2, alpha, beta = probe
         while len(self._works) <= slot:
             self._works.append(astar_work(self.lattice.n_nodes))
         # shave the heuristic by a relative 1e-12 so rounding never makes it overestimate
