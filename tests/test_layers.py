@@ -34,6 +34,8 @@ ALLOWED: dict[str, set[str]] = {
     # `roverpath viewer` starts the page; `roverpath health worker` reads a heartbeat
     | {"viewer", "observability", "store"},
     "devstack": {"cli", "client", "settings", "terrain"},
+    # `python -m roverpath`: the command line, nothing else
+    "__main__": {"cli"},
     "viewer": {"client"},
 }
 
