@@ -260,9 +260,11 @@ class _StatusClient(asyncio.Protocol):
             return
         self.latencies.append(time.perf_counter() - self.sent_at)
         status = int(head[9:12])
+        body = self.buffer[head_end + 4 : head_end + 4 + length]
         self.buffer = self.buffer[head_end + 4 + length :]
         if status != self.expect:
-            self._fail(f"bench_service: GET answered {status}, not {self.expect}")
+            detail = body[:400].decode("utf-8", "replace")
+            self._fail(f"bench_service: GET answered {status}, not {self.expect}: {detail}")
             return
         self._send()
 
