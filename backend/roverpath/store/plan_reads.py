@@ -70,13 +70,17 @@ class PlanReads:
         connect_timeout_s: float,
         socket_timeout_s: float,
         client_name: str | None = None,
-        max_connections: int = 32,
+        max_connections: int = 128,
     ) -> PlanReads:
-        # bounded like the rate limiter's: a burst waits for a connection instead of opening one
+        # Bounded, so a burst waits for a connection instead of opening one. The pool is not
+        # fair (a newcomer can take a connection a woken waiter was about to get), so it is
+        # sized above the clients one API process serves at once, and a wait is bounded by the
+        # answer timeout rather than the connect timeout: with 32 connections and 2 s, 50
+        # keep-alive clients saw "No connection available." (503) while Redis was up.
         pool = aioredis.BlockingConnectionPool.from_url(
             url,
             max_connections=max_connections,
-            timeout=connect_timeout_s,
+            timeout=socket_timeout_s,
             socket_connect_timeout=connect_timeout_s,
             socket_timeout=socket_timeout_s,
             client_name=client_name,

@@ -92,9 +92,12 @@ class RateLimiter:
         key_prefix: str,
         window_s: int,
         client_name: str | None = None,
-        max_connections: int = 32,
+        max_connections: int = 128,
     ) -> RateLimiter:
-        # a bounded pool: a burst of requests waits for a connection instead of opening one each
+        # a bounded pool: a burst of requests waits for a connection instead of opening one
+        # each; sized above one API process's concurrent clients, as the status reads' pool
+        # (store/plan_reads.py), because the pool is not fair and a timed-out wait lets the
+        # request through uncounted
         pool = aioredis.BlockingConnectionPool.from_url(
             url,
             max_connections=max_connections,
