@@ -92,12 +92,12 @@ class RateLimiter:
         key_prefix: str,
         window_s: int,
         client_name: str | None = None,
-        max_connections: int = 128,
+        max_connections: int = 32,
     ) -> RateLimiter:
         # a bounded pool: a burst of requests waits for a connection instead of opening one
-        # each; sized above one API process's concurrent clients, as the status reads' pool
-        # (store/plan_reads.py), because the pool is not fair and a timed-out wait lets the
-        # request through uncounted
+        # each (tests/service/test_edges_http.py bounds the process's connections with it); a
+        # wait that times out lets the request through uncounted. The status reads count their
+        # hit in their own pool (store/plan_reads.py), so a burst of them does not wait here.
         pool = aioredis.BlockingConnectionPool.from_url(
             url,
             max_connections=max_connections,
