@@ -1,13 +1,18 @@
-"""The one failure guard of the jobs (roverpath.jobs.failures), without Redis or Celery running."""
+"""The one failure guard of the jobs (roverpath.jobs.failures) and the soft time limit it holds
+(roverpath.jobs.time_limits), without Redis or Celery running."""
 
 from __future__ import annotations
 
+import os
+import signal
+import time
 from typing import Any
 
 import pytest
 from celery.exceptions import SoftTimeLimitExceeded
 
 from roverpath.errors import InputError, StopRequestedError
+from roverpath.jobs import time_limits
 from roverpath.jobs.failures import (
     CRASHED,
     INVALID_INPUT,
@@ -16,6 +21,7 @@ from roverpath.jobs.failures import (
     fail_plan_on,
     guarded,
 )
+from roverpath.jobs.stopping import stop_when_inactive
 from roverpath.pipeline.work import WorkBudgetError
 
 
@@ -89,3 +95,52 @@ def test_without_a_timeout_problem_a_timeout_is_a_crash() -> None:
     ((_, doc),) = store.failed
     assert doc["type"] == "urn:roverpath:problem:job-failed"
     assert "the evaluation job stopped" in doc["detail"]
+
+
+@pytest.fixture
+def armed_soft_limit() -> Any:
+    """The soft-limit handler installed as a job start installs it; the previous one restored."""
+    previous = signal.getsignal(signal.SIGUSR1)
+    time_limits.arm()
+    yield
+    time_limits.arm()  # clear the note for the tests after this one
+    signal.signal(signal.SIGUSR1, previous)
+
+
+def _soft_limit_swallowed() -> None:
+    """The pool's SIGUSR1 arriving inside code that catches every Exception."""
+    try:
+        os.kill(os.getpid(), signal.SIGUSR1)
+        time.sleep(0.05)  # the handler runs at the next bytecode: here, inside the try
+    except Exception:
+        pass
+
+
+def test_a_soft_limit_whose_exception_was_swallowed_still_times_the_job_out(
+    armed_soft_limit: Any,
+) -> None:
+    recorded: list[Failure] = []
+    with guarded("job", recorded.append) as outcome:
+        _soft_limit_swallowed()
+        finished = True  # the block ran to its end, as if no limit had passed
+    assert finished
+    assert outcome.failure is not None and outcome.failure.kind == TIMED_OUT
+    assert [f.kind for f in recorded] == [TIMED_OUT]
+
+
+def test_after_a_swallowed_soft_limit_the_next_stop_check_raises(armed_soft_limit: Any) -> None:
+    should_stop = stop_when_inactive(object(), "p", period_s=3600.0, clock=lambda: 0.0)
+    _soft_limit_swallowed()
+    assert time_limits.passed()
+    with pytest.raises(SoftTimeLimitExceeded):
+        should_stop()
+
+
+def test_a_new_job_starts_with_the_note_cleared(armed_soft_limit: Any) -> None:
+    _soft_limit_swallowed()
+    assert time_limits.passed()
+    time_limits.arm()
+    assert not time_limits.passed()
+    with guarded("next job") as outcome:
+        pass
+    assert outcome.ok

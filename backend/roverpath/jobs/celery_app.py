@@ -82,7 +82,9 @@ def create_celery_app(settings: Settings) -> Celery:
 app = create_celery_app(get_settings())
 celery_app = app
 
-# the workers' log set-up and each job's ids and duration (Celery signals)
+# each job's soft time limit, noted before anything else runs in it (roverpath.jobs.time_limits),
+# then the workers' log set-up and each job's ids and duration (Celery signals, in this order)
+import roverpath.jobs.time_limits  # noqa: E402, I001
 import roverpath.jobs.observe  # noqa: E402,F401
 
 _reaper: Any = None

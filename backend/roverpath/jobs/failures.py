@@ -2,12 +2,14 @@
 
 A job is load → stage → save (:mod:`roverpath.jobs.steps`). :func:`guarded` wraps the part that
 may fail and sorts what it raised into one of three kinds: the soft time limit
-(:data:`TIMED_OUT`), a request the core refuses (:data:`INVALID_INPUT`, an
-:class:`~roverpath.errors.InputError`) or anything else (:data:`CRASHED`, logged with its
-traceback). A stop the job asked for (:class:`~roverpath.errors.StopRequestedError`: its plan is
-no longer active) is no failure: the guard notes it and the job stores nothing. Each job says
-how a failure is recorded: a whole plan fails with a problem document (:func:`fail_plan_on`),
-one candidate, sample chunk or operator path fails on its own and the plan goes on.
+(:data:`TIMED_OUT`; also a block that ends normally after the limit passed, because something
+swallowed its exception: :mod:`roverpath.jobs.time_limits`), a request the core refuses
+(:data:`INVALID_INPUT`, an :class:`~roverpath.errors.InputError`) or anything else
+(:data:`CRASHED`, logged with its traceback). A stop the job asked for
+(:class:`~roverpath.errors.StopRequestedError`: its plan is no longer active) is no failure:
+the guard notes it and the job stores nothing. Each job says how a failure is recorded: a
+whole plan fails with a problem document (:func:`fail_plan_on`), one candidate, sample chunk or
+operator path fails on its own and the plan goes on.
 
 The problem documents are RFC 9457's, as a failed plan's ``error`` holds them
 (docs/operations.md, "Failure modes").
@@ -24,6 +26,7 @@ from typing import Any
 from celery.exceptions import SoftTimeLimitExceeded
 
 from roverpath.errors import InputError, StopRequestedError
+from roverpath.jobs import time_limits
 from roverpath.pipeline.work import WorkBudgetError
 from roverpath.store import Store
 
@@ -64,6 +67,7 @@ def guarded(what: str, record: Recorder | None = None) -> Iterator[Outcome]:
     outcome = Outcome()
     try:
         yield outcome
+        time_limits.check()  # the limit passed and something swallowed its exception
     except StopRequestedError:
         log.info("%s stopped (its plan is no longer active)", what)
         outcome.stopped = True

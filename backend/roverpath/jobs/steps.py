@@ -34,6 +34,7 @@ import numpy as np
 from roverpath.dynamics import RunResult
 from roverpath.errors import InputError
 from roverpath.evaluation.uncertainty import summarise_samples
+from roverpath.jobs import time_limits
 from roverpath.jobs.failures import (
     CRASHED,
     TIMED_OUT,
@@ -235,6 +236,7 @@ def _plan(
         lengths = [c.length_m for c in result.candidates]
         runs = inputs.samples + inputs.sensitivity_runs
         work.check(work.planned(params, lengths, runs), budget, params)
+    time_limits.check()  # nothing is saved past the soft time limit
     # save
     labels = [c.label for c in result.candidates]
     message = (
@@ -758,5 +760,6 @@ def _evaluate(store: Store, plan_id: str) -> bool:
             {lb: stored.get(sensitivity_label(lb), []) for lb in blocks},
             blocks,
         )
+    time_limits.check()
     # save
     return store.plans.finish(plan_id, result, message=recommendation.explanation)

@@ -19,6 +19,7 @@ from typing import Any
 
 import redis
 
+from roverpath.jobs import time_limits
 from roverpath.store.records import TERMINAL_STATUSES
 from roverpath.store.work import plan_status
 
@@ -34,6 +35,7 @@ def stop_when_inactive(
 
     def should_stop() -> bool:
         nonlocal last, stopped
+        time_limits.check()  # past the soft time limit: raise again, whatever swallowed it
         if stopped:
             return True
         now = clock()
