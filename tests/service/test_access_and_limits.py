@@ -301,7 +301,7 @@ def test_a_refused_first_request_is_not_remembered(http: httpx.Client, terrain_i
 
 
 def test_idempotency_keys_are_per_owner_and_expire(stack: Any) -> None:
-    with keyed_app(stack, idempotency_ttl_s=1) as client:
+    with keyed_app(stack, idempotency_ttl_s=30) as client:
         key = {"Idempotency-Key": "same-key-for-both"}
         a = client.post("/api/v1/terrains/fractal", json=SMALL_FRACTAL, headers={**ALICE, **key})
         b = client.post("/api/v1/terrains/fractal", json=SMALL_FRACTAL, headers={**BOB, **key})
@@ -311,14 +311,15 @@ def test_idempotency_keys_are_per_owner_and_expire(stack: Any) -> None:
             "/api/v1/terrains/fractal", json=SMALL_FRACTAL, headers={**ALICE, **key}
         )
         assert again.json()["id"] == a.json()["id"]
-        # the entry lives ROVERPATH_IDEMPOTENCY_TTL_S (1 s); its expiry is Redis's, so what
-        # is checked is that TTL, then the expiry is done as Redis does it (no sleep, no race
-        # with a clock)
+        # the entry lives ROVERPATH_IDEMPOTENCY_TTL_S (30 s: long enough that a loaded machine
+        # cannot let it lapse between the requests above); its expiry is Redis's, so what is
+        # checked is that TTL, then the expiry is done as Redis does it (no sleep, no race with
+        # a clock)
         store = client.app.state.store  # type: ignore[attr-defined]
         entry_key = store.keys.idempotency(
             owner_of_key(KEY_A), hashlib.sha256(b"same-key-for-both").hexdigest()
         )
-        assert 0 < store.redis.pttl(entry_key) <= 1000
+        assert 0 < store.redis.pttl(entry_key) <= 30_000
         store.redis.delete(entry_key)  # what its TTL does
         later = client.post(
             "/api/v1/terrains/fractal", json=SMALL_FRACTAL, headers={**ALICE, **key}
