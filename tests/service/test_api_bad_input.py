@@ -279,10 +279,10 @@ def test_wrong_method_is_405(http: httpx.Client, unchanged: None) -> None:
 @pytest.mark.parametrize(
     ("path", "allowed"),
     [
-        ("/api/v1/plans", "GET, POST"),
-        ("/api/v1/plans/0123", "GET, DELETE"),
-        ("/api/v1/terrains/0123/soil-maps", "GET, POST"),
-        ("/healthz", "GET"),
+        ("/api/v1/plans", "GET, HEAD, POST"),
+        ("/api/v1/plans/0123", "GET, HEAD, DELETE"),
+        ("/api/v1/terrains/0123/soil-maps", "GET, HEAD, POST"),
+        ("/healthz", "GET, HEAD"),
     ],
 )
 def test_a_405_allows_every_method_of_the_path(

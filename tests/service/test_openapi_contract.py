@@ -95,10 +95,11 @@ def test_soil_and_rover_presets_are_enumerated() -> None:
 
 def test_a_path_with_several_methods_allows_them_all() -> None:
     """The 405 ``Allow`` lists every method of the path (Starlette named the first route's)."""
-    assert allowed_methods(DOC, "/api/v1/plans") == ["GET", "POST"]
-    assert allowed_methods(DOC, "/api/v1/plans/abc") == ["GET", "DELETE"]
-    assert allowed_methods(DOC, "/api/v1/plans/abc/paths.geojson") == ["GET"]
-    assert allowed_methods(DOC, "/api/v1/terrains/t/soil-maps/s") == ["GET", "DELETE"]
+    # HEAD wherever GET: api/head.py answers it
+    assert allowed_methods(DOC, "/api/v1/plans") == ["GET", "HEAD", "POST"]
+    assert allowed_methods(DOC, "/api/v1/plans/abc") == ["GET", "HEAD", "DELETE"]
+    assert allowed_methods(DOC, "/api/v1/plans/abc/paths.geojson") == ["GET", "HEAD"]
+    assert allowed_methods(DOC, "/api/v1/terrains/t/soil-maps/s") == ["GET", "HEAD", "DELETE"]
     assert allowed_methods(DOC, "/api/v1/nothing") == []
     # a literal segment names its own resource, not the template it also fits
     assert allowed_methods(DOC, "/api/v1/terrains/fractal") == ["POST"]

@@ -6,7 +6,8 @@ sees only what it made) and counts against the caller's rate limits; ``/healthz`
 ``/metrics``, ``/docs`` and ``/openapi.json`` never do.
 
 The middleware, outermost first: the request id, metrics and access log (api/observe.py),
-security headers (api/guards.py), CORS when configured,
+security headers (api/guards.py), HEAD as GET without the body (api/head.py), CORS when
+configured,
 trusted proxies (api/proxies.py), the header-count limit, the API-key gate (before the body is
 read), the body-read timeout, the body-size limit (api/limits.py). Connection-level limits
 (head size and time, keep-alive, concurrency) are uvicorn's, set by api/server.py.
@@ -26,6 +27,7 @@ from roverpath.api.contract import install_contract, operation_id
 from roverpath.api.deps import rate_limited
 from roverpath.api.docs import install_docs
 from roverpath.api.guards import AuthGate, BodyReadTimeout, HeaderCountLimit, SecurityHeaders
+from roverpath.api.head import HeadAsGet
 from roverpath.api.limits import BodySizeLimit
 from roverpath.api.observe import RequestContext
 from roverpath.api.problems import install_problem_handlers
@@ -85,7 +87,8 @@ A request that fits this document can still be refused, for what only the server
   succeeded or failed, deleting a terrain or soil map a running plan uses, or an operator path
   still running: 409.
 
-A method a path does not take is 405 with `Allow` listing the ones it does.
+A method a path does not take is 405 with `Allow` listing the ones it does. Every `GET` also
+answers `HEAD` (the same status and headers, no body), so `Allow` lists `HEAD` beside `GET`.
 """
 
 TAGS = [
@@ -215,6 +218,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 "RateLimit-Reset",
             ],
         )
+    # outside CORS, the gates and the routes: each of them sees a HEAD as its GET
+    app.add_middleware(HeadAsGet)
     app.add_middleware(SecurityHeaders)
     # outermost: every answer, whichever layer gives it, has a request id and is counted
     app.add_middleware(RequestContext, metrics=app.state.metrics)

@@ -21,7 +21,8 @@ security scheme, and its operation ids read ``submit_plan_api_v1_plans_post``.
 - a multipart form field is never ``null`` (a form has no null: leave the field out), so an
   optional one is its type alone.
 
-Together with the ``Allow`` of every 405 (api/problems.py) this is what ``st run --checks all``
+Together with the ``Allow`` of every 405 (api/problems.py; HEAD beside every GET, answered by
+api/head.py) this is what ``st run --checks all``
 (schemathesis) holds the live API to; tests/service/test_schema_fuzz.py runs it.
 """
 
@@ -83,8 +84,9 @@ def allowed_methods(doc: dict[str, Any], path: str) -> list[str]:
     """The methods ``doc`` documents on the concrete ``path``, for the ``Allow`` of a 405
     (RFC 9110 §15.5.6: the target resource's methods, all of them); empty for a path the
     document does not have. Where several templates match, the one with the fewest parameters
-    names the resource (``/terrains/fractal``, not ``/terrains/{terrain_id}``). FastAPI
-    answers no HEAD, so none is listed."""
+    names the resource (``/terrains/fractal``, not ``/terrains/{terrain_id}``). HEAD is
+    listed wherever GET is: api/head.py answers it as the GET without the body, though the
+    document has no HEAD operations."""
     matching = [
         (template.count("{"), item)
         for template, item in doc["paths"].items()
@@ -92,6 +94,8 @@ def allowed_methods(doc: dict[str, Any], path: str) -> list[str]:
     ]
     fewest = min((n for n, _ in matching), default=0)
     methods = {m.upper() for n, item in matching if n == fewest for m in item}
+    if "GET" in methods:
+        methods.add("HEAD")
     return sorted(methods, key=lambda m: (*METHOD_ORDER, m).index(m))
 
 

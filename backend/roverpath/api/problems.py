@@ -19,6 +19,7 @@ from kombu.exceptions import OperationalError as QueueUnavailableError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from roverpath.api.contract import allowed_methods
+from roverpath.api.head import requested_method
 from roverpath.api.schemas import FIELD_RANGES, UNION_TAGS
 from roverpath.errors import InputError, PlacementError, TerrainFormatError, TerrainTooLargeError
 from roverpath.observability.context import current_request_id
@@ -343,7 +344,7 @@ def install_problem_handlers(app: FastAPI) -> None:
                 request,
                 405,
                 "Method not allowed",
-                f"{request.method} is not allowed on {request.url.path}; allowed: "
+                f"{requested_method(request)} is not allowed on {request.url.path}; allowed: "
                 f"{allowed or 'see /docs'}.",
                 headers=headers,
             )
