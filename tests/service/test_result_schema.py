@@ -4,7 +4,9 @@ the result gains without its model fails here. The demo result is held to it by
 tests/service/test_generated_client.py; here a plan with everything optional at once
 (georeferenced, Monte Carlo and Pareto, sensitivity, an ``auto`` inclination limit, the
 hierarchical planner, and a driven operator path), a plan on a soil map and a
-plan with no path."""
+plan with no path. The answers beside a result are held the same way: the presets, a
+candidate's and an operator path's time series, and the operator path's record (its
+simulation and uncertainty blocks)."""
 
 from __future__ import annotations
 
@@ -19,7 +21,10 @@ from pydantic import ValidationError
 from service_helpers import upload, wait_for_plan
 from test_api_beyond_paper import post_small_terrain, submit, wait_for_path
 
+from roverpath.api.app import create_app
 from roverpath.api.results import PlanResult
+from roverpath.api.schemas import OperatorPath, Presets, Trajectory
+from roverpath.settings import Settings
 
 # the cheap settings of tests/service/test_api_sensitivity.py: 2 Morris trajectories of 2 parameters
 SENSITIVITY = {"samples": 2, "seed": 4, "method": "morris", "parameters": ["kphi", "kc"]}
@@ -50,9 +55,15 @@ def rich_plan(stack: Any, tmp_path_factory: pytest.TempPathFactory) -> dict[str,
             json={"name": "first again", "waypoints_m": [p[:2] for p in cand["smoothed_xyz"]]},
         )
         assert r.status_code == 202, r.text
-        wait_for_path(http, pid, r.json()["id"])
+        path_id = r.json()["id"]
+        path = wait_for_path(http, pid, path_id)
         after = http.get(f"/api/v1/plans/{pid}").json()
-    return {"before": before["result"], "after": after["result"]}
+        label = cand["label"]
+        series = {
+            "candidate": http.get(f"/api/v1/plans/{pid}/candidates/{label}/trajectory").json(),
+            "operator": http.get(f"/api/v1/plans/{pid}/paths/{path_id}/trajectory").json(),
+        }
+    return {"before": before["result"], "after": after["result"], "path": path, **series}
 
 
 def test_a_result_with_every_optional_block_validates(rich_plan: dict[str, Any]) -> None:
@@ -125,3 +136,53 @@ def test_a_plan_without_a_path_validates(http: httpx.Client) -> None:
     assert model.candidates == [] and model.recommended is None
     assert model.no_path is not None and "no path" in model.no_path.reason
     assert model.no_path.start_region_cells is not None
+
+
+def untyped(node: Any, where: str = "") -> list[str]:
+    """Where a schema says nothing of what it holds: an object with no properties and any
+    value allowed (``dict[str, Any]``), or an array of anything (``list[Any]``)."""
+    found = []
+    if isinstance(node, dict):
+        anything = node.get("additionalProperties", True) in (True, {})
+        if node.get("type") == "object" and "properties" not in node and anything:
+            found.append(where or "/")
+        if node.get("type") == "array" and node.get("items", {}) == {}:
+            found.append(where or "/")
+        for key, value in node.items():
+            found += untyped(value, f"{where}/{key}")
+    elif isinstance(node, list):
+        for i, value in enumerate(node):
+            found += untyped(value, f"{where}/{i}")
+    return found
+
+
+@pytest.mark.parametrize(
+    "name",
+    ["Presets", "Trajectory", "TrajectoryColumns", "OperatorPath", "SampleSummary", "Bodies"],
+)
+def test_the_presets_series_and_operator_path_schemas_are_typed(name: str) -> None:
+    """They were untyped objects (``dict[str, Any]``) in /openapi.json."""
+    schemas = create_app(Settings()).openapi()["components"]["schemas"]
+    assert untyped(schemas[name]) == []
+    for ref in ("ResultRover", "ResultSoil", "Simulation"):
+        assert untyped(schemas[ref]) == []
+
+
+def test_the_presets_validate(http: httpx.Client) -> None:
+    presets = Presets.model_validate(http.get("/api/v1/presets").json(), extra="forbid")
+    assert {r.name for r in presets.rovers} >= {"default"}
+    assert presets.bodies.gravity_m_s2.moon == pytest.approx(1.62)
+    assert presets.soil_uncertainty.default_spreads["kc"].distribution == "lognormal"
+
+
+def test_the_time_series_and_the_operator_path_record_validate(
+    rich_plan: dict[str, Any],
+) -> None:
+    for which in ("candidate", "operator"):
+        series = Trajectory.model_validate(rich_plan[which], extra="forbid")
+        columns = series.columns.model_dump(exclude_none=True)
+        assert {"x_map", "y_map", "t_s", "energy_wh", "fz_n_3"} <= set(columns)  # georeferenced
+        assert len({len(v) for v in columns.values()}) == 1, "columns of unequal length"
+    path = OperatorPath.model_validate(rich_plan["path"], extra="forbid")
+    assert path.simulation is not None and path.simulation.status == path.status
+    assert path.uncertainty is not None and path.uncertainty.samples == 2

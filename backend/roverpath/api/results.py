@@ -510,9 +510,9 @@ class EnergyStats(Stats):
     __pydantic_extra__: dict[str, float] = Field(init=False)
 
 
-class PathUncertainty(ResultModel):
-    """One path driven on the soil and model draws (docs/uncertainty.md), and how often it
-    used the least energy."""
+class SampleSummary(ResultModel):
+    """One path driven on the soil and model draws (docs/uncertainty.md): its outcomes and
+    the statistics of the runs that reached (an operator path's record carries this)."""
 
     samples: int
     reached: int
@@ -522,6 +522,11 @@ class PathUncertainty(ResultModel):
     energy_wh: EnergyStats | None = Field(description="null when no run reached")
     elapsed_s: Stats | None
     max_slip_ratio: Stats | None
+
+
+class PathUncertainty(SampleSummary):
+    """:class:`SampleSummary`, and how often the path used the least energy."""
+
     p_least_energy: float = Field(
         description="share of the draws in which it used the least energy of the paths that "
         "reached (ties to the first listed: candidates in order, then operator paths)"
@@ -550,18 +555,18 @@ class Candidate(ResultModel):
 
 
 class ResultOperatorPath(ResultModel):
-    """A driven operator path, beside the candidates. The service's carry ``name`` and
-    ``status`` (the path's record has its waypoints); ``roverpath plan --path`` gives the
-    path itself instead (``smoothed_xyz`` and, georeferenced, ``path_map``)."""
+    """A driven operator path, beside the candidates; the same shape from the service and
+    from ``roverpath plan --path`` (:func:`roverpath.pipeline.result.operator_path_entry`).
+    The service's path record has its waypoints."""
 
     label: str
     name: str | None = Field(
-        default=None, description="the service: the name it was given (null: none)"
+        description="the name it was given, or its file's name (`plan --path`); null: none"
     )
     source: Literal["operator"]
-    status: str = absent_or("the service: the run's outcome, as its simulation's status")
-    smoothed_xyz: list[list[float]] = absent_or("roverpath plan: the path driven, metres")
-    path_map: list[list[float]] = absent_or("roverpath plan: smoothed_xyz in the DEM's CRS")
+    status: str = Field(description="the run's outcome, as its simulation's status")
+    smoothed_xyz: list[list[float]] = Field(description="the path driven, metres, DEM frame")
+    path_map: list[list[float]] = absent_or("smoothed_xyz in the DEM's CRS (georeferenced only)")
     length_m: float | None
     simulation: Simulation
     pareto_optimal: bool

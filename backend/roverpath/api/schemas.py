@@ -7,7 +7,22 @@ from typing import Annotated, Any, Literal
 
 from pydantic import AllowInfNan, BaseModel, ConfigDict, Discriminator, Field, Strict, Tag
 
-from roverpath.api.results import PlanResult, PressureSinkage, TerrainSource, absent_or
+from roverpath.api.documents import (
+    Bodies,
+    MaxInclinationAuto,
+    SoilUncertaintyDefaults,
+    TrajectoryColumns,
+)
+from roverpath.api.results import (
+    PlanResult,
+    PressureSinkage,
+    ResultRover,
+    ResultSoil,
+    SampleSummary,
+    Simulation,
+    TerrainSource,
+    absent_or,
+)
 from roverpath.evaluation.model_parameters import PARAMETER_NAMES
 from roverpath.evaluation.sensitivity import (
     MAX_RUNS_PER_CANDIDATE,
@@ -820,8 +835,10 @@ class OperatorPath(BaseModel):
     )
     smoothed_xyz: list[list[float]] | None = None
     length_m: float | None = None
-    simulation: dict[str, Any] | None = None
-    uncertainty: dict[str, Any] | None = Field(
+    simulation: Simulation | None = Field(
+        default=None, description="once driven: the run, as a candidate's simulation block"
+    )
+    uncertainty: SampleSummary | None = Field(
         default=None,
         description="when the plan asked for uncertainty: this path driven on the plan's "
         "draws (same seed and indices as the candidates'), summarised as a candidate's "
@@ -882,7 +899,7 @@ class TerrainList(BaseModel):
 class Trajectory(BaseModel):
     plan_id: str
     label: str
-    columns: dict[str, list[Any]] = Field(
+    columns: TrajectoryColumns = Field(  # type: ignore[valid-type]
         description="time series by column (t_s, x_m, y_m, ...), equal lengths"
     )
 
@@ -890,16 +907,16 @@ class Trajectory(BaseModel):
 class Presets(BaseModel):
     default_rover: str
     default_soil: str
-    rovers: list[dict[str, Any]] = Field(
+    rovers: list[ResultRover] = Field(
         description="each preset as a rover object (the request's rover fields, inertias "
         "resolved, with its footprint, static wheel load and source)"
     )
-    bodies: dict[str, Any] = Field(description="the bodies a rover may name, their gravity")
-    max_inclination_auto: dict[str, Any] = Field(
+    bodies: Bodies = Field(description="the bodies a rover may name, their gravity")
+    max_inclination_auto: MaxInclinationAuto = Field(
         description="how planner.max_inclination_deg 'auto' is derived"
     )
-    soils: list[dict[str, Any]]
-    soil_uncertainty: dict[str, Any]
+    soils: list[ResultSoil] = Field(description="each soil preset, with its source")
+    soil_uncertainty: SoilUncertaintyDefaults
 
 
 class Limits(BaseModel):

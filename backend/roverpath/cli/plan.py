@@ -60,7 +60,7 @@ from roverpath.pipeline.inputs import (
     resolve_max_inclination,
     simulation_params,
 )
-from roverpath.pipeline.result import planning_document
+from roverpath.pipeline.result import operator_path_entry, planning_document
 from roverpath.planning import PlannerSpec, PlanningResult, SweepSpec, plan_candidates
 from roverpath.planning.operator_path import read_waypoints
 from roverpath.rover import Rover, resolve_rover
@@ -296,7 +296,10 @@ def _run_full(
             min_success_probability=args.min_success,
             energy_percentile=args.energy_percentile,
         )
-    operator = [(Path(f).stem, read_waypoints(_read_path_file(f), f, terrain)) for f in args.path]
+    operator = [
+        (Path(f).stem, Path(f).name, read_waypoints(_read_path_file(f), f, terrain))
+        for f in args.path
+    ]
     result = run_pipeline(
         terrain,
         start,
@@ -320,7 +323,8 @@ def _run_full(
         "wheel_model": params.contact.wheel_model,
     }
     taken = {str(c["label"]) for c in payload["candidates"]}
-    for name, pts in operator:
+    map_origin_m = terrain.origin_m if terrain.crs_wkt else None
+    for name, filename, pts in operator:
         if name in taken:
             raise InputError(
                 f"the operator path {name!r} (its file's name) is already a candidate's or "
@@ -330,7 +334,11 @@ def _run_full(
         taken.add(name)
         evaluated = evaluate_operator_path(terrain, pts, rover, soil, options, soil_map=soil_map)
         trajectory = evaluated["simulation"].pop("trajectory")
-        operator_paths.append({"label": name, "source": "operator", **evaluated})
+        # the service's shape (roverpath.pipeline.result.operator_path_entry), named as an
+        # uploaded path file is named there
+        operator_paths.append(
+            operator_path_entry(name, evaluated, name=filename, map_origin_m=map_origin_m)
+        )
         operator_trajectories[name] = trajectory
         if uncertainty is not None:  # the candidates' draws, so the samples compare
             operator_samples[name] = monte_carlo_candidate(

@@ -144,6 +144,38 @@ def result_document(
     return add_comparisons(out, samples, uncertainty, soil=resolved)
 
 
+def operator_path_entry(
+    label: str,
+    driven: Mapping[str, Any],
+    *,
+    name: str | None = None,
+    status: str | None = None,
+    map_origin_m: tuple[float, float] | None = None,
+) -> dict[str, Any]:
+    """A driven operator path as the result's ``operator_paths`` lists it, the one shape of
+    ``roverpath plan --path`` and of the service: ``label``, ``name`` (what it was given, or
+    its file's name; None: none), ``source``, ``status`` (the run's outcome; its
+    simulation's when not given), ``length_m``, ``smoothed_xyz`` (the path driven, DEM
+    frame), ``path_map`` (``smoothed_xyz`` in the DEM's CRS, only with ``map_origin_m``: the
+    map-frame origin of a georeferenced terrain) and the ``simulation`` block. ``driven`` is
+    :func:`operator_path_document`'s output or a stored path record (no ``trajectory``)."""
+    simulation = {k: v for k, v in dict(driven["simulation"]).items() if k != "trajectory"}
+    smoothed = [list(p) for p in driven.get("smoothed_xyz") or []]
+    out: dict[str, Any] = {
+        "label": str(label),
+        "name": name,
+        "source": "operator",
+        "status": status if status is not None else simulation.get("status", FAILED),
+        "length_m": driven.get("length_m"),
+        "smoothed_xyz": smoothed,
+    }
+    if map_origin_m is not None:
+        ox, oy = float(map_origin_m[0]), float(map_origin_m[1])
+        out["path_map"] = [[round(x + ox, 6), round(y + oy, 6), *rest] for x, y, *rest in smoothed]
+    out["simulation"] = simulation
+    return out
+
+
 def with_operator_paths(
     result: dict[str, Any],
     paths: Sequence[Mapping[str, Any]],
@@ -151,24 +183,25 @@ def with_operator_paths(
     soil: str | SoilParams,
     uncertainty: UncertaintySpec | None = None,
     samples: Mapping[str, Sequence[Mapping[str, Any]]] | None = None,
+    map_origin_m: tuple[float, float] | None = None,
 ) -> dict[str, Any]:
     """``result`` with the driven operator ``paths`` (stored records: ``id``, ``simulation``
-    and, when the plan sampled, their own ``samples``) as ``operator_paths``, and the
-    comparisons built again with them (:func:`roverpath.evaluation.result.add_comparisons`):
-    they join the Pareto view and compete in ``p_least_energy``; ``samples`` are the
-    candidates'. Paths not driven yet (no simulation) are left out. In place."""
+    and, when the plan sampled, their own ``samples``) as ``operator_paths``
+    (:func:`operator_path_entry`), and the comparisons built again with them
+    (:func:`roverpath.evaluation.result.add_comparisons`): they join the Pareto view and
+    compete in ``p_least_energy``; ``samples`` are the candidates'. Paths not driven yet (no
+    simulation) are left out. In place."""
     driven = [p for p in paths if isinstance(p.get("simulation"), Mapping)]
     if not driven:
         return result
     result["operator_paths"] = [
-        {
-            "label": str(p["id"]),
-            "name": p.get("name"),
-            "source": "operator",
-            "status": p.get("status"),
-            "length_m": p.get("length_m"),
-            "simulation": dict(p["simulation"]),
-        }
+        operator_path_entry(
+            str(p["id"]),
+            p,
+            name=p.get("name"),
+            status=p.get("status"),
+            map_origin_m=map_origin_m,
+        )
         for p in driven
     ]
     merged = None

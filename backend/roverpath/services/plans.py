@@ -440,12 +440,15 @@ def merged_result(store: Store, record: PlanRecord) -> dict[str, Any] | None:
     paths = store.operator_paths.of_plan(record.id)
     inputs = planning_inputs(record.request)
     samples = store.plans.get_samples(record.id) if inputs.uncertainty else None
+    terrain = store.terrains.get_record(record.terrain_id)
+    georeferenced = terrain is not None and terrain.record.get("georeferenced")
     return with_operator_paths(
         result,
         paths,
         soil=inputs.soil_ref,
         uncertainty=inputs.uncertainty,
         samples=samples,
+        map_origin_m=tuple(terrain.record["origin_m"]) if terrain and georeferenced else None,
     )
 
 

@@ -184,8 +184,17 @@ async def plan_events(
     summary="A candidate's simulated time series (JSON)",
     responses={404: _PROBLEM},
 )
-def get_trajectory(service: PlanServiceDep, plan_id: str, label: str) -> dict[str, Any]:
-    return {"plan_id": plan_id, "label": label, "columns": service.trajectory(plan_id, label)}
+def get_trajectory(service: PlanServiceDep, plan_id: str, label: str) -> Response:
+    return _series(plan_id, label, service.trajectory(plan_id, label))
+
+
+def _series(plan_id: str, label: str, columns: dict[str, list[Any]]) -> Response:
+    """A time series as stored, not validated with :class:`Trajectory` (which documents it:
+    api/documents.py); tens of thousands of numbers need no second pass."""
+    body = {"plan_id": plan_id, "label": label, "columns": columns}
+    return Response(
+        json.dumps(body, separators=(",", ":"), allow_nan=False), media_type="application/json"
+    )
 
 
 @router.get(
@@ -345,8 +354,8 @@ def delete_operator_path(service: OperatorPathServiceDep, plan_id: str, path_id:
 )
 def get_operator_trajectory(
     service: OperatorPathServiceDep, plan_id: str, path_id: str
-) -> dict[str, Any]:
-    return {"plan_id": plan_id, "label": path_id, "columns": service.trajectory(plan_id, path_id)}
+) -> Response:
+    return _series(plan_id, path_id, service.trajectory(plan_id, path_id))
 
 
 @router.get(
