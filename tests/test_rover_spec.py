@@ -25,7 +25,12 @@ from roverpath.rover import BODY_GRAVITY_M_S2, ROVER_PRESETS, DriveSpec, Rover, 
 from roverpath.services.presets import presets
 from roverpath.terrain import make_terrain
 from roverpath.terrain.fractal import DEFAULT_DEMO_SPEC, FractalSpec, fractal_terrain
-from roverpath.terramechanics.climb import DEFAULT_SLIP_LIMIT, climb_limit, static_stability_deg
+from roverpath.terramechanics.climb import (
+    DEFAULT_SLIP_LIMIT,
+    climb_limit,
+    climb_limit_on_soils,
+    static_stability_deg,
+)
 from roverpath.terramechanics.soil import SOIL_PRESETS, resolve_soil
 
 DEFAULT_SOIL = resolve_soil(None)
@@ -316,6 +321,62 @@ def test_cli_auto_and_body_show_in_the_plan(tmp_path: Path) -> None:
     assert doc["planner"]["max_inclination"]["mode"] == "auto"
     assert doc["rover"]["gravity_m_s2"] == BODY_GRAVITY_M_S2["moon"]
     assert doc["rover"]["body"] == "moon"
+
+
+def test_auto_on_several_soils_is_the_weakest_soils_limit() -> None:
+    soils = [SOIL_PRESETS[n] for n in ("lete-sand", "dry-sand", "apollo-lunar-soil")]
+    each = {s.name: climb_limit(Rover(), s) for s in soils}
+    limit = climb_limit_on_soils(Rover(), soils)
+    weakest = min(each.values(), key=lambda c: c.max_inclination_deg)
+    assert limit.soil == weakest.soil == "dry-sand"
+    assert limit.max_inclination_deg == weakest.max_inclination_deg
+    assert limit.soils == {n: c.max_inclination_deg for n, c in each.items()}
+    assert limit.to_dict()["soils"] == limit.soils and "weakest" in limit.to_dict()["rule"]
+    # one soil: the single-soil limit, with its own entry
+    one = climb_limit_on_soils(Rover(), [SOIL_PRESETS["lete-sand"]])
+    assert one.max_inclination_deg == each["lete-sand"].max_inclination_deg
+    with pytest.raises(InputError):
+        climb_limit_on_soils(Rover(), [])
+
+
+def test_auto_with_a_soil_map_waits_for_the_maps_soils() -> None:
+    """The request's own soil says nothing of a soil map's cells: ``auto`` there is derived
+    on the soils the map uses (the request's soil was used before)."""
+    request = {
+        "start_m": START,
+        "goal_m": GOAL,
+        "soil": "apollo-lunar-soil",
+        "soil_map_id": "a" * 32,
+        "planner": {"max_inclination_deg": "auto"},
+    }
+    inputs = planning_inputs(request)
+    assert inputs.inclination_auto and inputs.climb is None
+    on_map = inputs.on_soils(("dry-sand", "lete-sand"))
+    expected = climb_limit(Rover(), SOIL_PRESETS["dry-sand"])
+    assert on_map.rover.max_inclination_deg == expected.max_inclination_deg
+    info = on_map.max_inclination_dict()
+    assert info["mode"] == "auto" and info["soil"] == "dry-sand"
+    assert set(info["soils"]) == {"dry-sand", "lete-sand"}
+    # a number stays a number on any map
+    fixed = planning_inputs({**request, "planner": {"max_inclination_deg": 12}})
+    assert fixed.on_soils(("dry-sand",)).max_inclination_dict()["max_inclination_deg"] == 12
+
+
+def test_cli_auto_on_a_soil_map_follows_the_maps_weakest_soil(tmp_path: Path) -> None:
+    classes = np.zeros((50, 50), dtype=np.uint8)  # the default terrain's grid
+    classes[25:] = 1
+    soil_map = tmp_path / "soil.npy"
+    np.save(soil_map, classes)
+    out = tmp_path / "plan.json"
+    argv = ["plan", "--plan-only", "--max-inclination-deg", "auto", "--out", str(out)]
+    argv += ["--soil", "apollo-lunar-soil", "--soil-map", str(soil_map)]
+    assert main([*argv, "--soil-legend", "0=lete-sand,1=dry-sand"]) == 0
+    doc = json.loads(out.read_text())
+    expected = climb_limit(Rover(), SOIL_PRESETS["dry-sand"])
+    planner = doc["planner"]
+    assert planner["max_inclination_deg_used"] == expected.max_inclination_deg
+    assert planner["max_inclination"]["soil"] == "dry-sand"
+    assert set(planner["max_inclination"]["soils"]) == {"dry-sand", "lete-sand"}
 
 
 def test_demo_plan_with_the_default_rover_is_unchanged_by_the_new_fields() -> None:

@@ -24,7 +24,10 @@ from test_api_beyond_paper import post_small_terrain, submit, wait_for_path
 from roverpath.api.app import create_app
 from roverpath.api.results import PlanResult
 from roverpath.api.schemas import OperatorPath, Presets, Trajectory
+from roverpath.rover import Rover
 from roverpath.settings import Settings
+from roverpath.terramechanics.climb import climb_limit
+from roverpath.terramechanics.soil import SOIL_PRESETS
 
 # the cheap settings of tests/service/test_api_sensitivity.py: 2 Morris trajectories of 2 parameters
 SENSITIVITY = {"samples": 2, "seed": 4, "method": "morris", "parameters": ["kphi", "kc"]}
@@ -111,13 +114,27 @@ def test_a_plan_on_a_soil_map_validates(http: httpx.Client, tmp_path: Path) -> N
     assert r.status_code == 201, r.text
     done = wait_for_plan(
         http,
-        submit(http, tid, soil_map_id=r.json()["id"], planner={"max_candidates": 1}),
+        submit(
+            http,
+            tid,
+            soil_map_id=r.json()["id"],
+            planner={"max_candidates": 1, "max_inclination_deg": "auto"},
+        ),
         timeout_s=240,
     )
     assert done["status"] == "succeeded", done
     model = strict(done["result"])
     assert model.planner.soil is not None
     assert set(model.planner.soil.costs) == {"lunar-regolith-simulant", "dry-sand"}
+    # auto follows the map's soils, the weakest of them (it took the request's soil before)
+    limit = model.planner.max_inclination
+    each = {
+        n: climb_limit(Rover(), SOIL_PRESETS[n]) for n in ("lunar-regolith-simulant", "dry-sand")
+    }
+    assert limit.mode == "auto" and limit.soil == "dry-sand"
+    assert limit.soils == {n: c.max_inclination_deg for n, c in each.items()}
+    assert limit.max_inclination_deg == pytest.approx(each["dry-sand"].max_inclination_deg)
+    assert done["result"]["planner"]["max_inclination_deg_used"] == limit.max_inclination_deg
 
 
 def test_a_plan_without_a_path_validates(http: httpx.Client) -> None:

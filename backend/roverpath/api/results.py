@@ -305,7 +305,11 @@ class MaxInclination(ResultModel):
     pitch_stability_deg: float = absent_or("auto only")
     wheel_load_n: float = absent_or("auto only")
     gravity_m_s2: float = absent_or("auto only")
-    soil: str = absent_or("auto only")
+    soil: str = absent_or("auto only: the soil it was derived on (on a soil map, the weakest)")
+    soils: dict[str, float] = absent_or(
+        "auto on a soil map: each soil some cell uses → its own limit, degrees; the lowest "
+        "applies to the whole map"
+    )
     rule: str = absent_or("auto only: the rule, in words")
 
 

@@ -53,6 +53,7 @@ from roverpath.pipeline import (
     run_pipeline,
 )
 from roverpath.pipeline.inputs import (
+    AUTO,
     PLANNER_OPTIONS,
     dem_frame_request,
     endpoint_fields,
@@ -189,8 +190,11 @@ def run_plan(args: argparse.Namespace) -> int:
     # rover and soil first: a bad preset or file is refused before the DEM is read
     rover = resolve_rover(rover_request(args))
     soil = resolve_soil(soil_request(args))
-    rover, climb = resolve_max_inclination(rover, soil, args.max_inclination_deg)
-    max_inclination = max_inclination_dict(rover, climb)
+    # an auto threshold on a soil map follows the map's soils: derived once it is read
+    auto_on_map = args.soil_map is not None and args.max_inclination_deg == AUTO
+    climb = None
+    if not auto_on_map:
+        rover, climb = resolve_max_inclination(rover, soil, args.max_inclination_deg)
     terrain = (
         read_dem(
             args.dem,
@@ -205,6 +209,11 @@ def run_plan(args: argparse.Namespace) -> int:
     )
     start, goal = _endpoints_m(args, terrain)
     soil_map = _soil_map(args, terrain)
+    if auto_on_map and soil_map is not None:
+        rover, climb = resolve_max_inclination(
+            rover, soil, AUTO, soils_in_use=soil_map.soils_in_use
+        )
+    max_inclination = max_inclination_dict(rover, climb)
     spec = PlannerSpec(
         sweep=SweepSpec(
             w_b=args.w_b,

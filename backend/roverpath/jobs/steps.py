@@ -219,6 +219,8 @@ def _plan(
         )
         return None
     soil_map = load_soil_map(store, record.terrain_id, inputs)
+    if soil_map is not None:  # an auto threshold follows the soils the map uses
+        inputs = inputs.on_soils(soil_map.soils_in_use)
     params = inputs.dynamics_params()
     # stage
     result = stages.plan(

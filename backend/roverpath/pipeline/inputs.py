@@ -38,7 +38,12 @@ from roverpath.planning.sweep import DEFAULT_SWEEP
 from roverpath.rover import Rover, resolve_rover
 from roverpath.terrain import Terrain
 from roverpath.terrain.frames import dem_xy_of_lonlat, dem_xy_of_map, require_crs
-from roverpath.terramechanics.climb import DEFAULT_SLIP_LIMIT, ClimbLimit, climb_limit
+from roverpath.terramechanics.climb import (
+    DEFAULT_SLIP_LIMIT,
+    ClimbLimit,
+    climb_limit,
+    climb_limit_on_soils,
+)
 from roverpath.terramechanics.soil import SoilParams, resolve_soil
 
 SWEEP_FIELDS = ("w_b", "w_l_min", "w_l_max", "w_l_step", "inclination_total", "roll_share")
@@ -90,8 +95,9 @@ PLANNER_OPTIONS: dict[str, PlannerOption] = {
     ),
     "max_inclination_deg": PlannerOption(
         "roll/pitch threshold in degrees, or auto: the slope where the wheel's steady-state "
-        f"climbing slip on the request's soil reaches {DEFAULT_SLIP_LIMIT:g}, capped by the "
-        "rover's static stability angles (docs/planning.md)",
+        f"climbing slip on the request's soil (with a soil map: on the weakest soil the map "
+        f"uses) reaches {DEFAULT_SLIP_LIMIT:g}, capped by the rover's static stability angles "
+        "(docs/planning.md)",
         default_text=f"the rover's, {Rover().max_inclination_deg:g} for the default rover",
         gt=0,
         lt=90,
@@ -117,8 +123,12 @@ class PlanningInputs:
     uncertainty: UncertaintySpec | None = None
     soil_map_id: str | None = None
     soil: SoilParams = field(default_factory=lambda: resolve_soil(None))
-    #: how ``planner.max_inclination_deg: auto`` was derived (None: a number or the rover's)
+    #: how ``planner.max_inclination_deg: auto`` was derived (None: a number or the rover's,
+    #: or an ``auto`` one still to be derived on the soil map: :attr:`inclination_auto`)
     climb: ClimbLimit | None = None
+    #: ``planner.max_inclination_deg`` was ``auto``: with a soil map it is derived on the
+    #: map's soils (:meth:`on_soils`), never on the request's soil
+    inclination_auto: bool = False
     #: whether the request named a preset (True) or gave an object
     rover_by_name: bool = True
     soil_by_name: bool = True
@@ -133,6 +143,18 @@ class PlanningInputs:
     def soil_ref(self) -> str | SoilParams:
         """What a job hands a stage as the soil: the preset's name, or the soil itself."""
         return self.soil_name if self.soil_by_name else self.soil
+
+    def on_soils(self, soils_in_use: tuple[str, ...] | list[str]) -> PlanningInputs:
+        """The inputs with an ``auto`` threshold derived on the soils a soil map's cells use
+        (:attr:`~roverpath.terrain.soil_map.SoilMap.soils_in_use`, or a stored soil map's
+        names): the weakest soil's (:func:`climb_limit_on_soils`); unchanged without
+        ``auto``. InputError as :func:`climb_limit` gives for a soil the wheel cannot drive."""
+        if not self.inclination_auto or not soils_in_use:
+            return self
+        rover, climb = resolve_max_inclination(
+            self.rover, self.soil, AUTO, soils_in_use=soils_in_use
+        )
+        return replace(self, rover=rover, climb=climb)
 
     def max_inclination_dict(self) -> dict[str, Any]:
         """The threshold the planner used and where it came from (the result's
@@ -162,10 +184,15 @@ def max_inclination_dict(rover: Rover, climb: ClimbLimit | None) -> dict[str, An
 
 
 def resolve_max_inclination(
-    rover: Rover, soil: SoilParams, value: float | str | None
+    rover: Rover,
+    soil: SoilParams,
+    value: float | str | None,
+    *,
+    soils_in_use: tuple[str, ...] | list[str] | None = None,
 ) -> tuple[Rover, ClimbLimit | None]:
     """``rover`` with the planner threshold ``value`` (degrees, ``"auto"`` or None: the
-    rover's own), and the derivation of an ``auto`` one."""
+    rover's own), and the derivation of an ``auto`` one: on ``soil``, or, given the soil
+    presets a soil map's cells use (``soils_in_use``), on the weakest of them."""
     if value is None:
         return rover, None
     if isinstance(value, str):
@@ -175,7 +202,10 @@ def resolve_max_inclination(
                 f"{value!r}.",
                 field="planner.max_inclination_deg",
             )
-        climb = climb_limit(rover, soil)
+        if soils_in_use:
+            climb = climb_limit_on_soils(rover, [resolve_soil(n) for n in soils_in_use])
+        else:
+            climb = climb_limit(rover, soil)
         return rover.with_overrides(max_inclination_deg=climb.max_inclination_deg), climb
     return rover.with_overrides(max_inclination_deg=float(value)), None
 
@@ -196,7 +226,11 @@ def planning_inputs(request: dict[str, Any]) -> PlanningInputs:
     planner: dict[str, Any] = dict(request.get("planner") or {})
     max_inclination = planner.pop("max_inclination_deg", None)
     mode = planner.pop("mode", None)  # planner.mode: exact | hierarchical | auto
-    rover, climb = resolve_max_inclination(rover, soil, max_inclination)
+    inclination_auto = max_inclination == AUTO
+    if inclination_auto and request.get("soil_map_id") is not None:
+        climb = None  # derived on the map's soils once they are known (PlanningInputs.on_soils)
+    else:
+        rover, climb = resolve_max_inclination(rover, soil, max_inclination)
     sweep = SweepSpec(**{k: planner[k] for k in SWEEP_FIELDS if planner.get(k) is not None})
     extra = set(planner) - set(PLANNER_OPTIONS)
     if extra:
@@ -236,6 +270,7 @@ def planning_inputs(request: dict[str, Any]) -> PlanningInputs:
         soil_map_id=request.get("soil_map_id"),
         soil=soil,
         climb=climb,
+        inclination_auto=inclination_auto,
         rover_by_name=not isinstance(request.get("rover"), Mapping),
         soil_by_name=not isinstance(request.get("soil"), Mapping),
         sensitivity=sensitivity,

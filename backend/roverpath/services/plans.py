@@ -50,6 +50,7 @@ from roverpath.store.records import CANCELLED, SUCCEEDED
 from roverpath.store.work import ActivePlans
 from roverpath.terrain import Terrain
 from roverpath.terrain.frames import map_xy_of_dem_origin
+from roverpath.terrain.soil_map import SoilMap
 
 API_PREFIX = "/api/v1"
 
@@ -159,14 +160,20 @@ class PlanService:
                 field="goal_m",
             )
         self._check_work(inputs, params)  # after placement: start and goal lie on the map
-        if inputs.soil_map_id is not None and (
-            not ID_PATTERN.match(inputs.soil_map_id)
-            or self.store.terrains.get_soil_map_record(terrain_id, inputs.soil_map_id) is None
-        ):
-            raise NotFoundError(
-                f"terrain {terrain_id} has no soil map {inputs.soil_map_id!r}; store one with "
-                f"POST /api/v1/terrains/{terrain_id}/soil-maps and name its id."
+        if inputs.soil_map_id is not None:
+            soil_map = (
+                self.store.terrains.get_soil_map_record(terrain_id, inputs.soil_map_id)
+                if ID_PATTERN.match(inputs.soil_map_id)
+                else None
             )
+            if soil_map is None:
+                raise NotFoundError(
+                    f"terrain {terrain_id} has no soil map {inputs.soil_map_id!r}; store one "
+                    f"with POST /api/v1/terrains/{terrain_id}/soil-maps and name its id."
+                )
+            # an auto threshold is derived on the map's soils: refused now (422) where one of
+            # them cannot be driven, as the job would fail
+            inputs.on_soils(SoilMap.soils_in_use_of(soil_map))
         owner = self.access.owner
         slot = self.active.reserve(owner, self.limits.max_active_plans)
         if not slot.granted:

@@ -90,6 +90,13 @@ class SoilMap:
         """The distinct soil names some cell uses, sorted."""
         return tuple(sorted({self.legend[c] for c, n in self.class_counts.items() if n > 0}))
 
+    @staticmethod
+    def soils_in_use_of(summary: Mapping[str, Any]) -> tuple[str, ...]:
+        """:attr:`soils_in_use` of a soil map from its summary (:meth:`to_dict`, as a stored
+        soil map's record holds it), without its classes."""
+        legend, counts = summary["legend"], summary["class_counts"]
+        return tuple(sorted({str(legend[c]) for c, n in counts.items() if int(n) > 0}))
+
     @property
     def is_uniform(self) -> bool:
         """True when every cell has the same soil (possibly under several class ids)."""

@@ -25,7 +25,8 @@ Steering Maneuver of Planetary Exploration Rovers on Loose Soil", J. Field Robot
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
 from typing import Any
 
 from scipy.optimize import brentq
@@ -63,9 +64,11 @@ class ClimbLimit:
     gravity_m_s2: float
     soil: str
     limited_by: str
+    #: on a soil map: each soil some cell uses → its own limit (``soil`` is the lowest's)
+    soils: dict[str, float] | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        return {
+        out: dict[str, Any] = {
             "mode": "auto",
             "max_inclination_deg": self.max_inclination_deg,
             "limited_by": self.limited_by,
@@ -81,6 +84,13 @@ class ClimbLimit:
             "quarter of its weight, reaches slip_limit on the soil (brentq), capped by the "
             "static stability angles atan((track/2)/h_com), atan((wheelbase/2)/h_com)",
         }
+        if self.soils is not None:
+            out["soils"] = dict(self.soils)
+            out["rule"] = (
+                f"{out['rule']}; on a soil map, for each soil some cell uses, the lowest "
+                "(the weakest soil present) applying everywhere"
+            )
+        return out
 
 
 def static_stability_deg(rover: Rover) -> tuple[float, float]:
@@ -142,3 +152,20 @@ def climb_limit(
         return ClimbLimit(cap, None, limited_by="static stability", **common)  # type: ignore[arg-type]
     slope = float(brentq(margin, 0.0, cap, xtol=_XTOL_DEG))
     return ClimbLimit(slope, slope, limited_by="climbing slip", **common)  # type: ignore[arg-type]
+
+
+def climb_limit_on_soils(
+    rover: Rover, soils: Sequence[SoilParams], slip_limit: float = DEFAULT_SLIP_LIMIT
+) -> ClimbLimit:
+    """The ``auto`` threshold of ``rover`` on a map of several ``soils`` (those its cells
+    use): one threshold applies to the whole map, so the lowest of the soils' own limits
+    (:func:`climb_limit`), the weakest soil's, with every soil's limit in ``soils``.
+
+    Raises InputError for no soils, and as :func:`climb_limit` does for a soil the wheel
+    cannot drive on at ``slip_limit`` (naming that soil).
+    """
+    if not soils:
+        raise InputError("a climb limit over a soil map needs at least one soil.")
+    limits = [climb_limit(rover, soil, slip_limit) for soil in soils]
+    weakest = min(limits, key=lambda c: (c.max_inclination_deg, c.soil))
+    return replace(weakest, soils={c.soil: c.max_inclination_deg for c in limits})
