@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import io
+import uuid
+from collections.abc import Iterator
 from typing import Any
 
 import httpx
@@ -10,8 +12,12 @@ import numpy as np
 import pytest
 from service_helpers import assert_problem, upload, wait_for_plan
 
+from roverpath.errors import InputError
 from roverpath.pipeline import run_pipeline
 from roverpath.planning import PlannerSpec
+from roverpath.services.soil_maps import SoilMapService
+from roverpath.services.terrains import TerrainService, UploadParser
+from roverpath.store import Store
 from roverpath.terrain.model import make_terrain
 from roverpath.terrain.soil_map import make_soil_map
 
@@ -169,3 +175,51 @@ def test_the_python_client_paints_a_map_and_submits_on_it_once(stack: Any, terra
         assert again["id"] == first["id"]  # a retried call made no second plan
         assert first["id"] in [p["id"] for p in api.list_plans()]
         api.cancel_plan(first["id"])
+
+
+class ChunkedOnly(io.BytesIO):
+    """An upload stream that refuses to be read whole: every read names a size (the label
+    check's bounded head, the confined reader's 1 MiB copies), none is ``read()``."""
+
+    def __init__(self, data: bytes) -> None:
+        super().__init__(data)
+        self.sizes: list[int] = []
+
+    def read(self, size: int | None = -1) -> bytes:
+        assert size is not None and size > 0, f"read({size}): the whole upload at once"
+        self.sizes.append(size)
+        return super().read(size)
+
+
+@pytest.fixture()
+def soil_maps(redis_url: str) -> Iterator[SoilMapService]:
+    store = Store.from_url(redis_url, key_prefix=f"soil-maps-{uuid.uuid4().hex[:12]}")
+    store.terrains.tile_cells = 16  # 4 × 6 tiles for the 61×81 mound
+    try:
+        yield SoilMapService(TerrainService(store, max_grid_cells=1 << 20, parser=UploadParser()))
+    finally:
+        store.purge()
+        store.close()
+
+
+def test_an_upload_reads_no_elevation_and_the_file_in_chunks(soil_maps: SoilMapService) -> None:
+    """The soil map needs the terrain's grid, not its elevations (the whole terrain was
+    decoded before) and streams the file to the reader (it was read whole into memory)."""
+    store = soil_maps.store
+    tid = store.terrains.save(make_terrain(mound(), CELL_M, "npy")).id
+    before = store.terrains.tiles_fetched
+    stream = ChunkedOnly(npy(loose_north()))
+    record = soil_maps.upload(tid, stream, "soil.npy", LEGEND)
+    assert store.terrains.tiles_fetched == before  # no elevation tile read
+    assert 1 << 20 in stream.sizes  # copied to the confined reader in 1 MiB pieces
+    stored = store.terrains.load_soil_map(tid, record["id"])
+    assert stored is not None
+    np.testing.assert_array_equal(stored.classes, loose_north())
+    # the same refusals, from the grid alone
+    with pytest.raises(InputError, match="61×81"):
+        soil_maps.upload(tid, ChunkedOnly(npy(np.zeros((10, 10), np.uint8))), "s.npy", LEGEND)
+    with pytest.raises(InputError, match="empty"):
+        soil_maps.upload(tid, ChunkedOnly(b""), "s.npy", LEGEND)
+    painted = soil_maps.from_regions(tid, FIRM, [], None)
+    assert painted["class_counts"] == {"0": ROWS * COLS}
+    assert store.terrains.tiles_fetched == before

@@ -14,6 +14,8 @@ from PIL import Image
 from rasterio.transform import Affine
 
 from roverpath.errors import InputError, TerrainFormatError, TerrainTooLargeError
+from roverpath.terrain import soil_map as soil_map_module
+from roverpath.terrain.io import read_dem_bytes
 from roverpath.terrain.model import Terrain, make_terrain
 from roverpath.terrain.soil_map import (
     SoilMap,
@@ -298,3 +300,47 @@ def test_soil_map_is_a_frozen_value(terrain: Terrain) -> None:
         m.legend = {}  # type: ignore[misc]
     with pytest.raises(ValueError):
         m.classes[0, 0] = 1
+
+
+@pytest.mark.parametrize(
+    ("cell", "value", "words"),
+    [((4, 2), np.nan, "has no class"), ((5, 6), 2.5, "whole numbers"), ((3, 0), 300.0, "0 to")],
+)
+def test_banded_checks_name_the_cell_in_the_whole_grid(
+    terrain: Terrain,
+    monkeypatch: pytest.MonkeyPatch,
+    cell: tuple[int, int],
+    value: float,
+    words: str,
+) -> None:
+    """The grid is checked a band of rows at a time (bounded temporaries): with bands of two
+    rows, a bad cell in a later band is still named by its row and column in the grid, and a
+    good grid converts to the same classes as in one piece."""
+    good = classes().astype(np.float64)
+    whole = make_soil_map(good, LEGEND, terrain).classes
+    monkeypatch.setattr(soil_map_module, "_BAND_CELLS", 2 * COLS)
+    np.testing.assert_array_equal(make_soil_map(good, LEGEND, terrain).classes, whole)
+    bad = good.copy()
+    bad[cell] = value
+    with pytest.raises(InputError, match=rf"cell \[{cell[0]}, {cell[1]}\].*{words}"):
+        make_soil_map(bad, LEGEND, terrain)
+
+
+def test_read_soil_map_hands_a_stream_to_the_reader_unread(
+    terrain: Terrain, tmp_path: Path
+) -> None:
+    """An upload's stream goes to the reader as it is (the service's copies it in chunks to
+    its confined child), never read whole here first."""
+    path = tmp_path / "soil.npy"
+    np.save(path, classes())
+    seen: list[object] = []
+
+    def reader(data: object, name: str, **options: object) -> Terrain:
+        seen.append(data)
+        assert hasattr(data, "read") and data.tell() == 0  # type: ignore[attr-defined]
+        return read_dem_bytes(data.read(), name, **options)  # type: ignore[attr-defined]
+
+    with path.open("rb") as stream:
+        soil_map = read_soil_map(stream, "soil.npy", terrain, LEGEND, read_bytes=reader)
+        assert seen == [stream]
+    np.testing.assert_array_equal(soil_map.classes, classes())

@@ -21,7 +21,7 @@ from rasterio.io import MemoryFile
 
 from roverpath.errors import InputError
 from roverpath.services.errors import NotFoundError
-from roverpath.services.terrains import TerrainService
+from roverpath.services.terrains import TerrainService, is_empty_upload
 from roverpath.store.keys import ID_PATTERN
 from roverpath.terrain.decimate import decimation_step
 from roverpath.terrain.orthoimage import ImageGrid, fit_rgba
@@ -36,12 +36,7 @@ class ImageService:
         """``data``: the file's bytes or a stream (read in chunks by the child's feeder)."""
         self.terrains.get(terrain_id)
         terrain = self.terrains.load(terrain_id)
-        if isinstance(data, bytes | bytearray | memoryview):
-            empty = not data
-        else:
-            empty = not data.read(1)
-            data.seek(0)
-        if empty:
+        if is_empty_upload(data):
             raise InputError(
                 "the uploaded orthoimage is empty; send the GeoTIFF in the field 'file'.",
                 field="file",

@@ -8,12 +8,13 @@ entry, every legend entry a known soil preset.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import IO, Any
 
 from roverpath.errors import InputError
 from roverpath.services.errors import ConflictError, NotFoundError
-from roverpath.services.terrains import TerrainService
+from roverpath.services.terrains import TerrainService, is_empty_upload, unknown_terrain
 from roverpath.store.keys import ID_PATTERN
+from roverpath.terrain import Terrain
 from roverpath.terrain.soil_map import parse_legend, read_soil_map, soil_map_from_regions
 
 
@@ -22,10 +23,14 @@ class SoilMapService:
         self.terrains = terrains
         self.store = terrains.store
 
-    def upload(self, terrain_id: str, data: bytes, filename: str, legend: str) -> dict[str, Any]:
-        self.terrains.get(terrain_id)
-        terrain = self.terrains.load(terrain_id)
-        if not data:
+    def upload(
+        self, terrain_id: str, data: IO[bytes] | bytes, filename: str, legend: str
+    ) -> dict[str, Any]:
+        """``data``: the file's bytes or a seekable stream (a spooled upload), copied to the
+        confined reader in chunks, never held whole. Only the terrain's grid is read (its
+        frame: shape, cell size, origin, CRS), none of its elevation tiles."""
+        terrain = self._frame(terrain_id)
+        if is_empty_upload(data):
             raise InputError(
                 "the uploaded soil map is empty; send the class raster in the field 'file'.",
                 field="file",
@@ -42,10 +47,18 @@ class SoilMapService:
     def from_regions(
         self, terrain_id: str, default_soil: str, regions: list[dict[str, Any]], name: str | None
     ) -> dict[str, Any]:
-        self.terrains.get(terrain_id)
-        terrain = self.terrains.load(terrain_id)
+        terrain = self._frame(terrain_id)
         soil_map = soil_map_from_regions(terrain, default_soil, regions)
         return self._save(terrain_id, soil_map, name)
+
+    def _frame(self, terrain_id: str) -> Terrain:
+        """The caller's terrain's grid without its elevations (every cell 0.0: a soil map
+        reads only the shape, cell size, origin and CRS); NotFoundError as for the terrain."""
+        self.terrains.get(terrain_id)
+        terrain = self.store.terrains.frame(terrain_id)
+        if terrain is None:
+            raise NotFoundError(unknown_terrain(terrain_id))
+        return terrain
 
     def _save(self, terrain_id: str, soil_map: Any, name: str | None) -> dict[str, Any]:
         record = self.store.terrains.save_soil_map(terrain_id, soil_map, name=name)

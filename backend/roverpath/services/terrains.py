@@ -98,6 +98,16 @@ class UploadParser:
 _DEFAULT_PARSER = UploadParser()
 
 
+def is_empty_upload(data: IO[bytes] | bytes) -> bool:
+    """Whether an upload (bytes or a seekable stream, left rewound) has no byte."""
+    if isinstance(data, bytes | bytearray | memoryview):
+        return not data
+    data.seek(0)
+    empty = not data.read(1)
+    data.seek(0)
+    return empty
+
+
 def stream_digest(upload: IO[bytes]) -> tuple[bytes, int]:
     """SHA-256 and size of a seekable stream, read in chunks; the stream is rewound."""
     digest = hashlib.sha256()

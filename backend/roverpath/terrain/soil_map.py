@@ -24,7 +24,7 @@ import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -197,6 +197,43 @@ def _cell(index: int, cols: int) -> str:
     return f"[{index // cols}, {index % cols}]"
 
 
+#: cells of class ids :func:`make_soil_map` checks and converts at once
+_BAND_CELLS = 1 << 20
+
+
+def _class_band(values: NDArray[Any], first: int, cols: int) -> NDArray[np.uint8]:
+    """A band of class ids (floats or integers) as uint8, refusing the first cell that is no
+    class id (``first``: the flat index of the band's first cell in the whole grid)."""
+    if np.issubdtype(values.dtype, np.floating):
+        bad = ~np.isfinite(values)
+        if bad.any():
+            raise InputError(
+                f"soil map cell {_cell(first + int(np.argmax(bad)), cols)} has no class "
+                "(nodata or NaN); give every cell a class id (cells on DEM nodata are never "
+                "driven, so any class will do there).",
+                field="soil_map",
+            )
+        frac = values != np.floor(values)
+        if frac.any():
+            i = int(np.argmax(frac))
+            value = values.reshape(-1)[i].item()
+            raise InputError(
+                f"soil map cell {_cell(first + i, cols)} holds {value!r}; class ids are whole "
+                "numbers.",
+                field="soil_map",
+            )
+    out_of_range = (values < 0) | (values > MAX_CLASS_ID)
+    if out_of_range.any():
+        i = int(np.argmax(out_of_range))
+        value = values.reshape(-1)[i].item()
+        raise InputError(
+            f"soil map cell {_cell(first + i, cols)} holds {value!r}; class ids run from 0 to "
+            f"{MAX_CLASS_ID}.",
+            field="soil_map",
+        )
+    return values.astype(np.uint8)
+
+
 def make_soil_map(classes: object, legend: Mapping[Any, str], terrain: Terrain) -> SoilMap:
     """Validate a class grid and its legend against ``terrain`` and wrap them.
 
@@ -226,38 +263,17 @@ def make_soil_map(classes: object, legend: Mapping[Any, str], terrain: Terrain) 
     cols = terrain.cols
     if array.dtype == np.bool_:
         array = array.astype(np.uint8)
-    if np.issubdtype(array.dtype, np.floating):
-        bad = ~np.isfinite(array)
-        if bad.any():
-            raise InputError(
-                f"soil map cell {_cell(int(np.argmax(bad)), cols)} has no class (nodata or "
-                "NaN); give every cell a class id (cells on DEM nodata are never driven, so any "
-                "class will do there).",
-                field="soil_map",
-            )
-        frac = array != np.floor(array)
-        if frac.any():
-            i = int(np.argmax(frac))
-            value = array.reshape(-1)[i].item()
-            raise InputError(
-                f"soil map cell {_cell(i, cols)} holds {value!r}; class ids are whole numbers.",
-                field="soil_map",
-            )
-    elif not np.issubdtype(array.dtype, np.integer):
+    if not (np.issubdtype(array.dtype, np.floating) or np.issubdtype(array.dtype, np.integer)):
         raise InputError(
             f"a soil map must hold integer class ids; its values are of type {array.dtype}.",
             field="soil_map",
         )
-    out_of_range = (array < 0) | (array > MAX_CLASS_ID)
-    if out_of_range.any():
-        i = int(np.argmax(out_of_range))
-        value = array.reshape(-1)[i].item()
-        raise InputError(
-            f"soil map cell {_cell(i, cols)} holds {value!r}; class ids run from 0 to "
-            f"{MAX_CLASS_ID}.",
-            field="soil_map",
-        )
-    grid = np.array(array, dtype=np.uint8, copy=True)
+    # checked and converted a band of rows at a time: the temporaries of the checks are one
+    # band's, not the grid's (a raster is read as float64, 8 bytes a cell)
+    grid = np.empty(array.shape, dtype=np.uint8)
+    band = max(1, _BAND_CELLS // max(cols, 1))
+    for r0 in range(0, array.shape[0], band):
+        grid[r0 : r0 + band] = _class_band(array[r0 : r0 + band], r0 * cols, cols)
     present = np.flatnonzero(np.bincount(grid.reshape(-1), minlength=MAX_CLASS_ID + 1))
     missing = [int(c) for c in present if int(c) not in legend_ok]
     if missing:
@@ -289,7 +305,7 @@ def _as_soil_map_error(error: InputError) -> InputError:
 
 
 def read_soil_map(
-    path_or_bytes: str | os.PathLike[str] | bytes,
+    path_or_bytes: str | os.PathLike[str] | bytes | IO[bytes],
     filename: str | None,
     terrain: Terrain,
     legend: Mapping[Any, str],
@@ -298,8 +314,11 @@ def read_soil_map(
 ) -> SoilMap:
     """Read an integer raster (``.npy``, GeoTIFF, CSV grid, 8-bit PNG) as ``terrain``'s soil map.
 
-    ``path_or_bytes`` is a path or an upload's bytes; ``filename`` the client's name for the
-    upload (it hints the format and names the file in messages; None for a path). The file is
+    ``path_or_bytes`` is a path, an upload's bytes or an upload's binary stream (handed to
+    ``read_bytes`` as it is, so a reader that copies it in chunks never holds it whole: the
+    service's does); ``filename`` the client's name for the upload (it hints the format and
+    names the file in messages; None for a path). Of ``terrain`` only its grid is read (shape,
+    cell size, origin, CRS), never its elevations: a frame without them will do. The file is
     read by the DEM readers (format by content, then extension; size checked before the
     pixels are read: never more cells than the DEM) and validated by :func:`make_soil_map`.
     A georeferenced GeoTIFF must have the DEM's cell size (and, when the DEM is georeferenced,
@@ -319,15 +338,18 @@ def read_soil_map(
         "z_scale_m": 1.0,  # PNG grey levels are the class ids
         "max_cells": max_cells,
     }
-    if isinstance(path_or_bytes, bytes | bytearray | memoryview):
-        name = filename or "upload"
+    source = path_or_bytes
+    if isinstance(source, str | os.PathLike):
+        name = filename or os.path.basename(os.fspath(source))
     else:
-        name = filename or os.path.basename(os.fspath(path_or_bytes))
+        name = filename or "upload"
     try:
-        if isinstance(path_or_bytes, bytes | bytearray | memoryview):
-            raster = read_bytes(bytes(path_or_bytes), name, **options)
+        if isinstance(source, str | os.PathLike):
+            raster = read_dem(source, **options)
+        elif isinstance(source, bytes | bytearray | memoryview):
+            raster = read_bytes(bytes(source), name, **options)
         else:
-            raster = read_dem(path_or_bytes, **options)
+            raster = read_bytes(source, name, **options)
     except TerrainTooLargeError:
         raise TerrainTooLargeError(
             f"the soil map {name!r} has more cells than the DEM ({terrain.rows}×"

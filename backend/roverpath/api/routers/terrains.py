@@ -274,7 +274,7 @@ def upload_soil_map(
     file: Annotated[UploadFile, File(description="the class raster")],
     legend: Annotated[str, Form(min_length=1, max_length=4000, description="'0=preset,1=preset'")],
 ) -> dict[str, Any]:
-    record = service.upload(terrain_id, file.file.read(), file.filename or "", legend)
+    record = service.upload(terrain_id, file.file, file.filename or "", legend)
     response.headers["Location"] = record["links"]["self"]
     return record
 
