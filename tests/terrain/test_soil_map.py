@@ -15,14 +15,15 @@ from rasterio.transform import Affine
 
 from roverpath.errors import InputError, TerrainFormatError, TerrainTooLargeError
 from roverpath.terrain import soil_map as soil_map_module
-from roverpath.terrain.io import read_dem_bytes
 from roverpath.terrain.model import Terrain, make_terrain
 from roverpath.terrain.soil_map import (
     SoilMap,
     cells_inside_polygon,
     make_soil_map,
     parse_legend,
+    read_soil_classes_bytes,
     read_soil_map,
+    soil_grid,
     soil_map_from_regions,
     uniform_soil_map,
 )
@@ -329,18 +330,20 @@ def test_banded_checks_name_the_cell_in_the_whole_grid(
 def test_read_soil_map_hands_a_stream_to_the_reader_unread(
     terrain: Terrain, tmp_path: Path
 ) -> None:
-    """An upload's stream goes to the reader as it is (the service's copies it in chunks to
-    its confined child), never read whole here first."""
+    """An upload's stream goes to the class reader as it is (the service's copies it in
+    chunks to its confined child), never read whole here first; the reader gets the
+    terrain's grid, not its elevations."""
     path = tmp_path / "soil.npy"
     np.save(path, classes())
     seen: list[object] = []
 
-    def reader(data: object, name: str, **options: object) -> Terrain:
+    def reader(data: object, name: str, grid: object) -> NDArray[np.uint8]:
         seen.append(data)
         assert hasattr(data, "read") and data.tell() == 0  # type: ignore[attr-defined]
-        return read_dem_bytes(data.read(), name, **options)  # type: ignore[attr-defined]
+        assert grid == soil_grid(terrain)
+        return read_soil_classes_bytes(data, name, grid)  # type: ignore[arg-type]
 
     with path.open("rb") as stream:
-        soil_map = read_soil_map(stream, "soil.npy", terrain, LEGEND, read_bytes=reader)
+        soil_map = read_soil_map(stream, "soil.npy", terrain, LEGEND, read_classes=reader)
         assert seen == [stream]
     np.testing.assert_array_equal(soil_map.classes, classes())

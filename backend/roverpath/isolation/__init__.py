@@ -41,6 +41,7 @@ from pathlib import Path
 from typing import IO, Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from roverpath.errors import InputError, PlacementError, TerrainFormatError, TerrainTooLargeError
 from roverpath.isolation.protocol import ProtocolError, read_frame_from
@@ -55,6 +56,7 @@ __all__ = [
     "SlotsBusyError",
     "fractal_isolated",
     "read_image_isolated",
+    "read_soil_classes_isolated",
     "read_upload_isolated",
 ]
 
@@ -153,12 +155,7 @@ def read_upload_isolated(
     with tempfile.TemporaryDirectory(prefix="roverpath-upload-") as directory:
         work_dir = Path(directory)
         stored = work_dir / upload_file_name(filename)
-        with stored.open("wb") as out:
-            if isinstance(upload, bytes | bytearray | memoryview):
-                out.write(upload)
-            else:
-                while chunk := upload.read(_COPY_CHUNK_BYTES):
-                    out.write(chunk)
+        _copy_upload(upload, stored)
         request = {
             "op": "read_dem",
             "path": str(stored),
@@ -183,27 +180,71 @@ def read_image_isolated(
     :class:`~roverpath.terrain.orthoimage.Orthoimage`. ``upload``: bytes or a binary stream
     (copied in chunks, never held whole). Same rules and errors as
     :func:`roverpath.terrain.orthoimage.read_orthoimage_at`, plus :class:`ReadLimitError`."""
+    return _read_onto_grid("read_image", upload, filename, grid, limits, _image_from_answer)
+
+
+def read_soil_classes_isolated(
+    upload: IO[bytes] | bytes, filename: str, grid: Any, *, limits: IsolationLimits | None = None
+) -> NDArray[np.uint8]:
+    """An uploaded soil-class raster read and checked against ``grid`` (a
+    :class:`roverpath.terrain.orthoimage.ImageGrid`: the terrain's) in a confined child, by
+    :func:`roverpath.terrain.soil_map.soil_classes`: its class ids, one byte a cell.
+    ``upload``: bytes or a binary stream (copied in chunks, never held whole). Same rules
+    and errors, plus :class:`ReadLimitError`."""
+    classes: NDArray[np.uint8] = _read_onto_grid(
+        "read_soil_classes", upload, filename, grid, limits, _classes_from_answer
+    )
+    return classes
+
+
+def _read_onto_grid(
+    op: str,
+    upload: IO[bytes] | bytes,
+    filename: str,
+    grid: Any,
+    limits: IsolationLimits | None,
+    decode: Any,
+) -> Any:
+    """Run ``op`` on an upload read onto a terrain's ``grid`` in a child; ``decode`` reads
+    its answer (a grid's cells at most)."""
     from roverpath.terrain.io import upload_file_name
 
     cells = int(grid.rows) * int(grid.cols)
-    with tempfile.TemporaryDirectory(prefix="roverpath-image-") as directory:
+    with tempfile.TemporaryDirectory(prefix=f"roverpath-{op}-") as directory:
         work_dir = Path(directory)
         stored = work_dir / upload_file_name(filename)
-        with stored.open("wb") as out:
-            if isinstance(upload, bytes | bytearray | memoryview):
-                out.write(upload)
-            else:
-                while chunk := upload.read(_COPY_CHUNK_BYTES):
-                    out.write(chunk)
+        _copy_upload(upload, stored)
         request = {
-            "op": "read_image",
+            "op": op,
             "path": str(stored),
             "filename": filename,
             "grid": dataclasses.asdict(grid),
         }
-        return _run_child(
-            request, work_dir, limits or IsolationLimits(), cells, filename, _image_from_answer
-        )
+        return _run_child(request, work_dir, limits or IsolationLimits(), cells, filename, decode)
+
+
+def _copy_upload(upload: IO[bytes] | bytes, stored: Path) -> None:
+    """The upload into the child's directory, a stream in 1 MiB pieces."""
+    with stored.open("wb") as out:
+        if isinstance(upload, bytes | bytearray | memoryview):
+            out.write(upload)
+        else:
+            while chunk := upload.read(_COPY_CHUNK_BYTES):
+                out.write(chunk)
+
+
+def _classes_from_answer(
+    answer: _Answer, returncode: int, limits: IsolationLimits, max_cells: int, name: str
+) -> NDArray[np.uint8]:
+    """The child's class ids: (rows, cols) uint8 of exactly the grid's ``max_cells``."""
+    header, payload = _checked_answer(answer, returncode, limits, max_cells, name)
+    try:
+        rows, cols = int(header["rows"]), int(header["cols"])
+        if rows * cols != max_cells or rows * cols != len(payload):
+            raise ValueError(f"{rows}×{cols} does not match {len(payload)} bytes")
+    except (KeyError, TypeError, ValueError) as error:
+        raise IsolationError(f"the isolated reader's answer is inconsistent: {error}") from None
+    return np.frombuffer(payload, dtype=np.uint8).reshape(rows, cols)
 
 
 def _image_from_answer(

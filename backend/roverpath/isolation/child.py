@@ -8,10 +8,11 @@ readers), then confines itself: resource limits, no core dumps, and Landlock
 the installed Python and GDAL/PROJ data, write nothing, start nothing and reach no network.
 Whatever a hostile file makes GDAL attempt, the files of the server stay out of reach.
 
-Operations: ``read_dem`` (an uploaded DEM or soil-class raster, by :func:`read_dem_bytes`'s
-rules), ``read_image`` (an orthoimage onto a terrain's grid,
-:func:`roverpath.terrain.orthoimage.read_orthoimage_at`) and ``fractal``
-(:func:`roverpath.terrain.fractal.fractal_terrain`).
+Operations: ``read_dem`` (an uploaded DEM, by :func:`read_dem_bytes`'s rules),
+``read_soil_classes`` (an uploaded soil-class raster checked against a terrain's grid,
+:func:`roverpath.terrain.soil_map.soil_classes`, answered one byte a cell), ``read_image``
+(an orthoimage onto a terrain's grid, :func:`roverpath.terrain.orthoimage.read_orthoimage_at`)
+and ``fractal`` (:func:`roverpath.terrain.fractal.fractal_terrain`).
 """
 
 from __future__ import annotations
@@ -111,6 +112,14 @@ def _answer_image(out: BinaryIO, image: Any, confined: bool) -> None:
     write_frame(out, header, rgba.tobytes())
 
 
+def _answer_classes(out: BinaryIO, classes: Any, confined: bool) -> None:
+    from roverpath.isolation.protocol import write_frame
+
+    grid = np.ascontiguousarray(classes, dtype=np.uint8)
+    header = {"ok": True, "rows": int(grid.shape[0]), "cols": int(grid.shape[1])}
+    write_frame(out, {**header, "confined": confined}, memoryview(grid.data).cast("B"))
+
+
 def _run(request: dict[str, Any], confined: bool) -> Any:
     from roverpath.terrain.fractal import FractalSpec, Hill, fractal_terrain
     from roverpath.terrain.io import read_dem_bytes_at
@@ -122,6 +131,16 @@ def _run(request: dict[str, Any], confined: bool) -> Any:
         grid = dict(request["grid"])
         grid["origin_m"] = tuple(grid["origin_m"])
         return read_orthoimage_at(Path(request["path"]), request["filename"], ImageGrid(**grid))
+    if op == "read_soil_classes":
+        from roverpath.terrain.orthoimage import ImageGrid
+        from roverpath.terrain.soil_map import soil_classes
+
+        grid = dict(request["grid"])
+        grid["origin_m"] = tuple(grid["origin_m"])
+        path, name = Path(request["path"]), request["filename"]
+        return soil_classes(
+            lambda options: read_dem_bytes_at(path, name, **options), name, ImageGrid(**grid)
+        )
     if op == "read_dem":
         return read_dem_bytes_at(Path(request["path"]), request["filename"], **request["options"])
     if op == "fractal":
@@ -160,6 +179,8 @@ def main() -> int:
         return 0
     if request["op"] == "read_image":
         _answer_image(out, terrain, confined)
+    elif request["op"] == "read_soil_classes":
+        _answer_classes(out, terrain, confined)
     else:
         _answer_terrain(out, terrain, confined)
     return 0

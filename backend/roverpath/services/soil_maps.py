@@ -40,7 +40,7 @@ class SoilMapService:
             filename or "soil-map",
             terrain,
             parse_legend(legend),
-            read_bytes=self.terrains.parser.read,
+            read_classes=self.terrains.parser.read_soil_classes,
         )
         return self._save(terrain_id, soil_map, filename or None)
 

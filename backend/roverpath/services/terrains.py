@@ -23,6 +23,7 @@ from roverpath.isolation import (
     SlotsBusyError,
     fractal_isolated,
     read_image_isolated,
+    read_soil_classes_isolated,
     read_upload_isolated,
 )
 from roverpath.services.access import SHARED, Access
@@ -84,6 +85,13 @@ class UploadParser:
         refuse_label_references(upload, filename)
         with self._slot():
             return read_upload_isolated(upload, filename, limits=self.limits, **options)
+
+    def read_soil_classes(self, upload: IO[bytes] | bytes, filename: str, grid: Any) -> Any:
+        """A soil-class upload checked against a terrain's grid (terrain/soil_map.py
+        ``soil_classes``), in a child: its class ids, one byte a cell."""
+        refuse_label_references(upload, filename)
+        with self._slot():
+            return read_soil_classes_isolated(upload, filename, grid, limits=self.limits)
 
     def read_image(self, upload: IO[bytes] | bytes, filename: str, grid: Any) -> Any:
         """An orthoimage upload onto a terrain's grid (services/images.py), in a child."""

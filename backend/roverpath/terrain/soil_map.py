@@ -32,6 +32,7 @@ from numpy.typing import NDArray
 from roverpath.errors import InputError, TerrainFormatError, TerrainTooLargeError
 from roverpath.terrain.io import read_dem, read_dem_bytes
 from roverpath.terrain.model import Terrain
+from roverpath.terrain.orthoimage import ImageGrid
 from roverpath.terramechanics.soil import SOIL_PRESETS, SoilParams
 
 #: Class ids are stored as uint8.
@@ -82,7 +83,7 @@ class SoilMap:
     @cached_property
     def class_counts(self) -> dict[int, int]:
         """Cells per legend class (0 for a class the legend names but no cell uses)."""
-        counts = np.bincount(self.classes.reshape(-1), minlength=MAX_CLASS_ID + 1)
+        counts = class_histogram(self.classes)
         return {cid: int(counts[cid]) for cid in sorted(self.legend)}
 
     @property
@@ -201,6 +202,16 @@ def _cell(index: int, cols: int) -> str:
 _BAND_CELLS = 1 << 20
 
 
+def class_histogram(grid: NDArray[np.uint8]) -> NDArray[np.int64]:
+    """Cells of each class id 0–255 of a uint8 grid, counted a band at a time (np.bincount
+    of the whole grid would first widen it to 8 bytes a cell)."""
+    flat = grid.reshape(-1)
+    counts = np.zeros(MAX_CLASS_ID + 1, dtype=np.int64)
+    for i in range(0, flat.size, _BAND_CELLS):
+        counts += np.bincount(flat[i : i + _BAND_CELLS], minlength=MAX_CLASS_ID + 1)
+    return counts
+
+
 def _class_band(values: NDArray[Any], first: int, cols: int) -> NDArray[np.uint8]:
     """A band of class ids (floats or integers) as uint8, refusing the first cell that is no
     class id (``first``: the flat index of the band's first cell in the whole grid)."""
@@ -234,6 +245,39 @@ def _class_band(values: NDArray[Any], first: int, cols: int) -> NDArray[np.uint8
     return values.astype(np.uint8)
 
 
+def class_ids(classes: object, shape: tuple[int, int]) -> NDArray[np.uint8]:
+    """A 2-D grid of class ids of ``shape`` (rows, cols; row 0 north) as uint8: whole numbers
+    0–255, floats accepted when whole (raster files are read as floats). Checked and
+    converted a band of rows at a time, so the checks' temporaries are one band's, not the
+    grid's (a raster read as float64 is 8 bytes a cell). InputError names the first cell
+    that is no class id (by band), or the shapes."""
+    array = np.asarray(classes)
+    if array.ndim != 2:
+        raise InputError(
+            f"a soil map must be a 2-D grid of class ids; this one has shape {tuple(array.shape)}.",
+            field="soil_map",
+        )
+    if array.shape != tuple(shape):
+        raise InputError(
+            f"the soil map is {array.shape[0]}×{array.shape[1]} cells but the DEM is "
+            f"{shape[0]}×{shape[1]}; give one class per DEM cell (same shape, row 0 north).",
+            field="soil_map",
+        )
+    cols = int(shape[1])
+    if array.dtype == np.bool_:
+        array = array.astype(np.uint8)
+    if not (np.issubdtype(array.dtype, np.floating) or np.issubdtype(array.dtype, np.integer)):
+        raise InputError(
+            f"a soil map must hold integer class ids; its values are of type {array.dtype}.",
+            field="soil_map",
+        )
+    grid = np.empty(array.shape, dtype=np.uint8)
+    band = max(1, _BAND_CELLS // max(cols, 1))
+    for r0 in range(0, array.shape[0], band):
+        grid[r0 : r0 + band] = _class_band(array[r0 : r0 + band], r0 * cols, cols)
+    return grid
+
+
 def make_soil_map(classes: object, legend: Mapping[Any, str], terrain: Terrain) -> SoilMap:
     """Validate a class grid and its legend against ``terrain`` and wrap them.
 
@@ -247,34 +291,9 @@ def make_soil_map(classes: object, legend: Mapping[Any, str], terrain: Terrain) 
             unknown soil).
     """
     legend_ok = _check_legend(legend)
-    array = np.asarray(classes)
-    if array.ndim != 2:
-        raise InputError(
-            f"a soil map must be a 2-D grid of class ids; this one has shape {tuple(array.shape)}.",
-            field="soil_map",
-        )
-    if array.shape != terrain.shape:
-        raise InputError(
-            f"the soil map is {array.shape[0]}×{array.shape[1]} cells but the DEM is "
-            f"{terrain.rows}×{terrain.cols}; give one class per DEM cell (same shape, row 0 "
-            "north).",
-            field="soil_map",
-        )
+    grid = class_ids(classes, terrain.shape)
     cols = terrain.cols
-    if array.dtype == np.bool_:
-        array = array.astype(np.uint8)
-    if not (np.issubdtype(array.dtype, np.floating) or np.issubdtype(array.dtype, np.integer)):
-        raise InputError(
-            f"a soil map must hold integer class ids; its values are of type {array.dtype}.",
-            field="soil_map",
-        )
-    # checked and converted a band of rows at a time: the temporaries of the checks are one
-    # band's, not the grid's (a raster is read as float64, 8 bytes a cell)
-    grid = np.empty(array.shape, dtype=np.uint8)
-    band = max(1, _BAND_CELLS // max(cols, 1))
-    for r0 in range(0, array.shape[0], band):
-        grid[r0 : r0 + band] = _class_band(array[r0 : r0 + band], r0 * cols, cols)
-    present = np.flatnonzero(np.bincount(grid.reshape(-1), minlength=MAX_CLASS_ID + 1))
+    present = np.flatnonzero(class_histogram(grid))
     missing = [int(c) for c in present if int(c) not in legend_ok]
     if missing:
         first = int(np.argmax(np.isin(grid, missing)))
@@ -310,21 +329,19 @@ def read_soil_map(
     terrain: Terrain,
     legend: Mapping[Any, str],
     *,
-    read_bytes: Callable[..., Terrain] = read_dem_bytes,
+    read_classes: Callable[..., NDArray[np.uint8]] | None = None,
 ) -> SoilMap:
     """Read an integer raster (``.npy``, GeoTIFF, CSV grid, 8-bit PNG) as ``terrain``'s soil map.
 
-    ``path_or_bytes`` is a path, an upload's bytes or an upload's binary stream (handed to
-    ``read_bytes`` as it is, so a reader that copies it in chunks never holds it whole: the
-    service's does); ``filename`` the client's name for the upload (it hints the format and
-    names the file in messages; None for a path). Of ``terrain`` only its grid is read (shape,
-    cell size, origin, CRS), never its elevations: a frame without them will do. The file is
-    read by the DEM readers (format by content, then extension; size checked before the
-    pixels are read: never more cells than the DEM) and validated by :func:`make_soil_map`.
-    A georeferenced GeoTIFF must have the DEM's cell size (and, when the DEM is georeferenced,
-    its lower-left cell centre). PNG grey levels are the class ids. ``read_bytes`` reads an
-    upload's bytes (``read_dem_bytes``'s signature); the service passes one that reads in a
-    confined process.
+    ``path_or_bytes`` is a path, an upload's bytes or an upload's binary stream; ``filename``
+    the client's name for the upload (it hints the format and names the file in messages;
+    None for a path). The file is read by the DEM readers and checked by
+    :func:`soil_classes` (format, cell size, position, shape, class ids); the legend by
+    :func:`make_soil_map`. Of ``terrain`` only its grid is read (shape, cell size, origin,
+    CRS), never its elevations: a frame without them will do. ``read_classes(upload, name,
+    grid)`` reads an upload's bytes or stream into checked class ids
+    (:func:`read_soil_classes_bytes` by default); the service passes one that runs it in a
+    confined process, which streams the upload in and answers one byte a cell.
 
     Raises:
         TerrainFormatError: unreadable or unsupported file.
@@ -332,28 +349,56 @@ def read_soil_map(
         InputError: anything :func:`make_soil_map` refuses, or a cell size that differs.
     """
     legend_ok = _check_legend(legend)
-    max_cells = terrain.rows * terrain.cols
-    options: dict[str, Any] = {
-        "resolution_m": terrain.resolution_m,
-        "z_scale_m": 1.0,  # PNG grey levels are the class ids
-        "max_cells": max_cells,
-    }
+    grid = soil_grid(terrain)
     source = path_or_bytes
     if isinstance(source, str | os.PathLike):
         name = filename or os.path.basename(os.fspath(source))
+        classes = soil_classes(lambda options: read_dem(source, **options), name, grid)
     else:
         name = filename or "upload"
+        data = bytes(source) if isinstance(source, bytes | bytearray | memoryview) else source
+        classes = (read_classes or read_soil_classes_bytes)(data, name, grid)
+    return make_soil_map(classes, legend_ok, terrain)
+
+
+def soil_grid(terrain: Terrain) -> ImageGrid:
+    """The grid a soil map must have: the terrain's shape, cell size, origin and CRS."""
+    return ImageGrid(
+        terrain.rows, terrain.cols, terrain.resolution_m, terrain.origin_m, terrain.crs_wkt
+    )
+
+
+def read_soil_classes_bytes(
+    data: bytes | IO[bytes], name: str, grid: ImageGrid
+) -> NDArray[np.uint8]:
+    """:func:`soil_classes` of an upload read in this process (:func:`read_dem_bytes`'s
+    rules; a stream is read into memory first: the service reads in a child instead)."""
+    held = data if isinstance(data, bytes) else data.read()
+    return soil_classes(lambda options: read_dem_bytes(held, name, **options), name, grid)
+
+
+def soil_classes(
+    read: Callable[[dict[str, Any]], Terrain], name: str, grid: ImageGrid
+) -> NDArray[np.uint8]:
+    """A class raster read by ``read(options)`` (a DEM reader given the options it needs:
+    cell size, PNG grey levels as the class ids, at most the grid's cells, checked from the
+    file's header before the pixels are read), checked against ``grid``: a soil-map format,
+    the grid's cell size (a georeferenced file) and position (both georeferenced), its shape,
+    whole class ids 0–255. Answers the ids as uint8, checked a band of rows at a time. What
+    the confined reader runs for an upload (the same checks, in the same order, as for a
+    file read in-process)."""
+    max_cells = grid.rows * grid.cols
+    options: dict[str, Any] = {
+        "resolution_m": grid.resolution_m,
+        "z_scale_m": 1.0,  # PNG grey levels are the class ids
+        "max_cells": max_cells,
+    }
     try:
-        if isinstance(source, str | os.PathLike):
-            raster = read_dem(source, **options)
-        elif isinstance(source, bytes | bytearray | memoryview):
-            raster = read_bytes(bytes(source), name, **options)
-        else:
-            raster = read_bytes(source, name, **options)
+        raster = read(options)
     except TerrainTooLargeError:
         raise TerrainTooLargeError(
-            f"the soil map {name!r} has more cells than the DEM ({terrain.rows}×"
-            f"{terrain.cols} = {max_cells:,}); give one class per DEM cell (same shape, row 0 "
+            f"the soil map {name!r} has more cells than the DEM ({grid.rows}×"
+            f"{grid.cols} = {max_cells:,}); give one class per DEM cell (same shape, row 0 "
             "north).",
             field="soil_map",
         ) from None
@@ -368,23 +413,23 @@ def read_soil_map(
     meta = raster.metadata
     pixel = meta.get("source_pixel_size")
     if isinstance(pixel, Sequence) and not math.isclose(
-        float(pixel[0]), terrain.resolution_m, rel_tol=1e-6
+        float(pixel[0]), grid.resolution_m, rel_tol=1e-6
     ):
         raise InputError(
             f"the soil map {name!r} has cells of {float(pixel[0]):g} map units but the DEM's "
-            f"are {terrain.resolution_m:g} m; resample the soil map to the DEM's grid.",
+            f"are {grid.resolution_m:g} m; resample the soil map to the DEM's grid.",
             field="soil_map",
         )
-    if raster.crs_wkt is not None and terrain.crs_wkt is not None:
-        dx = raster.origin_m[0] - terrain.origin_m[0]
-        dy = raster.origin_m[1] - terrain.origin_m[1]
-        if math.hypot(dx, dy) > 0.5 * terrain.resolution_m:
+    if raster.crs_wkt is not None and grid.crs_wkt is not None:
+        dx = raster.origin_m[0] - grid.origin_m[0]
+        dy = raster.origin_m[1] - grid.origin_m[1]
+        if math.hypot(dx, dy) > 0.5 * grid.resolution_m:
             raise InputError(
                 f"the soil map {name!r} is georeferenced {dx:+g}, {dy:+g} m away from the DEM "
                 "(lower-left cell centres); it must cover the DEM's cells exactly.",
                 field="soil_map",
             )
-    return make_soil_map(raster.elevation_m, legend_ok, terrain)
+    return class_ids(raster.elevation_m, (grid.rows, grid.cols))
 
 
 # --- painted regions ------------------------------------------------------------------------------
