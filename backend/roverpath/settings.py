@@ -122,6 +122,12 @@ class Settings(BaseSettings):
     redis_socket_timeout_s: float = Field(
         default=10.0, gt=0, description="Longest wait for one Redis answer before giving up."
     )
+    status_cache_bytes: int = Field(
+        default=64 * 1024 * 1024,
+        ge=0,
+        description="Bytes of GET /api/v1/plans/{id} answers each API process keeps by ETag, "
+        "to serve again while the plan has not changed (0: none).",
+    )
     redis_outage_tolerance_s: float = Field(
         default=60.0,
         ge=0,

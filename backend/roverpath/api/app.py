@@ -130,6 +130,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             connect_timeout_s=settings.redis_connect_timeout_s,
             socket_timeout_s=settings.redis_socket_timeout_s,
             client_name=f"{name}:reads",
+            body_cache_bytes=settings.status_cache_bytes,
         )
         app.state.plan_events = PlanEvents(
             settings.redis_url,

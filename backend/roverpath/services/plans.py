@@ -44,7 +44,7 @@ from roverpath.services.storage import estimate_result_bytes
 from roverpath.services.terrains import unknown_terrain
 from roverpath.store import PlanRecord, Store, watch_plan
 from roverpath.store.keys import ID_PATTERN, LABEL_PATTERN
-from roverpath.store.plan_reads import PlanReads
+from roverpath.store.plan_reads import PlanReads, PlanVersion
 from roverpath.store.ratelimit import PendingHit, RateDecision
 from roverpath.store.records import CANCELLED, SUCCEEDED
 from roverpath.store.work import ActivePlans
@@ -544,32 +544,79 @@ async def read_status(
 ) -> StatusAnswer:
     """The status read, awaited on the event loop (:mod:`roverpath.store.plan_reads`).
 
-    With ``If-None-Match`` the plan's version is read first (one small round trip) and a match
-    answers 304 without reading the record; otherwise the record and the stored result come in
-    one round trip and the result is spliced in as stored. A succeeded plan with operator paths
-    has its result merged with them (:func:`merged_result`, on the blocking ``store`` in the
-    thread pool: those plans are few). A plan that does not exist or is another key's is a
-    :class:`NotFoundError`, the same for both. ``budget`` is counted in the first round trip.
+    First the plan's owner and version, with ``budget`` counted, in one command
+    (:meth:`PlanReads.probe`): a plan that does not exist or is another key's is a
+    :class:`NotFoundError`, the same for both; an ``If-None-Match`` that matches is answered
+    304; an answer this process served before for the same ETag (:attr:`PlanReads.bodies`) is
+    served again. Otherwise the record and the stored result come in a second round trip and
+    the result is spliced in as stored. A succeeded plan with operator paths has its result
+    merged with them (:func:`merged_result`, on the blocking ``store`` in the thread pool:
+    those plans are few). :func:`read_status_uncached` is the same read without the shortcuts.
     """
     hit = budget.hit if budget is not None else None
     if not ID_PATTERN.match(plan_id):
         if budget is not None:
             budget.check(await reads.charge(budget.hit))
         raise NotFoundError(unknown_plan(plan_id))
+    version, decision = await reads.probe(plan_id, hit)
+    if budget is not None:
+        budget.check(decision)
+    etag = _visible_etag(access, plan_id, version, with_result)
+    if if_none_match is not None and etag_matches(if_none_match, etag):
+        return StatusAnswer(etag, None)
+    assert version is not None  # seen by _visible_etag
+    served = reads.bodies.peek(etag)
+    if served is not None and served[1] == version.owner:
+        return StatusAnswer(etag, served[0])
+    answer = await _read_and_build(reads, store, access, plan_id, with_result, if_none_match)
+    if answer.body is not None:
+        reads.bodies.put(answer.etag, answer.body, version.owner, len(answer.body))
+    return answer
+
+
+async def read_status_uncached(
+    reads: PlanReads,
+    store: Store,
+    access: Access,
+    plan_id: str,
+    *,
+    with_result: bool = True,
+    if_none_match: str | None = None,
+) -> StatusAnswer:
+    """The reference of :func:`read_status` (no rate limit): the version's transaction
+    (:meth:`PlanReads.version`) when there is an ``If-None-Match``, else the record, and every
+    answer built from what was read."""
+    if not ID_PATTERN.match(plan_id):
+        raise NotFoundError(unknown_plan(plan_id))
     if if_none_match is not None:
-        version, decision = await reads.version(plan_id, hit)
-        if budget is not None:
-            budget.check(decision)
-        hit = None  # counted
-        if version is None or not access.can_see(version.owner):
-            raise NotFoundError(unknown_plan(plan_id))
-        paths = version.paths_version if with_result and version.status == SUCCEEDED else None
-        etag = plan_etag(plan_id, version.version, with_result=with_result, paths_version=paths)
+        version, _ = await reads.version(plan_id)
+        etag = _visible_etag(access, plan_id, version, with_result)
         if etag_matches(if_none_match, etag):
             return StatusAnswer(etag, None)
-    read = await reads.record_and_result(plan_id, with_result=with_result, hit=hit)
-    if budget is not None:
-        budget.check(read.budget)
+    return await _read_and_build(reads, store, access, plan_id, with_result, if_none_match)
+
+
+def _visible_etag(
+    access: Access, plan_id: str, version: PlanVersion | None, with_result: bool
+) -> str:
+    """The plan's current ETag; NotFoundError when there is no such plan or the caller may not
+    see it."""
+    if version is None or not access.can_see(version.owner):
+        raise NotFoundError(unknown_plan(plan_id))
+    paths = version.paths_version if with_result and version.status == SUCCEEDED else None
+    return plan_etag(plan_id, version.version, with_result=with_result, paths_version=paths)
+
+
+async def _read_and_build(
+    reads: PlanReads,
+    store: Store,
+    access: Access,
+    plan_id: str,
+    with_result: bool,
+    if_none_match: str | None,
+) -> StatusAnswer:
+    """The answer built from the plan's record and stored result (one round trip)."""
+    read = await reads.record_and_result(plan_id, with_result=with_result)
     record = read.record
     if record is None or not access.can_see(record.owner):
         raise NotFoundError(unknown_plan(plan_id))

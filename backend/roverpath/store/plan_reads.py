@@ -9,7 +9,13 @@ reads are the same commands as :meth:`roverpath.store.plans.PlanRepository.get` 
 the event loop, and the record and the result come back in one round trip.
 
 ``version(plan_id)`` reads only the plan's owner and version: all that an ``If-None-Match``
-revalidation needs to answer 304.
+revalidation needs to answer 304, and all that a read needs to know that the answer it served
+for an ETag before is still the answer (:class:`roverpath.services.plans.StatusBodies`).
+:meth:`PlanReads.probe` is the same read as one Redis command (a server-side script, with the
+rate-limit hit in it): redis-py spends most of a status read's CPU packing and parsing the
+seven commands of the :meth:`PlanReads.version` transaction; one ``EVALSHA`` with one reply
+costs a fraction of that. :meth:`PlanReads.version` stays the readable reference
+(``tests/service/test_plan_reads.py`` holds the two to the same answers).
 
 Each read may count a hit of the caller's rate limit (:class:`roverpath.store.ratelimit.
 PendingHit`) in the same transaction, so a status read with its rate limit is one round trip,
@@ -26,6 +32,7 @@ import redis
 import redis.asyncio as aioredis
 
 from roverpath.store import codec
+from roverpath.store.cache import DecodedCache
 from roverpath.store.context import as_bytes, as_str, expires_at
 from roverpath.store.keys import KeyLayout
 from roverpath.store.operator_paths import VERSION_FIELD
@@ -56,10 +63,43 @@ class PlanRead:
     budget: RateDecision | None = None
 
 
+#: :meth:`PlanReads.probe`: KEYS the plan, its operator paths and the rate-limit counter (the
+#: plan again when no hit is counted); ARGV the counter's expiry in seconds ('' for no hit) and
+#: the operator paths' version field. The commands and their order are those of
+#: :meth:`PlanReads.version` with :meth:`PendingHit.queue` first; a script runs atomically, as
+#: the transaction does.
+PROBE_SCRIPT = """
+local count = false
+if ARGV[1] ~= '' then
+  redis.call('SET', KEYS[3], 0, 'EX', ARGV[1], 'NX')
+  count = redis.call('INCR', KEYS[3])
+end
+local plan = redis.call('HMGET', KEYS[1], 'owner', 'version', 'status')
+local paths = false
+if redis.call('EXISTS', KEYS[2]) == 1 then
+  paths = redis.call('HGET', KEYS[2], ARGV[2]) or '0'
+end
+return {count, plan[1], plan[2], plan[3], paths}
+"""
+
+
+#: the bytes of answers :attr:`PlanReads.bodies` keeps by default (a few hundred plans' views)
+BODY_CACHE_BYTES = 64 * 1024 * 1024
+
+
 class PlanReads:
-    def __init__(self, redis: aioredis.Redis, keys: KeyLayout) -> None:
+    """The status reads of one API process, and :attr:`bodies`: the answers it served, by
+    their strong ETag (an ETag names one representation byte for byte, and every change of a
+    plan, or of its operator paths, gives it a new one), with the owner they belong to; an
+    answer is served again only after :meth:`probe` found that ETag current."""
+
+    def __init__(
+        self, redis: aioredis.Redis, keys: KeyLayout, *, body_cache_bytes: int = BODY_CACHE_BYTES
+    ) -> None:
         self.redis = redis
         self.keys = keys
+        self.bodies = DecodedCache(body_cache_bytes)
+        self._probe = redis.register_script(PROBE_SCRIPT)
 
     @classmethod
     def from_url(
@@ -71,6 +111,7 @@ class PlanReads:
         socket_timeout_s: float,
         client_name: str | None = None,
         max_connections: int = 128,
+        body_cache_bytes: int = BODY_CACHE_BYTES,
     ) -> PlanReads:
         # Bounded, so a burst waits for a connection instead of opening one. The pool is not
         # fair (a newcomer can take a connection a woken waiter was about to get), so it is
@@ -85,7 +126,11 @@ class PlanReads:
             socket_timeout=socket_timeout_s,
             client_name=client_name,
         )
-        return cls(aioredis.Redis(connection_pool=pool), KeyLayout(key_prefix))
+        return cls(
+            aioredis.Redis(connection_pool=pool),
+            KeyLayout(key_prefix),
+            body_cache_bytes=body_cache_bytes,
+        )
 
     async def aclose(self) -> None:
         await self.redis.aclose()
@@ -102,17 +147,20 @@ class PlanReads:
             pipe.hmget(self.keys.plan(plan_id), ["owner", "version", "status"])
             self._paths_version(pipe, plan_id)
             replies = await pipe.execute()
-        budget = _decision(hit, replies)
         (owner, version, status), *paths = replies[-3:]
-        if version is None:
-            return None, budget
-        found = PlanVersion(
-            as_str(owner) if owner is not None else "",
-            int(version),
-            as_str(status) if status is not None else "",
-            self._paths_version_of(paths),
-        )
-        return found, budget
+        found = _plan_version(owner, version, status, self._paths_version_of(paths))
+        return found, _decision(hit, replies)
+
+    async def probe(
+        self, plan_id: str, hit: PendingHit | None = None
+    ) -> tuple[PlanVersion | None, RateDecision | None]:
+        """:meth:`version` in one command (:data:`PROBE_SCRIPT`): the same answer."""
+        plan_key = self.keys.plan(plan_id)
+        keys = [plan_key, self.keys.operator_paths(plan_id), plan_key if hit is None else hit.key]
+        args = ["" if hit is None else hit.window_s + 1, VERSION_FIELD]
+        count, owner, version, status, paths = await self._probe(keys=keys, args=args)
+        found = _plan_version(owner, version, status, None if paths is None else int(paths))
+        return found, None if hit is None else hit.decision_of_count(int(count))
 
     async def charge(self, hit: PendingHit) -> RateDecision:
         """Count ``hit`` alone (a read that needs nothing else from Redis); the request is let
@@ -165,6 +213,20 @@ class PlanReads:
     def _paths_version_of(replies: list[Any]) -> int | None:
         exists, version = replies
         return int(version or 0) if exists else None
+
+
+def _plan_version(
+    owner: Any, version: Any, status: Any, paths_version: int | None
+) -> PlanVersion | None:
+    """The :class:`PlanVersion` of the plan hash's three fields as read (None: no plan)."""
+    if version is None:
+        return None
+    return PlanVersion(
+        as_str(owner) if owner is not None else "",
+        int(version),
+        as_str(status) if status is not None else "",
+        paths_version,
+    )
 
 
 def _decision(hit: PendingHit | None, replies: list[Any]) -> RateDecision | None:

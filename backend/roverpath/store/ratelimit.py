@@ -60,7 +60,10 @@ class PendingHit:
         pipe.incr(self.key)
 
     def decision(self, replies: list[Any]) -> RateDecision:
-        count = int(replies[1])
+        return self.decision_of_count(int(replies[1]))
+
+    def decision_of_count(self, count: int) -> RateDecision:
+        """The decision once the counter, with this hit, stands at ``count``."""
         remaining = max(0, self.limit - count)
         return RateDecision(count <= self.limit, self.limit, remaining, self.reset_s)
 
