@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import ipaddress
 from functools import lru_cache
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from pydantic import AliasChoices, Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
@@ -292,6 +292,11 @@ class Settings(BaseSettings):
     )
     max_header_count: int = Field(
         default=100, ge=16, le=10_000, description="Most header fields a request may have."
+    )
+    http_parser: Literal["httptools", "h11"] = Field(
+        default="httptools",
+        description="The HTTP/1.1 parser of the API's server: httptools (C, the faster) or h11 "
+        "(pure Python); both with the head limits.",
     )
     header_timeout_s: float = Field(
         default=10.0,

@@ -5,6 +5,8 @@ process of its own, talked to over raw sockets where a client library would not 
 - X-Forwarded-For from 127.0.0.1 is not believed (uvicorn's own proxy handling is off);
 - a 1 MB header, 20,000 headers and 150 headers are refused with 431;
 - a client that stalls its request head, or its body, is dropped within the timeout;
+- the same head limits on the h11 parser (``ROVERPATH_HTTP_PARSER=h11``), and the answers of
+  both parsers to a status read the same;
 - event streams: 200 open at once hold one pub/sub connection and a bounded number of others,
   all released when the clients leave (while the streams were idle); caps per key and overall.
 """
@@ -179,6 +181,61 @@ def test_a_client_that_stalls_its_body_gets_408_and_is_dropped(keyed_api: EdgeAp
     assert closed and waited < BODY_TIMEOUT_S + 5
     assert status_of(raw) == 408, raw[:300]
     assert b"ROVERPATH_BODY_READ_TIMEOUT_S" in raw
+
+
+@pytest.fixture(scope="module")
+def h11_api(stack: Any, tmp_path_factory: pytest.TempPathFactory) -> Iterator[EdgeApi]:
+    with serve_api(
+        stack.env,
+        tmp_path_factory.mktemp("h11-api"),
+        http_parser="h11",
+        header_timeout_s=str(HEAD_TIMEOUT_S),
+    ) as api:
+        yield api
+
+
+def test_the_h11_parser_keeps_the_head_limits(h11_api: EdgeApi) -> None:
+    data = b"GET /healthz HTTP/1.1\r\nHost: x\r\nX-Big: " + b"a" * (1 << 20) + b"\r\n\r\n"
+    raw, _, closed = raw_exchange(h11_api, data, read_timeout_s=10)
+    assert status_of(raw) == 431 and closed and b"ROVERPATH_MAX_HEADER_BYTES" in raw, raw[:200]
+    raw, waited, closed = raw_exchange(
+        h11_api, b"GET /healthz HTTP/1.1\r\nHost: x\r\n", read_timeout_s=HEAD_TIMEOUT_S + 10
+    )
+    assert closed and waited < HEAD_TIMEOUT_S + 5 and status_of(raw) == 408
+
+
+def _status_read(api: EdgeApi, plan_id: str, extra: str = "") -> tuple[int, dict[str, str], bytes]:
+    """One keep-alive exchange of GET /api/v1/plans/{id} over a raw socket, twice on the same
+    connection: (status, headers without the request id and date, body) of the second."""
+    request = f"GET /api/v1/plans/{plan_id} HTTP/1.1\r\nHost: x\r\n{extra}\r\n".encode()
+    with connect(api, timeout_s=10) as sock:
+        answers = []
+        buffer = b""
+        for _ in range(2):
+            sock.sendall(request)
+            while b"\r\n\r\n" not in buffer:
+                buffer += sock.recv(65536)
+            head, buffer = buffer.split(b"\r\n\r\n", 1)
+            lines = head.decode("latin-1").split("\r\n")
+            headers = dict(line.lower().split(": ", 1) for line in lines[1:])
+            length = int(headers.get("content-length", "0"))
+            while len(buffer) < length:
+                buffer += sock.recv(65536)
+            body, buffer = buffer[:length], buffer[length:]
+            answers.append((int(lines[0].split()[1]), headers, body))
+    status, headers, body = answers[1]
+    for name in ("x-request-id", "date"):
+        headers.pop(name, None)
+    return status, headers, body
+
+
+def test_both_parsers_answer_a_status_read_alike(h11_api: EdgeApi, stack: Any) -> None:
+    fast = _stack_api(stack)
+    (plan,) = _plans(fast, 1)
+    with RoverpathClient(fast.url) as client:
+        assert client.wait(plan, timeout_s=120)["status"] == "succeeded"
+    for extra in ("", "If-None-Match: *\r\n", "X-Request-ID: not one we take!\r\n"):
+        assert _status_read(fast, plan, extra) == _status_read(h11_api, plan, extra)
 
 
 # --- event streams -----------------------------------------------------------------------------
