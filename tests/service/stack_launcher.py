@@ -60,10 +60,16 @@ class LaunchedStack:
 
 
 def start_api(
-    env: dict[str, str], log_path: Path, port: int, *, log_level: str = "warning"
+    env: dict[str, str],
+    log_path: Path,
+    port: int,
+    *,
+    log_level: str = "warning",
+    processes: int = 1,
 ) -> subprocess.Popen[bytes]:
     """``roverpath serve`` on 127.0.0.1:``port`` with ``env`` (as in production: uvicorn with
-    the limits of ``roverpath.api.server``), its output to ``log_path``."""
+    the limits of ``roverpath.api.server``; ``--workers processes``), its output to
+    ``log_path``."""
     with log_path.open("wb") as log:  # the child keeps its own copy of the descriptor
         return subprocess.Popen(
             [
@@ -77,6 +83,8 @@ def start_api(
                 str(port),
                 "--log-level",
                 log_level,
+                "--workers",
+                str(processes),
             ],
             env=env,
             stdout=log,

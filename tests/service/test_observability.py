@@ -10,10 +10,13 @@ import time
 from typing import Any
 
 import httpx
+import psutil
 import pytest
 from prometheus_client.parser import text_string_to_metric_families
 from service_helpers import SMALL_GOAL_M, SMALL_START_M, dem_file, small_terrain, wait_for_plan
+from stack_launcher import start_api, wait_until_healthy
 
+from roverpath.devstack import free_port, stop_process
 from roverpath.observability.context import accepted_request_id, job_context
 from roverpath.observability.logs import configure_logging
 
@@ -114,6 +117,36 @@ def test_request_series_use_route_templates_not_ids(http: httpx.Client) -> None:
     routes = {dict(labels).get("route") for name, labels in figures if "http_requests" in name}
     assert "/api/v1/plans/{plan_id}" in routes and "unmatched" in routes
     assert not [r for r in routes if r and "pl-missing" in r]
+
+
+def test_the_processes_of_one_port_sum_their_request_series(
+    stack: Any, tmp_path_factory: pytest.TempPathFactory
+) -> None:
+    """``roverpath serve --workers 2``: a scrape reaches either process, and each answers the
+    requests of both (prometheus_client's multiprocess mode, set up by ``roverpath serve``)."""
+    port = free_port()
+    log = tmp_path_factory.mktemp("two-api") / "api.log"
+    process = start_api(stack.env, log, port, processes=2)
+    url = f"http://127.0.0.1:{port}"
+    try:
+        wait_until_healthy(url, process, log)
+        deadline = time.monotonic() + 30
+        while len(psutil.Process(process.pid).children()) < 2 and time.monotonic() < deadline:
+            time.sleep(0.2)
+        series = (
+            "roverpath_http_requests_total",
+            (("method", "GET"), ("route", "/api/v1/plans/{plan_id}"), ("status", "404")),
+        )
+        for n in range(40):  # a connection each: the kernel spreads them over the processes
+            with httpx.Client(base_url=url) as client:
+                assert client.get(f"/api/v1/plans/{n:032x}").status_code == 404
+        counts = []
+        for _ in range(10):
+            with httpx.Client(base_url=url) as client:
+                counts.append(_metrics(client).get(series))
+        assert counts == [40.0] * 10
+    finally:
+        stop_process(process, wait_s=20)
 
 
 def test_json_log_lines_carry_the_ids(monkeypatch: pytest.MonkeyPatch) -> None:

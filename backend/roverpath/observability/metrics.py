@@ -6,16 +6,23 @@ method and status, and their latency. At every scrape it also reads the store's 
 answers: plans by status reached, plans active now, job durations by stage, messages waiting in
 the queue, live workers. Several API processes are several scrape targets; sum the request
 series across them, take the store's series from any one.
+
+Processes of one ``roverpath serve --workers N`` share a port, so a scrape reaches any one of
+them: they run in prometheus_client's multiprocess mode (``PROMETHEUS_MULTIPROC_DIR``, which
+``roverpath serve`` sets to a fresh directory of its own when N > 1), each process writing its
+series to files there and every ``/metrics`` answer summing them all (:data:`MULTIPROC_ENV`).
 """
 
 from __future__ import annotations
 
 import logging
+import os
 from collections.abc import Callable, Iterator
 from typing import Any
 
 from prometheus_client import CollectorRegistry, Counter, Histogram, generate_latest
 from prometheus_client.core import CounterMetricFamily, GaugeMetricFamily, HistogramMetricFamily
+from prometheus_client.multiprocess import MultiProcessCollector
 from prometheus_client.registry import Collector
 
 log = logging.getLogger(__name__)
@@ -24,6 +31,9 @@ CONTENT_TYPE = "text/plain; version=0.0.4; charset=utf-8"
 REQUEST_BUCKETS_S = (0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0)
 #: the route label of a request that matched no route (keeps the label set bounded)
 UNMATCHED = "unmatched"
+#: set (to a directory) in every process of a multi-process API: the request series of all the
+#: processes are kept there, and each process's exposition sums them
+MULTIPROC_ENV = "PROMETHEUS_MULTIPROC_DIR"
 
 
 class StoreCollector(Collector):
@@ -93,11 +103,18 @@ class ApiMetrics:
             buckets=REQUEST_BUCKETS_S,
             registry=self.registry,
         )
-        self.registry.register(StoreCollector(store, queue))
+        # in multiprocess mode the series above live in files, and what a scrape gets is
+        # every process's files summed (not this process's registry alone)
+        self.exposed = self.registry
+        directory = os.environ.get(MULTIPROC_ENV)
+        if directory:
+            self.exposed = CollectorRegistry(auto_describe=False)
+            MultiProcessCollector(self.exposed, path=directory)
+        self.exposed.register(StoreCollector(store, queue))
 
     def observe(self, route: str, method: str, status: int, seconds: float) -> None:
         self.requests.labels(route, method, str(status)).inc()
         self.latency.labels(route, method).observe(seconds)
 
     def exposition(self) -> bytes:
-        return generate_latest(self.registry)
+        return generate_latest(self.exposed)
