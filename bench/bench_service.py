@@ -584,6 +584,19 @@ PREVIOUS = {
 }
 
 
+def status_variants(etag: str) -> dict[str, dict[str, Any]]:
+    """The three status reads measured (:func:`status_load` options by name): the full plan,
+    the summary, and the conditional read of ``etag`` (304)."""
+    return {
+        "full": {},
+        "summary (?result=false)": {"query": "?result=false"},
+        "conditional (If-None-Match → 304)": {
+            "headers": f"If-None-Match: {etag}\r\n",
+            "expect": 304,
+        },
+    }
+
+
 def status_section(service: Service, http: httpx.Client, demo_id: str) -> None:
     """GET /api/v1/plans/{id} of a finished demo plan from :data:`CLIENTS` clients, in three
     variants (full, summary, 304), each with both workers busy planning 800×800 maps of their
@@ -599,15 +612,7 @@ def status_section(service: Service, http: httpx.Client, demo_id: str) -> None:
     target = submit(http, demo_id, DEFAULT_DEMO_START_M, DEFAULT_DEMO_GOAL_M)
     wait_done(http, target)
     full = http.get(f"/api/v1/plans/{target}")
-    etag = full.headers["ETag"]
-    variants: dict[str, dict[str, Any]] = {
-        "full": {},
-        "summary (?result=false)": {"query": "?result=false"},
-        "conditional (If-None-Match → 304)": {
-            "headers": f"If-None-Match: {etag}\r\n",
-            "expect": 304,
-        },
-    }
+    variants = status_variants(full.headers["ETag"])
     processes = {
         "api": [service.api.pid],
         "redis": [service.redis.pid],
@@ -682,14 +687,7 @@ def stored_status_section(service: Service) -> None:
     with httpx.Client(base_url=service.base_url, timeout=60) as http:
         full = http.get(f"/api/v1/plans/{record.id}")
         full.raise_for_status()
-    variants: dict[str, dict[str, Any]] = {
-        "full": {},
-        "summary (?result=false)": {"query": "?result=false"},
-        "conditional (If-None-Match → 304)": {
-            "headers": f"If-None-Match: {full.headers['ETag']}\r\n",
-            "expect": 304,
-        },
-    }
+    variants = status_variants(full.headers["ETag"])
     print(
         f"GET /api/v1/plans/{{id}} of a stored plan ({len(full.content) / 1e3:.0f} kB with the "
         f"result), {CLIENTS} keep-alive clients, {LOAD_SECONDS:g} s each; {BURNERS} niced "
