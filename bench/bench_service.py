@@ -14,8 +14,8 @@ Celery workers of one process each, all on this machine, then measures:
    (must be 0) and a check that no accepted plan was lost (each is still present, terminal or
    on its way, and in ``GET /api/v1/plans``).
 
-2 reports each variant (full, ``?result=false``, 304) beside the figure before the status read
-had its own route (:data:`PREVIOUS`) and the bar (:data:`BAR_RATE`, :data:`BAR_P99_S`), with the
+2 reports each variant (full, ``?result=false``, 304) beside the figure before this round of
+work on it (:data:`PREVIOUS`) and the bar (:data:`BAR_RATE`, :data:`BAR_P99_S`), with the
 CPU each process used meanwhile, the load client's (this process) included.
 
 ``python -m bench.bench_service --load-only`` runs only the load test, ``--status-only`` only
@@ -575,12 +575,13 @@ def load_section(service: Service) -> None:
 #: issue 16 §5: the status read must keep up while the workers compute
 BAR_RATE = 2000
 BAR_P99_S = 0.050
-#: the figures before the status read had its own route (docs/operations.md, "Benchmark",
-#: the rerun of 2026-12-16, two workers busy): requests/s, p50 and p99 in ms
+#: the figures before the one-command probe, the kept answers and httptools (docs/operations.md,
+#: "Benchmark": the status read's own route with 128 read connections, idle machine, two
+#: workers busy): requests/s, p50 and p99 in ms
 PREVIOUS = {
-    "full": (376, 122.0, 338.0),
-    "summary (?result=false)": (404, 118.0, 322.0),
-    "conditional (If-None-Match → 304)": (453, 100.0, 301.0),
+    "full": (728, 60.0, 206.0),
+    "summary (?result=false)": (925, 49.0, 182.0),
+    "conditional (If-None-Match → 304)": (1287, 33.0, 184.0),
 }
 
 
