@@ -10,8 +10,8 @@ steps as plain calls:
 1. the caller from ``X-API-Key`` / ``Authorization`` (:func:`roverpath.api.deps.caller_access`,
    what the ``require_api_key`` dependency calls);
 2. the read budget (:func:`roverpath.api.deps.budget_hit`, what ``rate_limited`` counts),
-   counted inside the read's own Redis transaction instead of one of its own: one round trip
-   a request, not two;
+   counted inside the read's first Redis command (:meth:`roverpath.store.plan_reads.PlanReads.
+   probe`) instead of one of its own: one round trip a request, not two;
 3. :func:`roverpath.services.plans.read_status` with ``If-None-Match`` (the route's own call);
 4. the same answer: 200 with the plan's JSON, ``ETag`` and ``Cache-Control: no-cache``, or
    304 with the ETag and no body.
