@@ -18,11 +18,12 @@ import pytest
 from roverpath.api.schemas import PlannerOptions
 from roverpath.errors import InputError
 from roverpath.planning import PlannerSpec, plan_candidates
+from roverpath.planning import bound_field as bf
 from roverpath.planning import hierarchical as h
 from roverpath.planning.features import HEADINGS, compute_edge_features, with_soil_effort
 from roverpath.planning.graph import build_graph, shortest_path
 from roverpath.planning.grid_search import GridSearch
-from roverpath.planning.lattice import tabulate_kernel
+from roverpath.planning.lattice import D_COL, D_ROW, tabulate_kernel
 from roverpath.planning.soil_cost import soil_costs
 from roverpath.planning.sweep import SweepSpec, brute_force_sweep, parametric_sweep
 from roverpath.rover import Rover
@@ -84,6 +85,116 @@ def test_lazy_backward_field_equals_the_indexed_heap_one() -> None:
         indexed = search.backward_field_indexed(t, goal)
         np.testing.assert_array_equal(lazy[0], indexed[0])
         np.testing.assert_array_equal(lazy[1], indexed[1])
+
+
+def _quantised_edges(search: GridSearch, t: float, scale: float):  # type: ignore[no-untyped-def]
+    """Every open edge as (u, v, exact float64 cost at t, quantised integer cost), from the
+    tabulated reference costs (tabulate_kernel, held bit for bit to PlanningGraph above)."""
+    bases, slopes = tabulate_kernel(
+        search._geom, search._data, search._partial, search._w0, search._w1, search._length4
+    )
+    u, k = np.nonzero(np.isfinite(bases[1]))
+    cost = bases[1] + t * np.where(np.isfinite(slopes[1]), slopes[1], 0.0)
+    v = u + D_ROW[k] * search.cols + D_COL[k]
+    exact = cost[u, k]
+    return u, v, exact, np.minimum(np.floor(exact * scale), bf.MAX_STEP)
+
+
+@pytest.mark.parametrize("t", [0.0, 0.37, 0.75])
+def test_bucket_distances_are_the_optimum_of_the_rounded_down_costs(t: float) -> None:
+    """Dial's integer distances are scipy's Dijkstra on the quantised integer costs (integer
+    sums below 2⁵³ are exact in float64), every quantised cost is at most the exact one, and
+    the table the kernel reads holds those integers."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    graph = build_graph(compute_edge_features(rough_map(), ROVER))
+    w0, w1 = SweepSpec().affine()
+    search = GridSearch(graph, w0, w1)
+    data = search._data
+    wl0, wl1 = search._w0[3], search._w1[3]
+    _, top = bf.in_costs_kernel(
+        graph.rows, graph.cols, data, search._partial, search._length4, wl0, wl1, t, 0.0
+    )
+    scale = bf.quantum_scale(top)
+    assert top * scale <= bf.MAX_STEP < 2 * top * scale
+    u, v, exact, q = _quantised_edges(search, t, scale)
+    assert top == exact.max()
+    assert np.all(q / scale <= exact)
+    table, _ = bf.in_costs_kernel(
+        graph.rows, graph.cols, data, search._partial, search._length4, wl0, wl1, t, scale
+    )
+    expected = np.full((graph.n_nodes, 8), bf.CLOSED, dtype=np.uint16)
+    k = np.array(
+        [
+            HEADINGS.index((int(a), int(b)))
+            for a, b in zip(
+                (v // graph.cols) - (u // graph.cols),
+                (v % graph.cols) - (u % graph.cols),
+                strict=True,
+            )
+        ]
+    )
+    expected[v, k] = q
+    np.testing.assert_array_equal(table, expected)
+    goal = 100 * graph.cols + 100
+    dist, ok = bf.dial_kernel(graph.cols, table, goal)
+    assert ok
+    # scipy reads a zero entry of a sparse matrix as no edge: this map has no edge of
+    # quantised cost 0, so the matrix holds every edge
+    assert (q > 0).all()
+    matrix = csr_matrix((q.astype(np.float64), (u, v)), shape=(graph.n_nodes,) * 2)
+    ref = dijkstra(matrix.T, indices=goal)
+    reached = dist != 0xFFFFFFFF
+    np.testing.assert_array_equal(reached, np.isfinite(ref))
+    np.testing.assert_array_equal(dist[reached].astype(np.float64), ref[reached])
+
+
+@pytest.mark.parametrize("t", [0.0, 0.37, 0.75])
+def test_bound_field_is_a_consistent_lower_bound_of_the_exact_field(t: float) -> None:
+    """The sweep's heuristic: below the exact cost to the goal everywhere, inf exactly where
+    that is, consistent on every open edge up to one float32 rounding, and tight."""
+    graph = build_graph(compute_edge_features(rough_map(), ROVER))
+    w0, w1 = SweepSpec().affine()
+    search = GridSearch(graph, w0, w1)
+    goal = 100 * graph.cols + 100
+    bound = search.bound_field(t, goal)
+    exact, _ = search.backward_field(t, goal)
+    assert bound.dtype == np.float32
+    ok = np.isfinite(exact)
+    np.testing.assert_array_equal(np.isfinite(bound), ok)
+    assert ok.sum() > graph.n_nodes // 2
+    assert np.all(bound[ok] <= exact[ok])
+    gap = (exact[ok] - bound[ok]) / np.maximum(exact[ok], 1.0)
+    assert gap.max() < 1e-3
+    u, v, exact_cost, _ = _quantised_edges(search, t, 1.0)
+    hb = bound.astype(np.float64)
+    both = np.isfinite(hb[u]) & np.isfinite(hb[v])
+    u, v, exact_cost = u[both], v[both], exact_cost[both]
+    slack = hb[u] - (exact_cost + hb[v])
+    ulp = np.spacing(bound[u]).astype(np.float64)
+    assert np.all(slack <= ulp)
+
+
+def test_bound_field_of_a_tiled_lattice_is_the_exact_field_rounded_down() -> None:
+    """A corridor (tiled lattice) takes the exact field as its bound, rounded down to float32."""
+    terrain = rough_map(nodes=150)
+    graph = build_graph(compute_edge_features(terrain, ROVER))
+    mask = np.ones((math.ceil(150 / h.TILE), math.ceil(150 / h.TILE)), dtype=bool)
+    corridor = h.build_corridor(terrain, ROVER, mask, radius=0)
+    w0, w1 = SweepSpec().affine()
+    search = GridSearch(
+        None, w0, w1, lattice=corridor.lattice, normalisation=corridor.normalisation
+    )
+    goal = int(corridor.lattice.node_of(np.array([140]), np.array([135]))[0])
+    bound = search.bound_field(0.3, goal)
+    exact, _ = search.backward_field(0.3, goal)
+    assert bound.dtype == np.float32
+    ok = np.isfinite(exact)
+    np.testing.assert_array_equal(np.isfinite(bound), ok)
+    assert np.all(bound[ok] <= exact[ok])
+    np.testing.assert_array_equal(bound, bf.round_down_32_kernel(exact))
+    assert graph.n_nodes == 150 * 150
 
 
 def test_sweep_does_not_depend_on_fields_or_threads() -> None:

@@ -32,6 +32,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 from numpy.typing import NDArray
 
+from roverpath.planning.bound_field import bound_field, round_down_32_kernel
 from roverpath.planning.graph import TIE_BREAK_LENGTH_WEIGHT, PlanningGraph
 from roverpath.planning.lattice import (
     Lattice,
@@ -44,8 +45,9 @@ from roverpath.planning.lattice import (
     trace_kernel,
 )
 
-#: One A* search of :meth:`GridSearch.astar_many`: (t, h1, h2, α, β).
-Probe = tuple[float, NDArray[np.float64], NDArray[np.float64], float, float]
+#: One A* search of :meth:`GridSearch.astar_many`: (t, h1, h2, α, β); the fields are exact
+#: (float64, :meth:`GridSearch.backward_field`) or lower bounds (float32, :meth:`bound_field`).
+Probe = tuple[float, NDArray[np.floating], NDArray[np.floating], float, float]
 
 
 def normalised_weights(
@@ -129,6 +131,38 @@ class GridSearch:
         with ThreadPoolExecutor(max_workers=threads) as pool:
             return list(pool.map(lambda t: self.backward_field(t, goal), ts))
 
+    def bound_field(self, t: float, goal: int) -> NDArray[np.float32]:
+        """A consistent lower bound of every node's cost to the goal at t, float32, inf where
+        the goal is unreachable: the A* heuristic of the sweep, from integer costs rounded
+        down and a bucket queue (:mod:`roverpath.planning.bound_field`, which argues why A*
+        stays exact with it); tested against :meth:`backward_field`, the exact one it falls
+        back to where the integer distances would overflow."""
+        field = bound_field(
+            self._geom,
+            self._data,
+            self._partial,
+            self._length4,
+            self._w0[3],
+            self._w1[3],
+            float(t),
+            goal,
+        )
+        if field is None:
+            dist, _ = self.backward_field(t, goal)
+            return round_down_32_kernel(dist)
+        self.settled_nodes += int(np.isfinite(field).sum())
+        return field
+
+    def bound_fields(
+        self, ts: Sequence[float], goal: int, *, threads: int = 2
+    ) -> list[NDArray[np.float32]]:
+        """:meth:`bound_field` at each t, ``threads`` at a time (the kernels release the GIL;
+        each field is the same as when computed alone)."""
+        if threads <= 1 or len(ts) <= 1:
+            return [self.bound_field(t, goal) for t in ts]
+        with ThreadPoolExecutor(max_workers=threads) as pool:
+            return list(pool.map(lambda t: self.bound_field(t, goal), ts))
+
     def follow(self, hop: NDArray[np.int8], start: int, goal: int) -> NDArray[np.int64]:
         """The path start → goal along a backward field's next hops, ``(n, 2)`` [row, col]."""
         nodes = trace_kernel(self._geom, hop, start, goal, True)
@@ -141,8 +175,8 @@ class GridSearch:
         t: float,
         start: int,
         goal: int,
-        h1: NDArray[np.float64],
-        h2: NDArray[np.float64],
+        h1: NDArray[np.floating],
+        h2: NDArray[np.floating],
         alpha: float,
         beta: float,
     ) -> tuple[float, NDArray[np.int64]] | None:

@@ -246,12 +246,14 @@ def _edge_cost_tab(partial, length4, factor, has_factor, round32, u, v, k, wl0, 
     quarter of a field: a store to the float64 distances may alias them, so they are
     reloaded)."""
     stored = length4[u, k] if k < 4 else length4[v, k - 4]
-    length = np.float64(stored)
-    if has_factor:
-        if round32:
-            length = np.float64(np.float32(stored) * np.float32(factor[u, k & 3]))
-        else:
-            length = length * factor[u, k & 3]
+    # without a soil map ``factor`` is one row of ones: multiplying by 1 is exact, and the
+    # factor is read without a branch (a branch on ``has_factor`` here made every kernel that
+    # inlines this 8-12 times slower: the compiled loop no longer kept its values in registers)
+    f = factor[u * has_factor, k & 3]
+    if round32:
+        length = np.float64(np.float32(stored) * np.float32(f))
+    else:
+        length = np.float64(stored) * np.float64(f)
     o = 2 * (k & 3)
     return partial[u, o] + wl0 * length, partial[u, o + 1] + wl1 * length
 

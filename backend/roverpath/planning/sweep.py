@@ -49,7 +49,7 @@ from roverpath.planning.graph import (
     Weights,
     shortest_path,
 )
-from roverpath.planning.grid_search import GridSearch
+from roverpath.planning.grid_search import GridSearch, Probe
 from roverpath.planning.lattice import Lattice
 
 MAX_SWEEP_POINTS = 10_001
@@ -297,22 +297,35 @@ def parametric_sweep(
     field_t = np.unique(
         grid[np.round(np.linspace(0, len(grid) - 1, min(len(grid), n_fields))).astype(int)]
     )
-    fields: list[NDArray[np.float64]] = []
-    field_keys: list[bytes] = []
+    # The fields are lower bounds (GridSearch.bound_field), not exact costs, so each field's
+    # own point is solved by an A* search guided by that field alone: a near-exact heuristic,
+    # so the search settles little more than the path (one run: field and search settle one
+    # point together).
+    fields: list[NDArray[np.float32]] = []
     # ``threads`` fields at a time; when the first does not reach the start, no weight set
     # has a path and the sweep stops there
     pending = [float(t) for t in field_t]
     while pending:
         check_stop()
         batch, pending = pending[:threads], pending[threads:]
-        for dist, hop in search.backward_fields(batch, goal, threads=threads):
+        for bound in search.bound_fields(batch, goal, threads=threads):
             runs += 1
-            if not np.isfinite(dist[start]):
+            if not np.isfinite(bound[start]):
                 return None
-            fields.append(dist)
-            field_keys.append(add(search.follow(hop, start, goal)))
+            fields.append(bound)
+    check_stop()
+    own = search.astar_many(
+        [(float(t), f, f, 1.0, 0.0) for t, f in zip(field_t, fields, strict=True)],
+        start,
+        goal,
+        threads=threads,
+    )
+    field_keys: list[bytes] = []
+    for result in own:
+        assert result is not None  # the goal is reachable: the fields said so
+        field_keys.append(add(result[1]))
 
-    def probe(t: float) -> tuple[float, NDArray[np.float64], NDArray[np.float64], float, float]:
+    def probe(t: float) -> Probe:
         """The A* search at t: t and the heuristic of the two fields bracketing it."""
         j = int(np.clip(np.searchsorted(field_t, t), 1, len(field_t) - 1))
         t1, t2 = float(field_t[j - 1]), float(field_t[j])
