@@ -13,7 +13,9 @@ Two searches, both with an indexed binary heap (decrease-key, so memory stays O(
 the whole map or on the tiles of a corridor:
 
 * :func:`backward_field` — Dijkstra from the goal over reversed edges: every node's exact cost to
-  the goal and its next hop there, for one weight vector.
+  the goal and its next hop there, for one weight vector; and :func:`bound_field`, a consistent
+  lower bound of that cost from integer costs and a bucket queue, the sweep's heuristic
+  (:mod:`roverpath.planning.bound_field`).
 * :func:`astar` — A* from the start that stops when the goal is settled. Its heuristic blends two
   backward fields: for a sweep point t between t1 and t2, every edge cost is the convex
   combination c_t = α·c_t1 + β·c_t2 (α = (t2 − t)/(t2 − t1), β = 1 − α) because costs are affine

@@ -13,8 +13,9 @@ piecewise constant in t, and each path is optimal on one interval of t. :func:`p
 finds every path that is optimal at some sweep point with fewer shortest-path searches than sweep
 points, by a breakpoint search in the spirit of parametric shortest paths (Gusfield 1980):
 
-1. solve at a few sweep points (both ends and ``n_fields − 2`` between, by backward Dijkstra
-   fields from the goal, which also guide the later searches);
+1. solve at a few sweep points (both ends and ``n_fields − 2`` between): a lower-bound backward
+   field from the goal at each (:meth:`GridSearch.bound_field`), which guides the later
+   searches, and an A* search on that field alone for the point's own path;
 2. for two neighbouring solved points t_a < t_b with paths p_a, p_b: if p_a = p_b it is optimal
    on all of [t_a, t_b] (a line touching a concave function at two points lies on it in
    between);
@@ -250,9 +251,10 @@ def parametric_sweep(
 ) -> SweepResult | None:
     """Every distinct optimal path of the sweep, by breakpoint search (module docstring).
 
-    The searches are the compiled ones of :mod:`roverpath.planning.grid_search`: a backward
-    Dijkstra field from the goal at each end of the range (the end points' paths follow from
-    them directly), then A* guided by those fields for every other point probed.
+    The searches are the compiled ones of :mod:`roverpath.planning.grid_search`: a lower-bound
+    backward field from the goal at each field point (:mod:`roverpath.planning.bound_field`),
+    an A* search guided by that field for its own point, then A* guided by two fields for
+    every other point probed.
 
     ``n_fields`` backward fields (None: :func:`fields_for`) are computed ``threads`` at a time
     (the compiled kernel releases the GIL), and the A* searches of :data:`PROBES_AT_ONCE`
@@ -292,8 +294,8 @@ def parametric_sweep(
             lines[key] = (float(sums @ (w0 + tie)), float(sums @ w1))
         return key
 
-    # backward fields at a few sweep points: each gives its point's optimal path directly and,
-    # in pairs, the A* heuristic for every point between them
+    # backward fields at a few sweep points: in pairs, the A* heuristic for every point between
+    # them
     field_t = np.unique(
         grid[np.round(np.linspace(0, len(grid) - 1, min(len(grid), n_fields))).astype(int)]
     )
