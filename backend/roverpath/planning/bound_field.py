@@ -29,8 +29,8 @@ the A* kernel reopens a settled node whose cost improves, which makes A* optimal
 admissible heuristic. The sweep's blend α·h(t₁) + β·h(t₂) of two bounds is a bound at t for
 the same reason as the blend of exact fields (every edge cost at t is the same convex
 combination). So every path the sweep returns is an optimum at its sweep point, as before;
-only the heuristic's tightness changes, by at most ``hops·(1/s)`` (1.5·10⁻⁵ of the largest edge
-cost per edge).
+only the heuristic's tightness changes, by at most ``hops·(1/s)`` (1/s is 1.5·10⁻⁵ to 3.1·10⁻⁵
+of the largest edge cost).
 
 **Overflow.** A distance beyond ``2³² − 2 − MAX_STEP`` (a path of more than 65 537 edges of the
 largest cost) stops the kernel with a flag; the caller then takes the exact field, rounded
