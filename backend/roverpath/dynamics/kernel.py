@@ -178,14 +178,14 @@ GOAL_NOT_YET, GOAL_WITHIN, GOAL_PASSED = 0, 1, 2
 
 
 # --- small vector helpers -----------------------------------------------------------------------
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _cross(
     a0: float, a1: float, a2: float, b0: float, b1: float, b2: float
 ) -> tuple[float, float, float]:
     return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def rotation_from_quaternion(q: FloatArray, R: FloatArray) -> None:
     """Fill the 3×3 R_world_body of the unit quaternion q = (w, x, y, z)."""
     w, x, y, z = q[0], q[1], q[2], q[3]
@@ -200,7 +200,7 @@ def rotation_from_quaternion(q: FloatArray, R: FloatArray) -> None:
     R[2, 2] = 1 - 2 * (x * x + y * y)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def euler_zyx(R: FloatArray) -> tuple[float, float, float]:
     """(roll, pitch, yaw) in rad with R = Rz(yaw)·Ry(pitch)·Rx(roll)."""
     roll = math.atan2(R[2, 1], R[2, 2])
@@ -209,7 +209,7 @@ def euler_zyx(R: FloatArray) -> tuple[float, float, float]:
     return roll, pitch, yaw
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def terrain_height(dem: FloatArray, d: float, x: float, y: float) -> float:
     """Bilinear DEM height at DEM-frame (x, y); clamped to the map's edge."""
     rows, cols = dem.shape
@@ -227,7 +227,7 @@ def terrain_height(dem: FloatArray, d: float, x: float, y: float) -> float:
     )
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def terrain_normal(dem: FloatArray, d: float, x: float, y: float) -> tuple[float, float, float]:
     """Unit upward normal from central differences of the bilinear height over ±d/2."""
     e = 0.5 * d
@@ -237,7 +237,7 @@ def terrain_normal(dem: FloatArray, d: float, x: float, y: float) -> tuple[float
     return -gx * inv, -gy * inv, inv
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def soil_class_at(classes: npt.NDArray[np.uint8], d: float, x: float, y: float) -> int:
     """The class of the cell nearest to DEM-frame (x, y), clamped to the grid (0 for NaN).
 
@@ -260,7 +260,7 @@ def soil_class_at(classes: npt.NDArray[np.uint8], d: float, x: float, y: float) 
     return int(classes[r, c])
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def motor_power_w(k: FloatArray, at: int, torque_nm: float, rate_rad_s: float) -> float:
     """Electrical power max(0, V·I) of one geared DC motor at joint torque and rate (no idle)."""
     n = k[at + M_N]
@@ -281,7 +281,7 @@ SLOW_FACTOR = 8.0
 SECANT_CAP = 1e6
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def slip_regularised(
     wr: float, vx: float, vy: float, v_low: float
 ) -> tuple[float, float, float, float, float, float, float]:
@@ -323,7 +323,7 @@ def slip_regularised(
     return s, direction * beta_travel, direction, fade, direction * ds_dw, direction * ds_du, db_dvy
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _solve6(A: FloatArray, b: FloatArray) -> None:
     """Solve A x = b in place (b becomes x) by Gaussian elimination with partial pivoting."""
     n = 6
@@ -354,7 +354,7 @@ def _solve6(A: FloatArray, b: FloatArray) -> None:
 N_SCRATCH = 9 + 6 + 36 + 9
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def step_kernel(
     k: FloatArray,
     soils: FloatArray,
@@ -378,7 +378,7 @@ def step_kernel(
     )
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def step_core(
     k: FloatArray,
     soils: FloatArray,
@@ -644,7 +644,7 @@ def step_core(
 
 
 # --- path follower -----------------------------------------------------------------------------
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def nearest_on_path(
     path: FloatArray, cum: FloatArray, x: float, y: float, hint: int
 ) -> tuple[int, float, float]:
@@ -675,7 +675,7 @@ def nearest_on_path(
     return best, progress, xte
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def goal_outcome(
     k: FloatArray, goal_distance_m: float, closest_m: float, progress_m: float, length_m: float
 ) -> int:
@@ -694,7 +694,7 @@ def goal_outcome(
     return GOAL_NOT_YET
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def point_at(path: FloatArray, cum: FloatArray, s: float, hint: int) -> tuple[float, float]:
     """The path's (x, y) at arc length s (the goal beyond the end)."""
     n = path.shape[0]
@@ -710,7 +710,7 @@ def point_at(path: FloatArray, cum: FloatArray, s: float, hint: int) -> tuple[fl
     )
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def pure_pursuit(
     k: FloatArray,
     px: float,
@@ -753,7 +753,7 @@ I_RING_COUNT, I_HINT, I_STATUS, I_ROWS, I_STEP = range(5)
 N_CARRY_I = 5
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, error_model="numpy", nogil=True)
 def run_start(
     k: FloatArray,
     x0: FloatArray,
@@ -784,7 +784,7 @@ def run_start(
     return xs, u, diag, ring, filt, fs, ints
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, error_model="numpy", nogil=True)
 def run_slice(
     k: FloatArray,
     soils: FloatArray,
@@ -1005,7 +1005,7 @@ def run_slice(
     return status
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, error_model="numpy", nogil=True)
 def run_finish(
     xs: FloatArray,
     fs: FloatArray,
@@ -1026,7 +1026,7 @@ def run_finish(
     return int(ints[I_ROWS])
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, error_model="numpy", nogil=True)
 def run_kernel(
     k: FloatArray,
     soils: FloatArray,

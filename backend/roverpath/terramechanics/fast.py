@@ -95,7 +95,7 @@ class FastWheelModel:
         object.__setattr__(self, "weights", np.ascontiguousarray(w))
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _point(
     p: FloatArray,
     theta: float,
@@ -131,7 +131,7 @@ def _point(
     return fx, fy, fz, tq
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def wheel_forces_kernel(
     p: FloatArray,
     nodes: FloatArray,
@@ -195,7 +195,7 @@ def wheel_forces_kernel(
     return d * fx, fy, fz, d * tq
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _wheel_forces_many(
     p: FloatArray,
     nodes: FloatArray,

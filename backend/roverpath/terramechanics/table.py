@@ -131,7 +131,7 @@ def clear_cache() -> None:
         cache.clear()
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def node_inputs(p: FloatArray, i: int, j: int, k: int) -> tuple[float, float, float]:
     """(sinkage_m, slip_ratio, travel slip angle rad) of node (i, j, k)."""
     a = i / (N_SINK - 1)
@@ -141,7 +141,7 @@ def node_inputs(p: FloatArray, i: int, j: int, k: int) -> tuple[float, float, fl
     return h, s, b
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def tabled_wheel_forces(
     p: FloatArray,
     nodes: FloatArray,
