@@ -83,12 +83,14 @@ def _follower(k: Any, path: Any, cum: Any, n: int) -> float:
 @numba.njit
 def _step(k: Any, soils: Any, nodes: Any, weights: Any, dem: Any, d: float, classes: Any,
           values: Any, filled: Any, x: Any, u: Any, n: int) -> float:  # fmt: skip
-    xo, diag, scratch, acc = x.copy(), np.zeros((kn.N_DIAG, 4)), np.empty(kn.N_SCRATCH), 0.0
+    xs, diag, acc = np.empty((2, kn.N_STATE)), np.zeros((kn.N_DIAG, 4)), 0.0
+    A, gen = np.empty((6, 6)), np.empty(6)
+    xs[0] = x
     for j in range(n):
-        x[kn.S_STEP] = j  # the derivatives refreshed every 10th step, as in a run
-        kn.step_core(k, soils, nodes, weights, dem, d, classes, values, filled, x, u, xo, diag,
-                     scratch)  # fmt: skip
-        acc += xo[0]
+        xs[0, kn.S_STEP] = j  # the derivatives refreshed every 10th step, as in a run
+        kn.step_core(k, soils, nodes, weights, dem, d, classes, values, filled, xs, 0, u, diag,
+                     A, gen)  # fmt: skip
+        acc += xs[1, 0]
     return acc
 
 

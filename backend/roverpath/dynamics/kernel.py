@@ -32,9 +32,11 @@ import math
 import numba
 import numpy as np
 import numpy.typing as npt
+from numba.core import cgutils, types
+from numba.extending import intrinsic
 
 from roverpath.terramechanics.fast import P_TAN_PHI
-from roverpath.terramechanics.table import tabled_wheel_forces
+from roverpath.terramechanics.table import tabled_forces
 
 from .params import (
     K_ARRIVAL_RADIUS,
@@ -177,6 +179,37 @@ N_SUMMARY = 22
 GOAL_NOT_YET, GOAL_WITHIN, GOAL_PASSED = 0, 1, 2
 
 
+# --- borrowed arrays ---------------------------------------------------------------------------
+@intrinsic
+def borrowed(typingctx: object, arr: types.Array) -> object:
+    """The array ``arr`` without its reference count (a view whose meminfo is null).
+
+    numba counts the references of every array variable, with an atomic increment and
+    decrement each time an array is bound to a new variable (a call's arguments, an inlined
+    helper's parameters) that its pruning pass cannot prove redundant; in the run loop that
+    was a fifth of a step. A borrowed array's count is never touched (``NRT_incref`` skips a
+    null meminfo). Only for arrays that a caller keeps alive for as long as the view is used:
+    the arguments of the function that borrows them, or a local array used again after the
+    last use of its view.
+    """
+    if not isinstance(arr, types.Array):
+        return None
+
+    def codegen(context, builder, sig, args):  # type: ignore[no-untyped-def]
+        src = context.make_array(sig.args[0])(context, builder, value=args[0])
+        out = context.make_array(sig.return_type)(context, builder)
+        out.meminfo = cgutils.get_null_value(out.meminfo.type)
+        out.parent = cgutils.get_null_value(out.parent.type)
+        out.nitems = src.nitems
+        out.itemsize = src.itemsize
+        out.data = src.data
+        out.shape = src.shape
+        out.strides = src.strides
+        return out._getvalue()
+
+    return arr(arr), codegen
+
+
 # --- small vector helpers -----------------------------------------------------------------------
 @numba.njit(cache=True, error_model="numpy", inline="always")
 def _cross(
@@ -185,28 +218,50 @@ def _cross(
     return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 
 
+Rotation = tuple[float, float, float, float, float, float, float, float, float]
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def rotation_entries(w: float, x: float, y: float, z: float) -> Rotation:
+    """The 3×3 R_world_body of the unit quaternion (w, x, y, z), row by row (R00, R01, …, R22):
+    the compiled step keeps it in scalars (no array to allocate or to reference-count)."""
+    return (
+        1 - 2 * (y * y + z * z),
+        2 * (x * y - w * z),
+        2 * (x * z + w * y),
+        2 * (x * y + w * z),
+        1 - 2 * (x * x + z * z),
+        2 * (y * z - w * x),
+        2 * (x * z - w * y),
+        2 * (y * z + w * x),
+        1 - 2 * (x * x + y * y),
+    )
+
+
 @numba.njit(cache=True, error_model="numpy", inline="always")
 def rotation_from_quaternion(q: FloatArray, R: FloatArray) -> None:
     """Fill the 3×3 R_world_body of the unit quaternion q = (w, x, y, z)."""
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    R[0, 0] = 1 - 2 * (y * y + z * z)
-    R[0, 1] = 2 * (x * y - w * z)
-    R[0, 2] = 2 * (x * z + w * y)
-    R[1, 0] = 2 * (x * y + w * z)
-    R[1, 1] = 1 - 2 * (x * x + z * z)
-    R[1, 2] = 2 * (y * z - w * x)
-    R[2, 0] = 2 * (x * z - w * y)
-    R[2, 1] = 2 * (y * z + w * x)
-    R[2, 2] = 1 - 2 * (x * x + y * y)
+    e = rotation_entries(q[0], q[1], q[2], q[3])
+    for a_ in range(3):
+        for b_ in range(3):
+            R[a_, b_] = e[3 * a_ + b_]
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def euler_from_entries(
+    r00: float, r10: float, r20: float, r21: float, r22: float
+) -> tuple[float, float, float]:
+    """:func:`euler_zyx` from the five entries of R it reads."""
+    roll = math.atan2(r21, r22)
+    pitch = math.asin(min(1.0, max(-1.0, -r20)))
+    yaw = math.atan2(r10, r00)
+    return roll, pitch, yaw
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
 def euler_zyx(R: FloatArray) -> tuple[float, float, float]:
     """(roll, pitch, yaw) in rad with R = Rz(yaw)·Ry(pitch)·Rx(roll)."""
-    roll = math.atan2(R[2, 1], R[2, 2])
-    pitch = math.asin(min(1.0, max(-1.0, -R[2, 0])))
-    yaw = math.atan2(R[1, 0], R[0, 0])
-    return roll, pitch, yaw
+    return euler_from_entries(R[0, 0], R[1, 0], R[2, 0], R[2, 1], R[2, 2])
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
@@ -323,7 +378,27 @@ def slip_regularised(
     return s, direction * beta_travel, direction, fade, direction * ds_dw, direction * ds_du, db_dvy
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _inertia_entry(
+    a0: float,
+    a1: float,
+    a2: float,
+    b0: float,
+    b1: float,
+    b2: float,
+    i0: float,
+    i1: float,
+    i2: float,
+) -> float:
+    """Entry (a, b) of R·diag(I)·Rᵀ from rows a and b of R, summed in the order c = 0, 1, 2."""
+    acc = 0.0
+    acc += a0 * i0 * b0
+    acc += a1 * i1 * b1
+    acc += a2 * i2 * b2
+    return acc
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _solve6(A: FloatArray, b: FloatArray) -> None:
     """Solve A x = b in place (b becomes x) by Gaussian elimination with partial pivoting."""
     n = 6
@@ -350,10 +425,6 @@ def _solve6(A: FloatArray, b: FloatArray) -> None:
         b[c] = acc / A[c, c]
 
 
-#: Work space of one step (:func:`step_core`): R, generalised force, implicit matrix, I_world.
-N_SCRATCH = 9 + 6 + 36 + 9
-
-
 @numba.njit(cache=True, error_model="numpy")
 def step_kernel(
     k: FloatArray,
@@ -370,12 +441,17 @@ def step_kernel(
 ) -> None:
     """One step from state ``x`` under control ``u`` into ``xo``; per-wheel values in ``diag``
     (the wheel model called directly, no force table)."""
-    scratch = np.empty(N_SCRATCH)
+    xs = np.empty((2, N_STATE))
+    for a_ in range(N_STATE):
+        xs[0, a_] = x[a_]
     values = np.zeros((soils.shape[0], 1, 1, 1, 4))
     filled = np.zeros((soils.shape[0], 1, 1, 1), dtype=np.uint8)
+    A, gen = np.empty((6, 6)), np.empty(6)
     step_core(
-        k, soils, nodes, weights, dem, d, soil_classes, values, filled, x, u, xo, diag, scratch
+        k, soils, nodes, weights, dem, d, soil_classes, values, filled, xs, 0, u, diag, A, gen
     )
+    for a_ in range(N_STATE):
+        xo[a_] = xs[1, a_]
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
@@ -389,55 +465,59 @@ def step_core(
     soil_classes: npt.NDArray[np.uint8],
     values: FloatArray,
     filled: npt.NDArray[np.uint8],
-    x: FloatArray,
+    xs: FloatArray,
+    cur: int,
     u: FloatArray,
-    xo: FloatArray,
     diag: FloatArray,
-    scratch: FloatArray,
+    A: FloatArray,
+    gen: FloatArray,
 ) -> None:
-    """:func:`step_kernel` with its work arrays given (``scratch``, float64[N_SCRATCH], any
-    contents): the run loop allocates them once instead of at every step."""
+    """:func:`step_kernel` on the two rows of ``xs`` (2, N_STATE): from row ``cur`` into row
+    ``1 − cur``, with its work arrays given (``A`` float64[6, 6], ``gen`` float64[6], any
+    contents): the run loop allocates them once instead of at every step, and indexes the
+    state rows instead of making views of them (each view costs two atomic reference-count
+    updates, which were a fifth of a step)."""
+    nxt = 1 - cur
     dt = k[K_DT]
     m = k[K_MASS]
     g = k[K_GRAVITY]
     r = k[K_RADIUS]
     v_low = k[K_V_LOW]
-    R = scratch[0:9].reshape((3, 3))
-    rotation_from_quaternion(x[S_Q : S_Q + 4], R)
-    px, py, pz = x[S_P], x[S_P + 1], x[S_P + 2]
-    vx0, vy0, vz0 = x[S_V], x[S_V + 1], x[S_V + 2]
-    wx0, wy0, wz0 = x[S_W], x[S_W + 1], x[S_W + 2]
-    refresh = int(x[S_STEP]) % int(k[K_JAC_EVERY]) == 0
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_entries(
+        xs[cur, S_Q], xs[cur, S_Q + 1], xs[cur, S_Q + 2], xs[cur, S_Q + 3]
+    )
+    px, py, pz = xs[cur, S_P], xs[cur, S_P + 1], xs[cur, S_P + 2]
+    vx0, vy0, vz0 = xs[cur, S_V], xs[cur, S_V + 1], xs[cur, S_V + 2]
+    wx0, wy0, wz0 = xs[cur, S_W], xs[cur, S_W + 1], xs[cur, S_W + 2]
+    refresh = int(xs[cur, S_STEP]) % int(k[K_JAC_EVERY]) == 0
     # generalised force (F, M) and damping matrix of the linearly implicit step
-    gen = scratch[9:15]
     for a_ in range(6):
         gen[a_] = 0.0
     gen[2] = -m * g
-    A = scratch[15:51].reshape((6, 6))
     for a_ in range(6):
         for b_ in range(6):
             A[a_, b_] = 0.0
     for i in range(4):
         # --- steering servo: rate-limited position loop ---------------------------------------
-        delta = x[S_STEER + i]
+        delta = xs[cur, S_STEER + i]
         rate_cmd = k[K_STEER_GAIN] * (u[C_STEER + i] - delta)
         rate_cmd = min(max(rate_cmd, -k[K_STEER_RATE]), k[K_STEER_RATE])
         delta_new = min(max(delta + dt * rate_cmd, -k[K_STEER_MAX]), k[K_STEER_MAX])
         rate_new = (delta_new - delta) / dt
-        xo[S_STEER + i] = delta_new
-        xo[S_STEER_RATE + i] = rate_new
+        xs[nxt, S_STEER + i] = delta_new
+        xs[nxt, S_STEER_RATE + i] = rate_new
         # --- hub, wheel heading and axle in the world ----------------------------------------
         hb0, hb1, hb2 = k[K_HUB + 3 * i], k[K_HUB + 3 * i + 1], k[K_HUB + 3 * i + 2]
-        rx = R[0, 0] * hb0 + R[0, 1] * hb1 + R[0, 2] * hb2
-        ry = R[1, 0] * hb0 + R[1, 1] * hb1 + R[1, 2] * hb2
-        rz = R[2, 0] * hb0 + R[2, 1] * hb1 + R[2, 2] * hb2
+        rx = r00 * hb0 + r01 * hb1 + r02 * hb2
+        ry = r10 * hb0 + r11 * hb1 + r12 * hb2
+        rz = r20 * hb0 + r21 * hb1 + r22 * hb2
         cd, sd = math.cos(delta), math.sin(delta)
-        hx = R[0, 0] * cd + R[0, 1] * sd
-        hy = R[1, 0] * cd + R[1, 1] * sd
-        hz = R[2, 0] * cd + R[2, 1] * sd
-        ax = -R[0, 0] * sd + R[0, 1] * cd
-        ay = -R[1, 0] * sd + R[1, 1] * cd
-        az = -R[2, 0] * sd + R[2, 1] * cd
+        hx = r00 * cd + r01 * sd
+        hy = r10 * cd + r11 * sd
+        hz = r20 * cd + r21 * sd
+        ax = -r00 * sd + r01 * cd
+        ay = -r10 * sd + r11 * cd
+        az = -r20 * sd + r21 * cd
         hubx, huby, hubz = px + rx, py + ry, pz + rz
         # --- terrain under the wheel: normal at the hub, lowest rim point, penetration --------
         nx, ny, nz = terrain_normal(dem, d, hubx, huby)
@@ -448,7 +528,6 @@ def step_core(
         zt = terrain_height(dem, d, cx, cy)
         h = (zt - cz) * nz
         row = soil_class_at(soil_classes, d, cx, cy)  # the soil under this wheel
-        wp = soils[row]
         # --- velocities in the wheel's terrain frame ------------------------------------------
         c0, c1, c2 = _cross(wx0, wy0, wz0, rx, ry, rz)
         vhx, vhy, vhz = vx0 + c0, vy0 + c1, vz0 + c2
@@ -460,31 +539,31 @@ def step_core(
         vxw = vhx * xwx + vhy * xwy + vhz * xwz
         vyw = vhx * ywx + vhy * ywy + vhz * ywz
         vnw = vhx * nx + vhy * ny + vhz * nz
-        omega = x[S_SPIN + i]
+        omega = xs[cur, S_SPIN + i]
         # --- wheel–soil forces (terramechanics) with damping and the low-speed fade ------------
         fx = fy = fz = tq = 0.0
         cxx = cyy = czz = dtdw = 0.0
         s = beta = 0.0
-        j_fx = x[S_JAC + 3 * i]
-        j_fy = x[S_JAC + 3 * i + 1]
-        j_tq = x[S_JAC + 3 * i + 2]
+        j_fx = xs[cur, S_JAC + 3 * i]
+        j_fy = xs[cur, S_JAC + 3 * i + 1]
+        j_tq = xs[cur, S_JAC + 3 * i + 2]
         if h > 0.0:
             s, beta, direction, fade, ds_dw, ds_dvx, db_dvy = slip_regularised(
                 r * omega, vxw, vyw, v_low
             )
-            fx, fy, fz, tq = tabled_wheel_forces(
-                wp, nodes, weights, values, filled, row, h, s, beta, direction
+            fx, fy, fz, tq = tabled_forces(
+                soils, row, nodes, weights, values, filled, row, h, s, beta, direction
             )
             # slow wheels refresh their slip derivatives every step: there s = Δv/v swings
             # fast and a frozen derivative would under-damp the implicit step
             if refresh or max(abs(r * omega), abs(vxw)) < SLOW_FACTOR * v_low:
                 s2 = s + k[K_DS] if s + k[K_DS] <= 1.0 else s - k[K_DS]
-                fx2, _, _, tq2 = tabled_wheel_forces(
-                    wp, nodes, weights, values, filled, row, h, s2, beta, direction
+                fx2, _, _, tq2 = tabled_forces(
+                    soils, row, nodes, weights, values, filled, row, h, s2, beta, direction
                 )
                 b2 = beta + k[K_DB] if beta + k[K_DB] <= 0.5 * math.pi else beta - k[K_DB]
-                _, fy3, _, _ = tabled_wheel_forces(
-                    wp, nodes, weights, values, filled, row, h, s, b2, direction
+                _, fy3, _, _ = tabled_forces(
+                    soils, row, nodes, weights, values, filled, row, h, s, b2, direction
                 )
                 j_fx = (fx2 - fx) / (s2 - s)
                 j_tq = (tq2 - tq) / (s2 - s)
@@ -499,8 +578,8 @@ def step_core(
                 da = 1.0 if wr > 0.0 else -1.0
                 fxa, fya, fza, tqa = fx, fy, fz, tq  # the spinning branch, as computed
                 beta_b = -da * math.atan(vyw / wv)  # travelling with the hub, wheel "locked"
-                fxb, fyb, fzb, tqb = tabled_wheel_forces(
-                    wp, nodes, weights, values, filled, row, h, -1.0, beta_b, -da
+                fxb, fyb, fzb, tqb = tabled_forces(
+                    soils, row, nodes, weights, values, filled, row, h, -1.0, beta_b, -da
                 )
                 fx = (1.0 - wb) * fxa + wb * fxb
                 fy = (1.0 - wb) * fya + wb * fyb
@@ -529,14 +608,14 @@ def step_core(
         else:
             h = 0.0
             j_fx = j_fy = j_tq = 0.0
-        xo[S_JAC + 3 * i] = j_fx
-        xo[S_JAC + 3 * i + 1] = j_fy
-        xo[S_JAC + 3 * i + 2] = j_tq
+        xs[nxt, S_JAC + 3 * i] = j_fx
+        xs[nxt, S_JAC + 3 * i + 1] = j_fy
+        xs[nxt, S_JAC + 3 * i + 2] = j_tq
         # --- drive joint: PI on the wheel rate, implicit in ω, torque-limited ----------------
         J = k[K_SPIN_J]
         tau_max = k[K_TAU_MAX]
         err = u[C_SPIN + i] - omega
-        integ = x[S_INT + i]
+        integ = xs[cur, S_INT + i]
         d_omega = (k[K_KP] * err + integ - tq) / (J / dt + k[K_KP] + dtdw)
         tau = k[K_KP] * (err - d_omega) + integ
         if tau > tau_max or tau < -tau_max:
@@ -550,11 +629,13 @@ def step_core(
             integ = min(max(tau, -tau_max), tau_max)
         omega_new = omega + d_omega
         integ_new = integ + k[K_KI] * (u[C_SPIN + i] - omega_new) * dt
-        xo[S_SPIN + i] = omega_new
-        xo[S_INT + i] = min(max(integ_new, -tau_max), tau_max)
+        xs[nxt, S_SPIN + i] = omega_new
+        xs[nxt, S_INT + i] = min(max(integ_new, -tau_max), tau_max)
         # --- steering torque: joint inertia plus the soil's scrub torque ----------------------
-        scrub = wp[P_TAN_PHI] * fz * k[K_WIDTH] / 4.0 * math.tanh(rate_new / k[K_SCRUB_RATE])
-        steer_torque = k[K_STEER_J] * (rate_new - x[S_STEER_RATE + i]) / dt + scrub
+        scrub = (
+            soils[row, P_TAN_PHI] * fz * k[K_WIDTH] / 4.0 * math.tanh(rate_new / k[K_SCRUB_RATE])
+        )
+        steer_torque = k[K_STEER_J] * (rate_new - xs[cur, S_STEER_RATE + i]) / dt + scrub
         # --- forces and moments on the chassis -----------------------------------------------
         fhx = fx * xwx + fz * nx
         fhy = fx * xwy + fz * ny
@@ -597,34 +678,43 @@ def step_core(
         diag[D_STEER_POWER, i] = motor_power_w(k, K_STEER_MOTOR, steer_torque, rate_new)
         diag[D_CONTACT, i] = 1.0 if h > 0.0 else 0.0
     # --- chassis: inertia in the world, gyroscopic moment, linearly implicit solve -----------
-    Ib = (k[K_IXX], k[K_IYY], k[K_IZZ])
-    Iw = scratch[51:60].reshape((3, 3))
-    for a_ in range(3):
-        for b_ in range(3):
-            acc = 0.0
-            for c_ in range(3):
-                acc += R[a_, c_] * Ib[c_] * R[b_, c_]
-            Iw[a_, b_] = acc
-    Lx = Iw[0, 0] * wx0 + Iw[0, 1] * wy0 + Iw[0, 2] * wz0
-    Ly = Iw[1, 0] * wx0 + Iw[1, 1] * wy0 + Iw[1, 2] * wz0
-    Lz = Iw[2, 0] * wx0 + Iw[2, 1] * wy0 + Iw[2, 2] * wz0
+    i0, i1, i2 = k[K_IXX], k[K_IYY], k[K_IZZ]
+    iw00 = _inertia_entry(r00, r01, r02, r00, r01, r02, i0, i1, i2)
+    iw01 = _inertia_entry(r00, r01, r02, r10, r11, r12, i0, i1, i2)
+    iw02 = _inertia_entry(r00, r01, r02, r20, r21, r22, i0, i1, i2)
+    iw10 = _inertia_entry(r10, r11, r12, r00, r01, r02, i0, i1, i2)
+    iw11 = _inertia_entry(r10, r11, r12, r10, r11, r12, i0, i1, i2)
+    iw12 = _inertia_entry(r10, r11, r12, r20, r21, r22, i0, i1, i2)
+    iw20 = _inertia_entry(r20, r21, r22, r00, r01, r02, i0, i1, i2)
+    iw21 = _inertia_entry(r20, r21, r22, r10, r11, r12, i0, i1, i2)
+    iw22 = _inertia_entry(r20, r21, r22, r20, r21, r22, i0, i1, i2)
+    Lx = iw00 * wx0 + iw01 * wy0 + iw02 * wz0
+    Ly = iw10 * wx0 + iw11 * wy0 + iw12 * wz0
+    Lz = iw20 * wx0 + iw21 * wy0 + iw22 * wz0
     g0, g1, g2 = _cross(wx0, wy0, wz0, Lx, Ly, Lz)
     gen[3] -= g0
     gen[4] -= g1
     gen[5] -= g2
     for a_ in range(3):
         A[a_, a_] += m
-        for b_ in range(3):
-            A[3 + a_, 3 + b_] += Iw[a_, b_]
+    A[3, 3] += iw00
+    A[3, 4] += iw01
+    A[3, 5] += iw02
+    A[4, 3] += iw10
+    A[4, 4] += iw11
+    A[4, 5] += iw12
+    A[5, 3] += iw20
+    A[5, 4] += iw21
+    A[5, 5] += iw22
     for a_ in range(6):
         gen[a_] *= dt
     _solve6(A, gen)
     # --- integrate: velocities first, then positions with the new velocities ----------------
     vx1, vy1, vz1 = vx0 + gen[0], vy0 + gen[1], vz0 + gen[2]
     wx1, wy1, wz1 = wx0 + gen[3], wy0 + gen[4], wz0 + gen[5]
-    xo[S_V], xo[S_V + 1], xo[S_V + 2] = vx1, vy1, vz1
-    xo[S_W], xo[S_W + 1], xo[S_W + 2] = wx1, wy1, wz1
-    xo[S_P], xo[S_P + 1], xo[S_P + 2] = px + dt * vx1, py + dt * vy1, pz + dt * vz1
+    xs[nxt, S_V], xs[nxt, S_V + 1], xs[nxt, S_V + 2] = vx1, vy1, vz1
+    xs[nxt, S_W], xs[nxt, S_W + 1], xs[nxt, S_W + 2] = wx1, wy1, wz1
+    xs[nxt, S_P], xs[nxt, S_P + 1], xs[nxt, S_P + 2] = px + dt * vx1, py + dt * vy1, pz + dt * vz1
     wn = math.sqrt(wx1 * wx1 + wy1 * wy1 + wz1 * wz1)
     half = 0.5 * wn * dt
     if wn > 0.0:
@@ -632,15 +722,20 @@ def step_core(
         dw, dx_, dy_, dz_ = math.cos(half), wx1 * sc, wy1 * sc, wz1 * sc
     else:
         dw, dx_, dy_, dz_ = 1.0, 0.0, 0.0, 0.0
-    qw, qx, qy, qz = x[S_Q], x[S_Q + 1], x[S_Q + 2], x[S_Q + 3]
+    qw, qx, qy, qz = xs[cur, S_Q], xs[cur, S_Q + 1], xs[cur, S_Q + 2], xs[cur, S_Q + 3]
     nw = dw * qw - dx_ * qx - dy_ * qy - dz_ * qz
     nxq = dw * qx + dx_ * qw + dy_ * qz - dz_ * qy
     nyq = dw * qy - dx_ * qz + dy_ * qw + dz_ * qx
     nzq = dw * qz + dx_ * qy - dy_ * qx + dz_ * qw
     qn = math.sqrt(nw * nw + nxq * nxq + nyq * nyq + nzq * nzq)
-    xo[S_Q], xo[S_Q + 1], xo[S_Q + 2], xo[S_Q + 3] = nw / qn, nxq / qn, nyq / qn, nzq / qn
-    xo[S_TIME] = x[S_TIME] + dt
-    xo[S_STEP] = x[S_STEP] + 1.0
+    xs[nxt, S_Q], xs[nxt, S_Q + 1], xs[nxt, S_Q + 2], xs[nxt, S_Q + 3] = (
+        nw / qn,
+        nxq / qn,
+        nyq / qn,
+        nzq / qn,
+    )
+    xs[nxt, S_TIME] = xs[cur, S_TIME] + dt
+    xs[nxt, S_STEP] = xs[cur, S_STEP] + 1.0
 
 
 # --- path follower -----------------------------------------------------------------------------
@@ -816,13 +911,19 @@ def run_slice(
     carries from one step to the next is in the state arrays, so a run in slices gives the
     same numbers, bit for bit, as a run in one call.
     """
+    # every array of the loop borrowed: the caller holds the arguments, and the two work
+    # arrays are used again after the loop (borrowed, above)
+    k, soils, nodes, weights = borrowed(k), borrowed(soils), borrowed(nodes), borrowed(weights)
+    dem, soil_classes = borrowed(dem), borrowed(soil_classes)
+    values, filled, path, cum = borrowed(values), borrowed(filled), borrowed(path), borrowed(cum)
+    series, summary, xs, u = borrowed(series), borrowed(summary), borrowed(xs), borrowed(u)
+    diag, ring, filt = borrowed(diag), borrowed(ring), borrowed(filt)
+    fs, ints = borrowed(fs), borrowed(ints)
+    work_A, work_gen = np.empty((6, 6)), np.empty(6)
+    A, gen = borrowed(work_A), borrowed(work_gen)
     dt = k[K_DT]
     settle = k[K_SETTLE]
-    xa = xs[0]
-    xb = xs[1]
-    swapped = False
-    R = np.empty((3, 3))
-    scratch = np.empty(N_SCRATCH)
+    cur = 0  # the row of xs holding the current state
     goal_x, goal_y = path[path.shape[0] - 1, 0], path[path.shape[0] - 1, 1]
     total_len = cum[cum.shape[0] - 1]
     idle = 4.0 * (k[K_DRIVE_MOTOR + M_IDLE] + k[K_STEER_MOTOR + M_IDLE])
@@ -851,38 +952,37 @@ def run_slice(
         # --- path follower (at the control rate) ------------------------------------------------
         control_tick = step % control_every == 0
         if control_tick:
-            hint, progress, xte = nearest_on_path(path, cum, xa[S_P], xa[S_P + 1], hint)
+            hint, progress, xte = nearest_on_path(path, cum, xs[cur, S_P], xs[cur, S_P + 1], hint)
         if control_tick and t_drive < 0.0:
             for i in range(4):
                 u[C_SPIN + i] = 0.0
                 u[C_STEER + i] = 0.0
         elif control_tick:
-            rotation_from_quaternion(xa[S_Q : S_Q + 4], R)
-            roll, pitch, yaw = euler_zyx(R)
+            e = rotation_entries(xs[cur, S_Q], xs[cur, S_Q + 1], xs[cur, S_Q + 2], xs[cur, S_Q + 3])
+            roll, pitch, yaw = euler_from_entries(e[0], e[3], e[6], e[7], e[8])
             v_ref = k[K_SPEED] * min(1.0, (t_drive + dt) / k[K_RAMP])
-            hx, hy, hz = R[0, 0], R[1, 0], R[2, 0]
-            v_meas = xa[S_V] * hx + xa[S_V + 1] * hy + xa[S_V + 2] * hz
+            hx, hy, hz = e[0], e[3], e[6]
+            v_meas = xs[cur, S_V] * hx + xs[cur, S_V + 1] * hy + xs[cur, S_V + 2] * hz
             e_v = v_ref - v_meas
             speed_int += k[K_SPEED_KI] * e_v * dt * control_every
             speed_int = min(max(speed_int, -0.5 * k[K_SPEED]), 2.0 * k[K_SPEED])
             v_base = min(max(v_ref + k[K_SPEED_KP] * e_v + speed_int, 0.0), 3.0 * k[K_SPEED])
             tx, ty = point_at(path, cum, progress + k[K_LOOKAHEAD], hint)
-            pure_pursuit(k, xa[S_P], xa[S_P + 1], yaw, tx, ty, v_base, u)
+            pure_pursuit(k, xs[cur, S_P], xs[cur, S_P + 1], yaw, tx, ty, v_base, u)
         # --- one step of the dynamics -----------------------------------------------------------
         step_core(
-            k, soils, nodes, weights, dem, d, soil_classes, values, filled, xa, u, xb, diag, scratch
+            k, soils, nodes, weights, dem, d, soil_classes, values, filled, xs, cur, u, diag, A, gen
         )
         step += 1
         ok = True
         for a_ in range(N_STATE):
-            if not math.isfinite(xb[a_]):
+            if not math.isfinite(xs[1 - cur, a_]):
                 ok = False
         if not ok:
             status = FAILED
             summary[U_T_EVENT] = t_drive
             break
-        xa, xb = xb, xa
-        swapped = not swapped
+        cur = 1 - cur
         if t_drive < 0.0:
             continue
         t_now = t_drive + dt
@@ -891,10 +991,10 @@ def run_slice(
         for i in range(4):
             power += diag[D_POWER, i] + diag[D_STEER_POWER, i]
         energy += power * dt
-        sp = math.sqrt(xa[S_V] ** 2 + xa[S_V + 1] ** 2 + xa[S_V + 2] ** 2)
+        sp = math.sqrt(xs[cur, S_V] ** 2 + xs[cur, S_V + 1] ** 2 + xs[cur, S_V + 2] ** 2)
         length += sp * dt
-        rotation_from_quaternion(xa[S_Q : S_Q + 4], R)
-        roll, pitch, yaw = euler_zyx(R)
+        e = rotation_entries(xs[cur, S_Q], xs[cur, S_Q + 1], xs[cur, S_Q + 2], xs[cur, S_Q + 3])
+        roll, pitch, yaw = euler_from_entries(e[0], e[3], e[6], e[7], e[8])
         # the low-pass starts from the raw value when the index window opens, so its maxima
         # never exceed the raw ones over the window
         start_window = t_now >= k[K_INDEX_DELAY] and t_now - dt < k[K_INDEX_DELAY]
@@ -922,7 +1022,7 @@ def run_slice(
                         summary[U_RAW_MAX_BETA], abs(diag[D_SLIP_ANGLE, i])
                     )
         # --- outcomes ---------------------------------------------------------------------------
-        gx, gy = xa[S_P] - goal_x, xa[S_P + 1] - goal_y
+        gx, gy = xs[cur, S_P] - goal_x, xs[cur, S_P + 1] - goal_y
         goal_dist = math.sqrt(gx * gx + gy * gy)
         closest = min(closest, goal_dist)
         goal = goal_outcome(k, goal_dist, closest, progress, total_len)
@@ -952,26 +1052,29 @@ def run_slice(
                     summary[U_DETAIL] = gained
         # --- recorder -----------------------------------------------------------------------------
         if (t_now >= next_out - 0.5 * dt or status != RUNNING) and rows < series.shape[0]:
-            row = series[rows]
-            row[X_T] = t_now
-            row[X_X], row[X_Y], row[X_Z] = xa[S_P], xa[S_P + 1], xa[S_P + 2]
-            row[X_ROLL] = math.degrees(roll)
-            row[X_PITCH] = math.degrees(pitch)
-            row[X_YAW] = math.degrees(yaw)
-            row[X_SPEED] = sp
-            row[X_PROGRESS] = progress
-            row[X_XTE] = xte
+            series[rows, X_T] = t_now
+            series[rows, X_X], series[rows, X_Y], series[rows, X_Z] = (
+                xs[cur, S_P],
+                xs[cur, S_P + 1],
+                xs[cur, S_P + 2],
+            )
+            series[rows, X_ROLL] = math.degrees(roll)
+            series[rows, X_PITCH] = math.degrees(pitch)
+            series[rows, X_YAW] = math.degrees(yaw)
+            series[rows, X_SPEED] = sp
+            series[rows, X_PROGRESS] = progress
+            series[rows, X_XTE] = xte
             for i in range(4):
-                row[X_SLIP + i] = diag[D_SLIP, i]
-                row[X_BETA + i] = math.degrees(diag[D_SLIP_ANGLE, i])
-                row[X_SINK + i] = diag[D_SINKAGE, i]
-                row[X_TORQUE + i] = diag[D_TORQUE, i]
-                row[X_DPOW + i] = diag[D_POWER, i] + k[K_DRIVE_MOTOR + M_IDLE]
-                row[X_STEER + i] = math.degrees(xa[S_STEER + i])
-                row[X_SPOW + i] = diag[D_STEER_POWER, i] + k[K_STEER_MOTOR + M_IDLE]
-                row[X_FZ + i] = diag[D_FZ, i]
-            row[X_POWER] = power
-            row[X_ENERGY] = energy / 3600.0
+                series[rows, X_SLIP + i] = diag[D_SLIP, i]
+                series[rows, X_BETA + i] = math.degrees(diag[D_SLIP_ANGLE, i])
+                series[rows, X_SINK + i] = diag[D_SINKAGE, i]
+                series[rows, X_TORQUE + i] = diag[D_TORQUE, i]
+                series[rows, X_DPOW + i] = diag[D_POWER, i] + k[K_DRIVE_MOTOR + M_IDLE]
+                series[rows, X_STEER + i] = math.degrees(xs[cur, S_STEER + i])
+                series[rows, X_SPOW + i] = diag[D_STEER_POWER, i] + k[K_STEER_MOTOR + M_IDLE]
+                series[rows, X_FZ + i] = diag[D_FZ, i]
+            series[rows, X_POWER] = power
+            series[rows, X_ENERGY] = energy / 3600.0
             rows += 1
             next_out += k[K_OUT_DT]
         if status != RUNNING:
@@ -984,7 +1087,8 @@ def run_slice(
             if abs(pitch) > summary[U_MAX_PITCH]:
                 summary[U_MAX_PITCH] = abs(pitch)
                 summary[U_T_MAX_PITCH] = t_now
-    if swapped:  # the current state back into row 0
+    work_A[0, 0] = work_gen[0] = 0.0  # the work arrays live until here
+    if cur == 1:  # the current state back into row 0
         for a_ in range(N_STATE):
             tmp = xs[0, a_]
             xs[0, a_] = xs[1, a_]

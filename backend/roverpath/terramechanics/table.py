@@ -159,22 +159,56 @@ def tabled_wheel_forces(
     tables (:func:`new_tables`, filled here as needed) inside their domain, the model itself
     outside it or with :func:`direct_tables`. No validation: a NaN input is the model's answer
     (NaN, or 0 for a NaN sinkage, as the model gives), without touching the table."""
+    return tabled_forces(
+        p.reshape((1, p.shape[0])),
+        0,
+        nodes,
+        weights,
+        values,
+        filled,
+        row,
+        sinkage_m,
+        slip_ratio,
+        slip_angle_rad,
+        direction,
+    )
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def tabled_forces(
+    soils: FloatArray,
+    soil_row: int,
+    nodes: FloatArray,
+    weights: FloatArray,
+    values: FloatArray,
+    filled: FlagArray,
+    row: int,
+    sinkage_m: float,
+    slip_ratio: float,
+    slip_angle_rad: float,
+    direction: float,
+) -> tuple[float, float, float, float]:
+    """:func:`tabled_wheel_forces` with the model's parameters as row ``soil_row`` of a soil
+    table ``soils`` (``(n_soils, N_PARAMS)``), the form the simulation step calls: it reads
+    the row in place, and makes the row's view (whose reference count is an atomic update)
+    only to call the compiled model, when a node is filled or the input is outside the
+    table."""
     if values.shape[1] < 2:
         return wheel_forces_kernel(
-            p, nodes, weights, sinkage_m, slip_ratio, slip_angle_rad, direction
+            soils[soil_row], nodes, weights, sinkage_m, slip_ratio, slip_angle_rad, direction
         )
-    r = p[P_RADIUS]
-    h_max = SINKAGE_MAX_FRACTION * r
+    ramp = soils[soil_row, P_RAMP]
+    h_max = SINKAGE_MAX_FRACTION * soils[soil_row, P_RADIUS]
     s = min(max(slip_ratio, -1.0), 1.0)
     d = -1.0 if direction < 0 else 1.0
     bt = d * min(max(slip_angle_rad, -0.5 * math.pi), 0.5 * math.pi)
     if not sinkage_m > 0.0:
         return 0.0, 0.0, 0.0, 0.0
-    fk = math.asinh(abs(bt) / p[P_RAMP]) / SLIP_ANGLE_STEP
+    fk = math.asinh(abs(bt) / ramp) / SLIP_ANGLE_STEP
     # written so that NaN (a run blowing up) also goes to the model, never into the table
     if not (sinkage_m <= h_max and s >= SLIP_MIN and fk <= N_SLIP_ANGLE - 1):
         return wheel_forces_kernel(
-            p, nodes, weights, sinkage_m, slip_ratio, slip_angle_rad, direction
+            soils[soil_row], nodes, weights, sinkage_m, slip_ratio, slip_angle_rad, direction
         )
     fi = math.sqrt(sinkage_m / h_max) * (N_SINK - 1)
     fj = (s - SLIP_MIN) / (1.0 - SLIP_MIN) * (N_SLIP - 1)
@@ -190,18 +224,37 @@ def tabled_wheel_forces(
             for dk in range(2):
                 w = wab * (tc if dk == 1 else 1.0 - tc)
                 if filled[row, i + di, j + dj, k + dk] == 0:  # first use: compute the node
-                    node = values[row, i + di, j + dj, k + dk]
-                    hn, sn, bn = node_inputs(p, i + di, j + dj, k + dk)
-                    node[0], node[1], node[2], node[3] = wheel_forces_kernel(
-                        p, nodes, weights, hn, sn, bn, 1.0
+                    _fill(
+                        soils[soil_row], nodes, weights, values, filled, row, i + di, j + dj, k + dk
                     )
-                    filled[row, i + di, j + dj, k + dk] = 1
                 fx += w * values[row, i + di, j + dj, k + dk, 0]
                 fy += w * values[row, i + di, j + dj, k + dk, 1]
                 fz += w * values[row, i + di, j + dj, k + dk, 2]
                 tq += w * values[row, i + di, j + dj, k + dk, 3]
     side = 1.0 if bt > 0.0 else (-1.0 if bt < 0.0 else 0.0)
     return d * fx, side * fy, fz, d * tq
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _fill(
+    p: FloatArray,
+    nodes: FloatArray,
+    weights: FloatArray,
+    values: FloatArray,
+    filled: FlagArray,
+    row: int,
+    i: int,
+    j: int,
+    k: int,
+) -> None:
+    """Compute node (i, j, k) of row ``row`` with the model ``p`` and flag it."""
+    hn, sn, bn = node_inputs(p, i, j, k)
+    fx, fy, fz, tq = wheel_forces_kernel(p, nodes, weights, hn, sn, bn, 1.0)
+    values[row, i, j, k, 0] = fx
+    values[row, i, j, k, 1] = fy
+    values[row, i, j, k, 2] = fz
+    values[row, i, j, k, 3] = tq
+    filled[row, i, j, k] = 1
 
 
 def filled_nodes(filled: FlagArray) -> int:
