@@ -18,7 +18,7 @@ from roverpath.terramechanics import (
     solve_sinkage,
     wheel_forces,
 )
-from roverpath.terramechanics.contact import normal_stress_pa, shear_stress_pa
+from roverpath.terramechanics.contact import normal_stress_pa, shear_stress_pa, vertical_force_n
 from roverpath.terramechanics.soil import ISHIGAMI_2007_SIMULANT, BekkerPressureSinkage
 
 #: The paper's static wheel load (docs/terramechanics.md), as in conftest.py.
@@ -273,3 +273,17 @@ def test_nan_or_garbage_input_is_an_input_error(default_model: ContactModel, bad
         wheel_forces(default_model, bad, 0.2, 0.0)  # type: ignore[arg-type]
     with pytest.raises(InputError, match="slip_ratio"):
         wheel_forces(default_model, 0.02, bad, 0.0)  # type: ignore[arg-type]
+
+
+def test_vertical_force_alone_is_the_wheels_fz_bit_for_bit(preset_model: ContactModel) -> None:
+    """solve_sinkage balances vertical_force_n; it must be wheel_forces' Fz exactly, so that
+    the sinkage it finds (the simulation's start pose) does not move by a bit."""
+    h0 = _operating_sinkage_m(preset_model)
+    for h, s, beta, d in itertools.product(
+        (0.0, 0.3 * h0, h0, 2.5 * h0), (-0.6, 0.0, 0.2, 1.0), (-0.3, 0.0, 0.02), (1.0, -1.0)
+    ):
+        whole = wheel_forces(preset_model, h, s, beta, direction=d).fz_n
+        alone = vertical_force_n(preset_model, h, s, beta, direction=d)
+        assert alone == whole, (h, s, beta, d)
+    with pytest.raises(InputError):
+        vertical_force_n(preset_model, math.nan, 0.0, 0.0)

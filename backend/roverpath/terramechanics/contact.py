@@ -321,10 +321,7 @@ def wheel_forces(
     Raises:
         InputError: a NaN or infinite argument.
     """
-    h = _finite("sinkage_m", sinkage_m)
-    s = min(max(_finite("slip_ratio", slip_ratio), -1.0), 1.0)
-    beta = min(max(_finite("slip_angle_rad", slip_angle_rad), -_HALF_PI), _HALF_PI)
-    d = -1.0 if _finite("direction", direction) < 0 else 1.0
+    h, s, beta, d = _wheel_inputs(sinkage_m, slip_ratio, slip_angle_rad, direction)
     beta_travel = d * beta
 
     angles = contact_angles(model, h, s)
@@ -333,16 +330,14 @@ def wheel_forces(
 
     r = model.wheel.wheel_radius_m
     b = model.wheel.wheel_width_m
-    theta, weight = contact_nodes(model, angles)
-    sigma = normal_stress_pa(model, theta, angles)
-    tau_x, tau_y = shear_stress_pa(model, theta, angles, s, beta_travel)
+    theta, weight, sigma, tau_x, tau_y = _rim_stresses(model, angles, s, beta_travel)
     rb = bulldozing_resistance_n_per_m(model, theta, angles)
     depth = np.maximum(r * (np.cos(theta) - math.cos(angles.theta_f_rad)), 0.0)
     side = min(max(beta_travel / model.bulldozing_ramp_rad, -1.0), 1.0)
 
     fx = r * b * float(weight @ (tau_x * np.cos(theta) - sigma * np.sin(theta)))
     fy = 0.0 - float(weight @ (r * b * tau_y + side * rb * (r - depth * np.cos(theta))))
-    fz = r * b * float(weight @ (tau_x * np.sin(theta) + sigma * np.cos(theta)))
+    fz = _vertical(r, b, theta, weight, sigma, tau_x)
     torque = r * r * b * float(weight @ tau_x)
     return WheelForces(
         fx_n=d * fx,
@@ -357,3 +352,53 @@ def wheel_forces(
         slip_angle_rad=beta,
         direction=d,
     )
+
+
+def vertical_force_n(
+    model: ContactModel,
+    sinkage_m: float,
+    slip_ratio: float,
+    slip_angle_rad: float,
+    *,
+    direction: float = 1.0,
+) -> float:
+    """Fz (N) of :func:`wheel_forces` alone, by the same operations (the same value bit for
+    bit, tests/terramechanics/test_contact.py), without the longitudinal and lateral forces,
+    the torque and the bulldozing term: what :func:`~.steady_state.solve_sinkage` balances,
+    at about half the cost of the whole wheel."""
+    h, s, beta, d = _wheel_inputs(sinkage_m, slip_ratio, slip_angle_rad, direction)
+    angles = contact_angles(model, h, s)
+    if angles.theta_f_rad <= 0.0:  # no contact
+        return 0.0
+    theta, weight, sigma, tau_x, _ = _rim_stresses(model, angles, s, d * beta)
+    return _vertical(
+        model.wheel.wheel_radius_m, model.wheel.wheel_width_m, theta, weight, sigma, tau_x
+    )
+
+
+def _wheel_inputs(
+    sinkage_m: float, slip_ratio: float, slip_angle_rad: float, direction: float
+) -> tuple[float, float, float, float]:
+    """(h, s, β, d) checked and clamped as :func:`wheel_forces` documents."""
+    h = _finite("sinkage_m", sinkage_m)
+    s = min(max(_finite("slip_ratio", slip_ratio), -1.0), 1.0)
+    beta = min(max(_finite("slip_angle_rad", slip_angle_rad), -_HALF_PI), _HALF_PI)
+    d = -1.0 if _finite("direction", direction) < 0 else 1.0
+    return h, s, beta, d
+
+
+def _rim_stresses(
+    model: ContactModel, angles: ContactAngles, s: float, beta_travel: float
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """(θ, weights, σ, τx, τy) at the quadrature nodes of the contact patch."""
+    theta, weight = contact_nodes(model, angles)
+    sigma = normal_stress_pa(model, theta, angles)
+    tau_x, tau_y = shear_stress_pa(model, theta, angles, s, beta_travel)
+    return theta, weight, sigma, tau_x, tau_y
+
+
+def _vertical(
+    r: float, b: float, theta: FloatArray, weight: FloatArray, sigma: FloatArray, tau_x: FloatArray
+) -> float:
+    """Eq. (9): Fz from the rim stresses."""
+    return r * b * float(weight @ (tau_x * np.sin(theta) + sigma * np.cos(theta)))

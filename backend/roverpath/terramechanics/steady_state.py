@@ -22,7 +22,7 @@ from scipy.optimize import brentq
 
 from roverpath.errors import InputError
 
-from .contact import ContactModel, WheelForces, wheel_forces
+from .contact import ContactModel, WheelForces, vertical_force_n, wheel_forces
 
 #: Grid points (geometric in h/r from 1e-4 to 1) used to bracket the root.
 _BRACKET_POINTS = 24
@@ -68,6 +68,8 @@ def solve_sinkage(
     r = model.wheel.wheel_radius_m
 
     def residual(h: float) -> float:
+        if forces is wheel_forces:  # the same Fz, without the other forces (vertical_force_n)
+            return vertical_force_n(model, h, slip_ratio, slip_angle_rad, direction=direction) - w
         return forces(model, h, slip_ratio, slip_angle_rad, direction=direction).fz_n - w
 
     grid = r * np.geomspace(1e-4, 1.0, _BRACKET_POINTS)
