@@ -2,9 +2,12 @@
 
 :func:`drive_design` is the one loop that drives a path on design rows (the values of
 :func:`roverpath.evaluation.sensitivity.design` put into the nominal soil and dynamics by
-:func:`roverpath.evaluation.model_parameters.apply_values`); a batch simulation can replace its
-body. :func:`sensitivity_candidate` is the same for one candidate of a planning result's JSON
-and a range of row indices (a job's chunk: row ``i`` is like Monte Carlo sample ``i``, the
+:func:`roverpath.evaluation.model_parameters.apply_values`), through
+:func:`~roverpath.dynamics.simulate_batch` without time series (each run the one
+``simulate_path`` gives, bit for bit); :func:`drive_rows` drives several paths row by row, so
+that the candidates of one row share its soil's static sinkage and force table.
+:func:`sensitivity_candidate` is the same for one candidate of a planning result's JSON and a
+range of row indices (a job's chunk: row ``i`` is like Monte Carlo sample ``i``, the
 design being rebuilt identically from the spec by every worker). :func:`run_sensitivity` is
 what ``roverpath sensitivity`` runs in one process.
 """
@@ -19,7 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from roverpath.dynamics import DynamicsParams, simulate_path
+from roverpath.dynamics import DynamicsParams, simulate_batch
 from roverpath.errors import InputError
 from roverpath.evaluation import mobility_index
 from roverpath.evaluation.model_parameters import apply_values, nominal_values
@@ -48,12 +51,36 @@ def drive_design(
     should_stop: StopCheck | None = None,
 ) -> list[dict[str, Any]]:
     """Drive ``path_xyz_m`` once per design row: ``{"status", "energy_wh", "elapsed_s"}`` each."""
+    draws = [apply_values(soil, params, row) for row in rows]
+    runs = simulate_batch(
+        terrain,
+        path_xyz_m,
+        [p for _, p in draws],
+        [s for s, _ in draws],
+        should_stop=should_stop,
+    )
     out = []
-    for row in rows:
-        run_soil, run_params = apply_values(soil, params, row)
-        run = simulate_path(terrain, path_xyz_m, run_params, run_soil, should_stop=should_stop)
+    for run in runs:
         m = mobility_index(run).to_dict()
         out.append({k: m.get(k) for k in RUN_FIELDS})
+    return out
+
+
+def drive_rows(
+    terrain: Terrain,
+    paths: Mapping[str, NDArray[np.float64]],
+    soil: SoilParams,
+    params: DynamicsParams,
+    rows: Sequence[Mapping[str, float]],
+) -> dict[str, list[dict[str, Any]]]:
+    """:func:`drive_design` of every path in ``paths`` on ``rows``, row by row: the paths of
+    one row run one after the other, so its soil's static sinkage and force table (cached in
+    the process, :mod:`roverpath.terramechanics.table`) are computed once for all of them.
+    The records are those of :func:`drive_design` path by path (the order changes no run)."""
+    out: dict[str, list[dict[str, Any]]] = {k: [] for k in paths}
+    for row in rows:
+        for k, p in paths.items():
+            out[k] += drive_design(terrain, p, soil, params, [row])
     return out
 
 
@@ -105,9 +132,15 @@ class SensitivityRun:
 
 
 def _drive_chunk(
-    args: tuple[Terrain, NDArray[np.float64], SoilParams, DynamicsParams, list[dict[str, float]]],
-) -> list[dict[str, Any]]:
-    return drive_design(*args)
+    args: tuple[
+        Terrain,
+        dict[str, NDArray[np.float64]],
+        SoilParams,
+        DynamicsParams,
+        list[dict[str, float]],
+    ],
+) -> dict[str, list[dict[str, Any]]]:
+    return drive_rows(*args)
 
 
 def run_sensitivity(
@@ -124,8 +157,9 @@ def run_sensitivity(
 ) -> SensitivityRun:
     """Plan once, drive every candidate nominally and on every design row, analyse.
 
-    ``processes`` > 1 drives chunks of rows in that many worker processes (each chunk the same
-    rows in the same order as a serial run: the result does not depend on it).
+    ``processes`` > 1 drives chunks of rows in that many worker processes, every candidate on
+    each row of a chunk (:func:`drive_rows`; each run is the serial run's: the result does not
+    depend on it).
     """
     rover = rover or Rover()
     soil_params = resolve_soil(soil)
@@ -137,21 +171,19 @@ def run_sensitivity(
     nominal_runs = {
         k: drive_design(terrain, p, soil_params, params, [{}])[0] for k, p in paths.items()
     }
-    runs: dict[str, list[dict[str, Any]]] = {}
     if processes <= 1:
-        for k, p in paths.items():
-            runs[k] = drive_design(terrain, p, soil_params, params, rows)
+        runs = drive_rows(terrain, paths, soil_params, params, rows)
     else:
-        size = max(1, -(-len(rows) // (4 * processes)))
+        size = max(1, -(-len(rows) // (8 * processes)))
         jobs = [
-            (k, (terrain, p, soil_params, params, rows[a : a + size]))
-            for k, p in paths.items()
+            (terrain, paths, soil_params, params, rows[a : a + size])
             for a in range(0, len(rows), size)
         ]
+        runs = {k: [] for k in paths}
         with ProcessPoolExecutor(processes) as pool:
-            done = list(pool.map(_drive_chunk, [j for _, j in jobs]))
-        for (k, _), recs in zip(jobs, done, strict=True):
-            runs.setdefault(k, []).extend(recs)
+            for done in pool.map(_drive_chunk, jobs):
+                for k, recs in done.items():
+                    runs[k].extend(recs)
     block = summarise(spec, nominal, rows, runs, nominal_runs)
     return SensitivityRun(planning, nominal_runs, runs, block)
 
