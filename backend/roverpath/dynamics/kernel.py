@@ -28,6 +28,7 @@ The state vector has the ``S_*`` layout below.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numba
 import numpy as np
@@ -180,8 +181,7 @@ GOAL_NOT_YET, GOAL_WITHIN, GOAL_PASSED = 0, 1, 2
 
 
 # --- borrowed arrays ---------------------------------------------------------------------------
-@intrinsic
-def borrowed(typingctx: object, arr: types.Array) -> object:
+def _borrowed(typingctx: object, arr: types.Array) -> object:
     """The array ``arr`` without its reference count (a view whose meminfo is null).
 
     numba counts the references of every array variable, with an atomic increment and
@@ -208,6 +208,10 @@ def borrowed(typingctx: object, arr: types.Array) -> object:
         return out._getvalue()
 
     return arr(arr), codegen
+
+
+#: ``borrowed(arr)`` in compiled code (:func:`_borrowed` says what it gives).
+borrowed: Any = intrinsic(_borrowed)
 
 
 # --- small vector helpers -----------------------------------------------------------------------
