@@ -86,11 +86,22 @@ def _step(k: Any, soils: Any, nodes: Any, weights: Any, dem: Any, d: float, clas
     xs, diag, acc = np.empty((2, kn.N_STATE)), np.zeros((kn.N_DIAG, 4)), 0.0
     A, gen = np.empty((6, 6)), np.empty(6)
     xs[0] = x
+    # borrowed as the run loop borrows them (kernel.run_slice: no reference counts)
+    k, soils, nodes, weights = (
+        kn.borrowed(k),
+        kn.borrowed(soils),
+        kn.borrowed(nodes),
+        kn.borrowed(weights),
+    )
+    dem, classes, u = kn.borrowed(dem), kn.borrowed(classes), kn.borrowed(u)
+    values, filled = kn.borrowed(values), kn.borrowed(filled)
+    b_xs, b_diag, b_A, b_gen = kn.borrowed(xs), kn.borrowed(diag), kn.borrowed(A), kn.borrowed(gen)
     for j in range(n):
         xs[0, kn.S_STEP] = j  # the derivatives refreshed every 10th step, as in a run
-        kn.step_core(k, soils, nodes, weights, dem, d, classes, values, filled, xs, 0, u, diag,
-                     A, gen)  # fmt: skip
+        kn.step_core(k, soils, nodes, weights, dem, d, classes, values, filled, b_xs, 0, u,
+                     b_diag, b_A, b_gen)  # fmt: skip
         acc += xs[1, 0]
+    A[0, 0] = gen[0] = diag[0, 0] = 0.0  # the work arrays live until here
     return acc
 
 
