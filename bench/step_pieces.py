@@ -83,12 +83,25 @@ def _follower(k: Any, path: Any, cum: Any, n: int) -> float:
 @numba.njit
 def _step(k: Any, soils: Any, nodes: Any, weights: Any, dem: Any, d: float, classes: Any,
           values: Any, filled: Any, x: Any, u: Any, n: int) -> float:  # fmt: skip
-    xo, diag, scratch, acc = x.copy(), np.zeros((kn.N_DIAG, 4)), np.empty(kn.N_SCRATCH), 0.0
+    xs, diag, acc = np.empty((2, kn.N_STATE)), np.zeros((kn.N_DIAG, 4)), 0.0
+    A, gen = np.empty((6, 6)), np.empty(6)
+    xs[0] = x
+    # borrowed as the run loop borrows them (kernel.run_slice: no reference counts)
+    k, soils, nodes, weights = (
+        kn.borrowed(k),
+        kn.borrowed(soils),
+        kn.borrowed(nodes),
+        kn.borrowed(weights),
+    )
+    dem, classes, u = kn.borrowed(dem), kn.borrowed(classes), kn.borrowed(u)
+    values, filled = kn.borrowed(values), kn.borrowed(filled)
+    b_xs, b_diag, b_A, b_gen = kn.borrowed(xs), kn.borrowed(diag), kn.borrowed(A), kn.borrowed(gen)
     for j in range(n):
-        x[kn.S_STEP] = j  # the derivatives refreshed every 10th step, as in a run
-        kn.step_core(k, soils, nodes, weights, dem, d, classes, values, filled, x, u, xo, diag,
-                     scratch)  # fmt: skip
-        acc += xo[0]
+        xs[0, kn.S_STEP] = j  # the derivatives refreshed every 10th step, as in a run
+        kn.step_core(k, soils, nodes, weights, dem, d, classes, values, filled, b_xs, 0, u,
+                     b_diag, b_A, b_gen)  # fmt: skip
+        acc += xs[1, 0]
+    A[0, 0] = gen[0] = diag[0, 0] = 0.0  # the work arrays live until here
     return acc
 
 
