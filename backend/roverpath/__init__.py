@@ -5,4 +5,9 @@ or queue imports. It implements the strategy of G. Ishigami, "Mobility-based Pat
 Evaluation Strategy for Exploration Rover" (referred to as "the paper" throughout).
 """
 
+from roverpath.compiled_cache import use_versioned_cache
+
 __version__ = "0.1.0"
+
+# before any kernel compiles: a cache directory per version of the compiled code
+use_versioned_cache()
