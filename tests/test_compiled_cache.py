@@ -45,7 +45,6 @@ def test_the_directory_lies_below_the_chosen_root_and_older_stamps_are_pruned(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     pkg = _package(tmp_path)
-    monkeypatch.delenv(cc.ROOT_ENV, raising=False)
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "cache"))
     chosen = cc.versioned_cache_dir(pkg)
     assert chosen is not None
@@ -69,7 +68,6 @@ def test_an_unwritable_root_falls_back_to_the_temporary_directory(
 ) -> None:
     blocker = tmp_path / "a-file"
     blocker.write_text("not a directory")
-    monkeypatch.delenv(cc.ROOT_ENV, raising=False)
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(blocker / "cache"))
     monkeypatch.setenv("TMPDIR", str(tmp_path / "tmp"))
     (tmp_path / "tmp").mkdir()
@@ -81,12 +79,17 @@ def test_an_unwritable_root_falls_back_to_the_temporary_directory(
     assert chosen[0] == tmp_path / "tmp" / f"roverpath-numba-{os.getuid()}"
 
 
-def test_a_cache_directory_given_to_a_child_is_its_root_not_the_inherited_one(
+def test_an_inherited_versioned_directory_is_kept_and_another_one_is_a_root(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """bench_dynamics gives a child an empty NUMBA_CACHE_DIR to time a cold compile."""
+    """A child inherits its parent's NUMBA_CACHE_DIR (whatever else of the environment it
+    drops); bench_dynamics gives a child an empty one to time a cold compile."""
     pkg = _package(tmp_path)
-    monkeypatch.setenv(cc.ROOT_ENV, str(tmp_path / "parent-root"))
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "cache"))
+    parent = cc.versioned_cache_dir(pkg)
+    assert parent is not None
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(parent[1]))
+    assert cc.versioned_cache_dir(pkg) == parent  # not nested below itself
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "empty"))
     chosen = cc.versioned_cache_dir(pkg)
     assert chosen is not None and chosen[0] == tmp_path / "empty"
@@ -95,7 +98,7 @@ def test_a_cache_directory_given_to_a_child_is_its_root_not_the_inherited_one(
 def test_kernels_compile_into_the_versioned_directory_and_a_child_does_not_nest(
     tmp_path: Path,
 ) -> None:
-    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", cc.ROOT_ENV)}
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
     env["NUMBA_CACHE_DIR"] = str(tmp_path / "cache")
     script = (
         "import os, subprocess, sys\n"
@@ -107,8 +110,9 @@ def test_kernels_compile_into_the_versioned_directory_and_a_child_does_not_nest(
         "print(os.environ['NUMBA_CACHE_DIR'])\n"
         "print(c.CACHE_DIR)\n"
         "child = 'import roverpath, os; print(os.environ[\"NUMBA_CACHE_DIR\"])'\n"
+        "env = {k: v for k, v in os.environ.items() if not k.startswith('ROVERPATH_')}\n"
         "print(subprocess.run([sys.executable, '-c', child], capture_output=True, text=True,"
-        " check=True).stdout.strip())\n"
+        " check=True, env=env).stdout.strip())\n"
     )
     out = subprocess.run(
         [sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True

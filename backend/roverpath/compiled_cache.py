@@ -28,9 +28,6 @@ from pathlib import Path
 #: stamps kept per package directory (the running one and the one before it)
 KEEP_STAMPS = 2
 
-#: the root chosen, passed on to child processes
-ROOT_ENV = "ROVERPATH_NUMBA_CACHE_ROOT"
-
 _PACKAGE_DIR = Path(__file__).resolve().parent
 
 
@@ -60,17 +57,17 @@ def source_stamp(package_dir: Path = _PACKAGE_DIR) -> str:
     return digest.hexdigest()
 
 
-def _roots() -> list[Path]:
+def _roots(package_key: str, stamp: str) -> list[Path]:
     """Where the cache may go, first choice first: ``NUMBA_CACHE_DIR`` as the root (unless it
-    is the versioned directory a parent process chose, which its child inherits: then that
-    parent's root), else the user's cache directory; then the system's temporary directory."""
+    is already this version's directory, as a child process inherits it from its parent: then
+    that directory's root), else the user's cache directory; then the system's temporary
+    directory."""
     roots = []
     given = os.environ.get("NUMBA_CACHE_DIR")
-    inherited = os.environ.get(ROOT_ENV)
-    if given and inherited and Path(given).parent.parent == Path(inherited):
-        roots.append(Path(inherited))
-    elif given:
-        roots.append(Path(given))
+    if given:
+        path = Path(given)
+        versioned = path.name == stamp and path.parent.name == f"roverpath-{package_key}"
+        roots.append(path.parent.parent if versioned else path)
     else:
         xdg = os.environ.get("XDG_CACHE_HOME")
         roots.append((Path(xdg) if xdg else Path.home() / ".cache") / "roverpath" / "numba")
@@ -105,7 +102,7 @@ def versioned_cache_dir(package_dir: Path = _PACKAGE_DIR) -> tuple[Path, Path] |
     None."""
     package_key = hashlib.blake2b(str(package_dir).encode(), digest_size=6).hexdigest()
     stamp = source_stamp(package_dir)
-    for root in _roots():
+    for root in _roots(package_key, stamp):
         package_root = root / f"roverpath-{package_key}"
         directory = package_root / stamp
         if _writable(directory):
@@ -125,8 +122,7 @@ def use_versioned_cache() -> Path | None:
         return None
     if chosen is None:
         return None
-    root, directory = chosen
-    os.environ[ROOT_ENV] = str(root)
+    _, directory = chosen
     os.environ["NUMBA_CACHE_DIR"] = str(directory)
     numba_config = sys.modules.get("numba.core.config")
     if numba_config is not None:

@@ -114,7 +114,9 @@ def test_make_run_brings_everything_up_and_ctrl_c_stops_it(tmp_path: Path) -> No
         started_redis.close()
         plan_url = re.search(r"demo plan (\S+)", text)
         assert plan_url, text
-        deadline = time.monotonic() + 30
+        # the first run on a machine may compile the simulation kernels (minutes of CPU on a
+        # busy machine with an empty numba cache); what is checked is that the plan ends well
+        deadline = time.monotonic() + 300
         while True:
             plan = httpx.get(plan_url.group(1), timeout=5).json()
             if plan["status"] in ("succeeded", "failed", "cancelled"):
