@@ -57,7 +57,7 @@ services:
 
   api:
     <<: *roverpath
-    command: ["roverpath", "serve", "--host", "0.0.0.0", "--port", "8000"]
+    command: ["roverpath", "serve", "--host", "0.0.0.0", "--port", "8000", "--workers", "2"]
     ports:
       - "8000:8000"
 
@@ -65,6 +65,10 @@ services:
     <<: *roverpath
     # no ports and no container name, so `--scale worker=N` can start N of them
     command: ["roverpath", "worker", "--concurrency", "2"]
+    # on one host, the jobs give way to the api: inside the container they run under SCHED_IDLE
+    # (ROVERPATH_WORKER_CPU_POLICY), but each container is a CPU group of its own, weighed
+    # against the api's group by its weight; 64 against the default 1024
+    cpu_shares: 64
     # healthy while this container's worker has a live heartbeat in Redis
     healthcheck:
       test: ["CMD", "roverpath", "health", "worker"]

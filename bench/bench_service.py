@@ -19,12 +19,13 @@ work on it (:data:`PREVIOUS`) and the bar (:data:`BAR_RATE`, :data:`BAR_P99_S`),
 CPU each process used meanwhile, the load client's (this process) included.
 
 ``python -m bench.bench_service --load-only`` runs only the load test, ``--status-only`` only
-2. ``--status-stored`` is 2 without workers or a plan run: a succeeded plan written straight to
-the store, with a result of the demo's size, read while two processes at the workers' niceness
-(``ROVERPATH_WORKER_NICE``) keep both cores busy with numpy work, standing in for two workers
-simulating; it takes seconds, not the minutes of the plans, so a branch and its base can be
-measured one after the other on a shared machine; it runs with one API process, then two
-(:data:`API_PROCESSES`). The bench's API runs with rate limits off
+2, through two API processes (as ``make run`` starts). ``--status-stored`` is 2 without workers
+or a plan run: a succeeded plan written straight to the store, with a result of the demo's
+size, read while two single-threaded processes under the workers' CPU policy and niceness
+(``ROVERPATH_WORKER_CPU_POLICY``, ``ROVERPATH_WORKER_NICE``) keep both cores busy with numpy
+work, standing in for two workers simulating; it takes seconds, not the minutes of the plans,
+so a branch and its base can be measured one after the other on a shared machine; it runs
+with one API process, then two (:data:`API_PROCESSES`). The bench's API runs with rate limits off
 (``ROVERPATH_RATE_LIMIT_READS=0``, ``..._WRITES=0``): it measures the service, not the limiter.
 
 A plan runs planning, one simulation per candidate and the evaluation, so the figures are the
@@ -652,17 +653,25 @@ def status_section(service: Service, http: httpx.Client, demo_id: str) -> None:
 
 #: the API processes ``--status-stored`` measures with, in turn (``roverpath serve --workers``)
 API_PROCESSES = (1, 2)
-#: what ``--status-stored`` stands in for the workers with: this many processes at niceness 10
+#: what ``--status-stored`` stands in for the workers with: this many single-threaded CPU-bound
+#: processes, each under the CPU policy and niceness a worker's job process takes
+#: (``ROVERPATH_WORKER_CPU_POLICY``, ``ROVERPATH_WORKER_NICE``: roverpath/jobs/priority.py)
 BURNERS = 2
 _BURN = (
-    "import os, numpy as np\nos.nice(10)\na = np.random.default_rng(0).random((300, 300))\n"
+    "import numpy as np\n"
+    "from roverpath.jobs.priority import lower_job_priority\n"
+    "from roverpath.settings import get_settings\n"
+    "s = get_settings()\n"
+    "print('burner under', lower_job_priority(s.worker_cpu_policy, s.worker_nice), flush=True)\n"
+    "a = np.random.default_rng(0).random((300, 300))\n"
     "while True:\n    a = np.tanh(a @ a.T / 300.0)\n"
 )
 
 
 def stored_status_section(service: Service) -> None:
     """The three status variants of :func:`status_section` on a stored succeeded plan, with
-    :data:`BURNERS` niced CPU-bound processes in place of busy workers, then without them."""
+    :data:`BURNERS` CPU-bound processes (under the workers' CPU policy) in place of busy
+    workers, then without them."""
     from roverpath.store import Store
 
     store = Store.from_url(service.env["REDIS_URL"], key_prefix=service.env["ROVERPATH_KEY_PREFIX"])
@@ -691,14 +700,17 @@ def stored_status_section(service: Service) -> None:
     variants = status_variants(full.headers["ETag"])
     print(
         f"GET /api/v1/plans/{{id}} of a stored plan ({len(full.content) / 1e3:.0f} kB with the "
-        f"result), {CLIENTS} keep-alive clients, {LOAD_SECONDS:g} s each; {BURNERS} niced "
-        f"CPU-bound processes for the busy workers; bar: ≥ {BAR_RATE}/s, p99 < "
+        f"result), {CLIENTS} keep-alive clients, {LOAD_SECONDS:g} s each; {BURNERS} CPU-bound "
+        f"processes under the workers' CPU policy for the busy workers; bar: ≥ {BAR_RATE}/s, p99 < "
         f"{BAR_P99_S * 1e3:.0f} ms",
         flush=True,
     )
     for busy in (True, False):
         burners = [
-            subprocess.Popen([sys.executable, "-c", _BURN]) for _ in range(BURNERS if busy else 0)
+            subprocess.Popen(
+                [sys.executable, "-c", _BURN], env={**service.env, "OPENBLAS_NUM_THREADS": "1"}
+            )
+            for _ in range(BURNERS if busy else 0)
         ]
         try:
             time.sleep(1.0 if busy else 0.0)
@@ -741,8 +753,10 @@ def main(argv: list[str] | None = None) -> None:
         return
     load_only = "--load-only" in (argv or [])
     status_only = "--status-only" in (argv or [])
+    # --status-only reads through as many API processes as make run starts
+    api_processes = API_PROCESSES[-1] if status_only else 1
     with tempfile.TemporaryDirectory(prefix="roverpath-bench-") as tmp:
-        service = Service(Path(tmp))
+        service = Service(Path(tmp), api_processes=api_processes)
         try:
             if load_only:
                 load_section(service)

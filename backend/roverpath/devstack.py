@@ -221,6 +221,13 @@ def _parser() -> argparse.ArgumentParser:
         "--redis-port", type=int, default=6390, help="port of a Redis started here (6390 or next)"
     )
     p.add_argument("--concurrency", type=int, default=2, help="worker processes (2)")
+    p.add_argument(
+        "--api-processes",
+        type=int,
+        default=2,
+        help="API processes on the one port (2: with the workers' jobs under SCHED_IDLE, status "
+        "reads keep up while both worker processes simulate; docs/operations.md)",
+    )
     p.add_argument("--data-dir", type=Path, default=None, help="Redis data and the logs")
     p.add_argument("--no-demo", action="store_true", help="do not load the demo")
     return p
@@ -298,7 +305,16 @@ def _run(args: argparse.Namespace, data_dir: Path, logs: Path, stack: Stack) -> 
     )
     stack.start(
         "api",
-        [*cli, "serve", "--host", args.host, "--port", str(args.api_port)],
+        [
+            *cli,
+            "serve",
+            "--host",
+            args.host,
+            "--port",
+            str(args.api_port),
+            "--workers",
+            str(args.api_processes),
+        ],
         env,
         logs / "api.log",
     )

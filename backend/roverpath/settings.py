@@ -161,6 +161,14 @@ class Settings(BaseSettings):
         description="Niceness of the worker processes that run jobs: on a machine shared with "
         "the API, jobs yield the CPU to requests (0: same priority).",
     )
+    worker_cpu_policy: Literal["idle", "batch", "normal"] = Field(
+        default="idle",
+        description="Scheduling policy of the worker processes that run jobs: 'idle' "
+        "(SCHED_IDLE: jobs run on the CPU that the API and Redis leave free, and a request "
+        "takes a core at once), 'batch' (SCHED_BATCH at the worker's niceness) or 'normal' "
+        "(the ordinary policy at the worker's niceness); roverpath/jobs/priority.py says when "
+        "to choose which.",
+    )
     # upload parsing: every uploaded file and fractal terrain is made in a confined child
     parse_concurrency: int = Field(
         default=2,

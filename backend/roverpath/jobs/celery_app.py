@@ -16,6 +16,7 @@ process also runs the heartbeat and the reaper (:mod:`roverpath.jobs.reaper`).
 
 from __future__ import annotations
 
+import logging
 import os
 from typing import Any
 
@@ -131,6 +132,8 @@ def _stop_heartbeat(sender: Any = None, **_: Any) -> None:
 @worker_process_init.connect
 def _lower_priority(**_: Any) -> None:
     # each pool process that runs jobs: below the API's priority where both share a machine
-    nice = get_settings().worker_nice
-    if nice:
-        os.nice(nice)
+    from roverpath.jobs.priority import lower_job_priority
+
+    settings = get_settings()
+    applied = lower_job_priority(settings.worker_cpu_policy, settings.worker_nice)
+    logging.getLogger(__name__).info("job process %d runs under %s", os.getpid(), applied)
