@@ -705,14 +705,23 @@ def stored_status_section(service: Service) -> None:
         f"{BAR_P99_S * 1e3:.0f} ms",
         flush=True,
     )
+    # warm-up, not counted: each API process opens its Redis connections (up to one per
+    # concurrent request) and builds its kept answer on its first reads
+    status_load(service.base_url, record.id, CLIENTS, 2.0, processes={})
     for busy in (True, False):
         burners = [
             subprocess.Popen(
-                [sys.executable, "-c", _BURN], env={**service.env, "OPENBLAS_NUM_THREADS": "1"}
+                [sys.executable, "-c", _BURN],
+                env={**service.env, "OPENBLAS_NUM_THREADS": "1"},
+                stdout=subprocess.PIPE,
+                text=True,
             )
             for _ in range(BURNERS if busy else 0)
         ]
         try:
+            for burner in burners:  # each under its policy before the reads start
+                assert burner.stdout is not None
+                print(f"  {burner.stdout.readline().strip()}", flush=True)
             time.sleep(1.0 if busy else 0.0)
             processes = {
                 "api": [service.api.pid],

@@ -14,7 +14,8 @@ for an ETag before is still the answer (:class:`roverpath.services.plans.StatusB
 :meth:`PlanReads.probe` is the same read as one Redis command (a server-side script, with the
 rate-limit hit in it): redis-py spends most of a status read's CPU packing and parsing the
 seven commands of the :meth:`PlanReads.version` transaction; one ``EVALSHA`` with one reply
-costs a fraction of that. :meth:`PlanReads.version` stays the readable reference
+costs a fraction of that, and sent on raw connections (:mod:`roverpath.store.script_link`) a
+fraction again. :meth:`PlanReads.version` stays the readable reference
 (``tests/service/test_plan_reads.py`` holds the two to the same answers).
 
 Each read may count a hit of the caller's rate limit (:class:`roverpath.store.ratelimit.
@@ -38,6 +39,7 @@ from roverpath.store.keys import KeyLayout
 from roverpath.store.operator_paths import VERSION_FIELD
 from roverpath.store.ratelimit import PendingHit, RateDecision
 from roverpath.store.records import SUCCEEDED, PlanRecord
+from roverpath.store.script_link import ScriptLink, script_link_for
 
 
 @dataclass(frozen=True)
@@ -94,12 +96,21 @@ class PlanReads:
     answer is served again only after :meth:`probe` found that ETag current."""
 
     def __init__(
-        self, redis: aioredis.Redis, keys: KeyLayout, *, body_cache_bytes: int = BODY_CACHE_BYTES
+        self,
+        redis: aioredis.Redis,
+        keys: KeyLayout,
+        *,
+        body_cache_bytes: int = BODY_CACHE_BYTES,
+        probe_link: ScriptLink | None = None,
     ) -> None:
         self.redis = redis
         self.keys = keys
         self.bodies = DecodedCache(body_cache_bytes)
-        self._probe = redis.register_script(PROBE_SCRIPT)
+        #: the probe's script through redis-py: the reference, and what runs without a link
+        self.probe_script = redis.register_script(PROBE_SCRIPT)
+        #: the probe's script on raw connections (:mod:`roverpath.store.script_link`)
+        self.probe_link = probe_link
+        self._probe: Any = self.probe_script if probe_link is None else probe_link
 
     @classmethod
     def from_url(
@@ -112,7 +123,10 @@ class PlanReads:
         client_name: str | None = None,
         max_connections: int = 128,
         body_cache_bytes: int = BODY_CACHE_BYTES,
+        lean_probe: bool = True,
     ) -> PlanReads:
+        """``lean_probe``: :meth:`probe` on a :class:`~roverpath.store.script_link.ScriptLink`
+        where the URL allows one (plain TCP or a unix socket), else through redis-py."""
         # Bounded, so a burst waits for a connection instead of opening one. The pool is not
         # fair (a newcomer can take a connection a woken waiter was about to get), so it is
         # sized above the clients one API process serves at once, and a wait is bounded by the
@@ -126,13 +140,28 @@ class PlanReads:
             socket_timeout=socket_timeout_s,
             client_name=client_name,
         )
+        link = (
+            script_link_for(
+                url,
+                PROBE_SCRIPT,
+                connect_timeout_s=connect_timeout_s,
+                socket_timeout_s=socket_timeout_s,
+                max_connections=max_connections,
+                client_name=None if client_name is None else f"{client_name}:probe",
+            )
+            if lean_probe
+            else None
+        )
         return cls(
             aioredis.Redis(connection_pool=pool),
             KeyLayout(key_prefix),
             body_cache_bytes=body_cache_bytes,
+            probe_link=link,
         )
 
     async def aclose(self) -> None:
+        if self.probe_link is not None:
+            await self.probe_link.aclose()
         await self.redis.aclose()
 
     async def version(
