@@ -233,3 +233,18 @@ def test_an_image_needs_no_crs_on_a_terrain_without_one_and_refuses_one_with(
     assert http.get(ok.json()["links"]["self"]).status_code == 404
     freed = used - int(http.get("/api/v1/usage").json()["used_bytes"])
     assert freed > 0
+
+
+def test_an_upload_reads_the_terrains_grid_and_none_of_its_tiles(
+    stack: Any, utm_terrain: dict[str, Any], tmp_path: Path
+) -> None:
+    # in process, on the stack's store, whose repository counts the tiles it fetches
+    from roverpath.services.images import ImageService
+    from roverpath.services.terrains import TerrainService
+
+    service = ImageService(TerrainService(stack.store, max_grid_cells=10**8))
+    before = stack.store.terrains.tiles_fetched
+    record = service.upload(utm_terrain["id"], rgb_image(tmp_path)[1], "ortho.tif")
+    assert stack.store.terrains.tiles_fetched == before
+    assert (record["rows"], record["cols"]) == (ROWS, COLS)
+    assert record["coverage"] == pytest.approx(24 / 36)

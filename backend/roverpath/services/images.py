@@ -33,9 +33,13 @@ class ImageService:
         self.store = terrains.store
 
     def upload(self, terrain_id: str, data: IO[bytes] | bytes, filename: str) -> dict[str, Any]:
-        """``data``: the file's bytes or a stream (read in chunks by the child's feeder)."""
+        """``data``: the file's bytes or a stream (read in chunks by the child's feeder). Only
+        the terrain's grid is read (shape, cell size, origin, CRS), none of its elevation
+        tiles: the image is resampled to the grid, never compared with the heights."""
         self.terrains.get(terrain_id)
-        terrain = self.terrains.load(terrain_id)
+        terrain = self.store.terrains.frame(terrain_id)
+        if terrain is None:
+            raise NotFoundError(f"the terrain {terrain_id} expired while the image was read.")
         if is_empty_upload(data):
             raise InputError(
                 "the uploaded orthoimage is empty; send the GeoTIFF in the field 'file'.",
