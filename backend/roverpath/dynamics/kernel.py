@@ -113,7 +113,11 @@ N_CONTROL = 8
 # --- per-wheel diagnostics of a step (rows of diag[N_DIAG, 4]) --------------------------------
 D_SINKAGE, D_SLIP, D_SLIP_ANGLE, D_FZ, D_TORQUE, D_POWER = 0, 1, 2, 3, 4, 5
 D_STEER_TORQUE, D_STEER_POWER, D_CONTACT, D_FX, D_FY = 6, 7, 8, 9, 10
-N_DIAG = 11
+# work rows of the step (not diagnostics): the drive joint's dependence on the hub speed, kept
+# from the wheel loop to after the chassis solve: g_x = (x_w, r × x_w) (6 rows), then
+# ∂ω'/∂v_x and ∂τ/∂v_x (:func:`step_core`, "drive–chassis coupling")
+D_GX, D_KAPPA_SPIN, D_KAPPA_TORQUE = 11, 17, 18
+N_DIAG = 19
 
 # --- run outcome codes ----------------------------------------------------------------------------
 RUNNING, REACHED, STUCK, ROLLOVER, DEVIATED, TIMEOUT, FAILED = 0, 1, 2, 3, 4, 5, 6
@@ -546,7 +550,7 @@ def step_core(
         omega = xs[cur, S_SPIN + i]
         # --- wheel–soil forces (terramechanics) with damping and the low-speed fade ------------
         fx = fy = fz = tq = 0.0
-        cxx = cyy = czz = dtdw = 0.0
+        cxx = cyy = czz = dtdw = dfdw = dtdv = 0.0
         s = beta = 0.0
         j_fx = xs[cur, S_JAC + 3 * i]
         j_fy = xs[cur, S_JAC + 3 * i + 1]
@@ -572,7 +576,7 @@ def step_core(
                 j_fx = (fx2 - fx) / (s2 - s)
                 j_tq = (tq2 - tq) / (s2 - s)
                 j_fy = (fy3 - fy) / (b2 - beta)
-            blend_dvx = blend_dw = 0.0
+            blend_dvx = blend_dw = blend_fx_dw = blend_tq_dvx = 0.0
             wr = r * omega
             if wr * vxw < 0.0:
                 # counter-rotation (wheel spinning against the hub's travel): blend the
@@ -593,6 +597,8 @@ def step_core(
                 dwb = 1.0 / ((wa + wv) * (wa + wv))
                 blend_dvx = (fxb - fxa) * dwb * wa * (1.0 if vxw > 0.0 else -1.0)
                 blend_dw = (tqb - tqa) * dwb * (-wv) * r * da
+                blend_fx_dw = (fxb - fxa) * dwb * (-wv) * r * da
+                blend_tq_dvx = (tqb - tqa) * dwb * wa * (1.0 if vxw > 0.0 else -1.0)
             stick = (1.0 - fade) * k[K_C_STICK]
             fx = fade * fx - stick * vxw
             fy = fade * fy - stick * vyw
@@ -609,41 +615,72 @@ def step_core(
             secant = -fy * vyw / (vyw * vyw + 1e-18) if fy * vyw < 0.0 else 0.0
             cyy = min(max(0.0, -fade * j_fy * db_dvy, secant), SECANT_CAP) + stick
             dtdw = max(0.0, fade * (j_tq * ds_dw * r + blend_dw))
+            # the cross terms of the wheel's slip: ∂Fx/∂ω (a faster wheel pulls harder) and
+            # ∂T/∂v_x (a faster hub slips less, so the soil resists the wheel less)
+            dfdw = fade * (j_fx * ds_dw * r + blend_fx_dw)
+            dtdv = fade * (j_tq * ds_dvx + blend_tq_dvx)
+            # longitudinal secants: where the pull or the soil torque saturates (a skidding,
+            # spinning or counter-rotating wheel: s at ±1, tangent ≈ 0) they act like Coulomb
+            # friction against the rim's slip velocity δ = rω − v_x, and an implicit step on
+            # the tangent alone chatters from one side to the other; the secants F/δ treat
+            # them implicitly (as the lateral secant does), in ω and v_x alike
+            slip_v = r * omega - vxw
+            sec_f = fx * slip_v / (slip_v * slip_v + 1e-18) if fx * slip_v > 0.0 else 0.0
+            if sec_f > cxx:
+                cxx = min(sec_f, SECANT_CAP)
+                dfdw = r * cxx
+            sec_t = tq * slip_v / (slip_v * slip_v + 1e-18) if tq * slip_v > 0.0 else 0.0
+            if r * sec_t > dtdw:
+                dtdv = -min(sec_t, r * SECANT_CAP)
+                dtdw = -r * dtdv
         else:
             h = 0.0
             j_fx = j_fy = j_tq = 0.0
         xs[nxt, S_JAC + 3 * i] = j_fx
         xs[nxt, S_JAC + 3 * i + 1] = j_fy
         xs[nxt, S_JAC + 3 * i + 2] = j_tq
-        # --- drive joint: PI on the wheel rate, implicit in ω, torque-limited ----------------
+        # --- drive joint: PI on the wheel rate, implicit in ω and coupled to the hub speed -----
+        # J(ω' − ω)/dt = τ(ω') − T − ∂T/∂ω·(ω' − ω) − ∂T/∂v_x·Δv_x gives ω' = ω + Δω₀ +
+        # κ_ω·Δv_x and τ = τ₀ + κ_τ·Δv_x, with Δv_x = g_xᵀΔu the change of the hub speed that
+        # the chassis solve below finds; here Δω₀, τ₀ and the two slopes
         J = k[K_SPIN_J]
         tau_max = k[K_TAU_MAX]
         err = u[C_SPIN + i] - omega
         integ = xs[cur, S_INT + i]
-        d_omega = (k[K_KP] * err + integ - tq) / (J / dt + k[K_KP] + dtdw)
+        den = J / dt + k[K_KP] + dtdw
+        d_omega = (k[K_KP] * err + integ - tq) / den
         tau = k[K_KP] * (err - d_omega) + integ
+        kappa_w = -dtdv / den
+        kappa_t = k[K_KP] * dtdv / den
         if tau > tau_max or tau < -tau_max:
             tau = tau_max if tau > 0.0 else -tau_max
-            d_omega = (tau - tq) / (J / dt + dtdw)
+            den = J / dt + dtdw
+            d_omega = (tau - tq) / den
+            kappa_w = -dtdv / den
+            kappa_t = 0.0
         if u[C_SPIN + i] == 0.0:
             # parked: the wheel is braked, the brake holds whatever the soil and inertia need;
             # the PI integrator tracks that torque, so releasing the brake is bumpless
             d_omega = -omega
             tau = tq - J * omega / dt
             integ = min(max(tau, -tau_max), tau_max)
-        omega_new = omega + d_omega
-        integ_new = integ + k[K_KI] * (u[C_SPIN + i] - omega_new) * dt
-        xs[nxt, S_SPIN + i] = omega_new
-        xs[nxt, S_INT + i] = min(max(integ_new, -tau_max), tau_max)
+            kappa_w = kappa_t = 0.0
+        xs[nxt, S_SPIN + i] = omega + d_omega  # ω + Δω₀; + κ_ω·Δv_x after the solve
+        xs[nxt, S_INT + i] = integ  # updated after the solve
+        diag[D_KAPPA_SPIN, i] = kappa_w
+        diag[D_KAPPA_TORQUE, i] = kappa_t
         # --- steering torque: joint inertia plus the soil's scrub torque ----------------------
         scrub = (
             soils[row, P_TAN_PHI] * fz * k[K_WIDTH] / 4.0 * math.tanh(rate_new / k[K_SCRUB_RATE])
         )
         steer_torque = k[K_STEER_J] * (rate_new - xs[cur, S_STEER_RATE + i]) / dt + scrub
         # --- forces and moments on the chassis -----------------------------------------------
-        fhx = fx * xwx + fz * nx
-        fhy = fx * xwy + fz * ny
-        fhz = fx * xwz + fz * nz
+        # the drawbar pull at the new wheel rate: Fx + ∂Fx/∂ω·Δω₀ now, and its κ_ω·Δv_x part
+        # in the matrix (the x damping below)
+        fx_new = fx + dfdw * d_omega
+        fhx = fx_new * xwx + fz * nx
+        fhy = fx_new * xwy + fz * ny
+        fhz = fx_new * xwz + fz * nz
         flx, fly, flz = fy * ywx, fy * ywy, fy * ywz
         gen[0] += fhx + flx
         gen[1] += fhy + fly
@@ -653,10 +690,24 @@ def step_core(
         gen[3] += m0 + l0 - tau * ax - scrub * nx
         gen[4] += m1 + l1 - tau * ay - scrub * ny
         gen[5] += m2 + l2 - tau * az - scrub * nz
-        # damping Σ c·e eᵀ over e = x_w, y_w, n, mapped to (v, ω) through g = (e, r × e)
+        # damping Σ c·e eᵀ over e = x_w, y_w, n, mapped to (v, ω) through g = (e, r × e); along
+        # x_w the hub's damping in series with the wheel's spin, c_x − ∂Fx/∂ω·κ_ω (never
+        # below zero), and the drive torque's change κ_τ·Δv_x acting on the chassis through
+        # its reaction −τ·a
+        cxx_eff = max(0.0, cxx - dfdw * kappa_w)
+        q0, q1, q2 = _cross(rx, ry, rz, xwx, xwy, xwz)
+        diag[D_GX, i], diag[D_GX + 1, i], diag[D_GX + 2, i] = xwx, xwy, xwz
+        diag[D_GX + 3, i], diag[D_GX + 4, i], diag[D_GX + 5, i] = q0, q1, q2
+        if kappa_t != 0.0:
+            gx = (xwx, xwy, xwz, q0, q1, q2)
+            for b_ in range(6):
+                cb = dt * kappa_t * gx[b_]
+                A[3, b_] += cb * ax
+                A[4, b_] += cb * ay
+                A[5, b_] += cb * az
         for kk in range(3):
             if kk == 0:
-                cc, e0, e1, e2 = cxx, xwx, xwy, xwz
+                cc, e0, e1, e2 = cxx_eff, xwx, xwy, xwz
             elif kk == 1:
                 cc, e0, e1, e2 = cyy, ywx, ywy, ywz
             else:
@@ -676,8 +727,7 @@ def step_core(
         diag[D_FZ, i] = fz
         diag[D_FX, i] = fx
         diag[D_FY, i] = fy
-        diag[D_TORQUE, i] = tau
-        diag[D_POWER, i] = motor_power_w(k, K_DRIVE_MOTOR, tau, omega_new)
+        diag[D_TORQUE, i] = tau  # τ₀; + κ_τ·Δv_x after the solve
         diag[D_STEER_TORQUE, i] = steer_torque
         diag[D_STEER_POWER, i] = motor_power_w(k, K_STEER_MOTOR, steer_torque, rate_new)
         diag[D_CONTACT, i] = 1.0 if h > 0.0 else 0.0
@@ -713,6 +763,19 @@ def step_core(
     for a_ in range(6):
         gen[a_] *= dt
     _solve6(A, gen)
+    # --- drive joints at the solved hub speeds: ω' = ω + Δω₀ + κ_ω·Δv_x, τ = τ₀ + κ_τ·Δv_x ----
+    tau_max = k[K_TAU_MAX]
+    for i in range(4):
+        dvx = 0.0
+        for a_ in range(6):
+            dvx += diag[D_GX + a_, i] * gen[a_]
+        omega_new = xs[nxt, S_SPIN + i] + diag[D_KAPPA_SPIN, i] * dvx
+        tau = diag[D_TORQUE, i] + diag[D_KAPPA_TORQUE, i] * dvx
+        integ_new = xs[nxt, S_INT + i] + k[K_KI] * (u[C_SPIN + i] - omega_new) * dt
+        xs[nxt, S_SPIN + i] = omega_new
+        xs[nxt, S_INT + i] = min(max(integ_new, -tau_max), tau_max)
+        diag[D_TORQUE, i] = tau
+        diag[D_POWER, i] = motor_power_w(k, K_DRIVE_MOTOR, tau, omega_new)
     # --- integrate: velocities first, then positions with the new velocities ----------------
     vx1, vy1, vz1 = vx0 + gen[0], vy0 + gen[1], vz0 + gen[2]
     wx1, wy1, wz1 = wx0 + gen[3], wy0 + gen[4], wz0 + gen[5]

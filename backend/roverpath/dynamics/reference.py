@@ -160,7 +160,9 @@ class Wheel:
     fz_n: float
     torque_nm: float
     damping_n_s_m: tuple[float, float, float]  # along x_w, y_w, n_w
-    dtorque_dspin: float
+    dtorque_dspin: float  # ∂T/∂ω
+    dfx_dspin: float  # ∂Fx/∂ω (N·s/rad)
+    dtorque_dvx: float  # ∂T/∂v_x (N·s)
     jacobian: tuple[float, float, float]
     tan_phi: float  # of the soil under the contact point (steering scrub)
 
@@ -204,7 +206,7 @@ def wheel_contact(m: Model, x: State, R: FloatArray, i: int) -> Wheel:
     jac = (float(j[0]), float(j[1]), float(j[2]))
     if not h > 0.0:
         return Wheel(r_w, contact, x_w, y_w, n, axle, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-                     (0.0, 0.0, 0.0), 0.0, (0.0, 0.0, 0.0), tan_phi)  # fmt: skip
+                     (0.0, 0.0, 0.0), 0.0, 0.0, 0.0, (0.0, 0.0, 0.0), tan_phi)  # fmt: skip
     s, beta, direction, fade, ds_dw, ds_dvx, db_dvy = _slip(
         r * x.spin_rad_s[i], vx, vy, c.low_speed_m_s
     )
@@ -218,7 +220,7 @@ def wheel_contact(m: Model, x: State, R: FloatArray, i: int) -> Wheel:
         fy3 = forces(h, s, b2, direction)[1]
         jac = ((fx2 - fx) / (s2 - s), (fy3 - fy) / (b2 - beta), (tq2 - tq) / (s2 - s))
     wr = r * x.spin_rad_s[i]
-    blend_dvx = blend_dw = 0.0
+    blend_dvx = blend_dw = blend_fx_dw = blend_tq_dvx = 0.0
     if wr * vx < 0.0:  # counter-rotation: blend the spinning and the travelling branch
         wa, wv = abs(wr), abs(vx)
         wb = wv / (wa + wv)
@@ -230,11 +232,29 @@ def wheel_contact(m: Model, x: State, R: FloatArray, i: int) -> Wheel:
         dwb = 1.0 / (wa + wv) ** 2
         blend_dvx = (travel[0] - spin[0]) * dwb * wa * math.copysign(1.0, vx)
         blend_dw = (travel[3] - spin[3]) * dwb * (-wv) * r * da
+        blend_fx_dw = (travel[0] - spin[0]) * dwb * (-wv) * r * da
+        blend_tq_dvx = (travel[3] - spin[3]) * dwb * wa * math.copysign(1.0, vx)
     stick = (1.0 - fade) * c.stiction_n_s_m
     fy_faded = fade * fy - stick * vy
     secant = -fy_faded * vy / (vy * vy + 1e-18) if fy_faded * vy < 0.0 else 0.0
     fz_total = fz - c.normal_damping_n_s_m * vn
     c_n = c.normal_damping_n_s_m if fz_total >= 0.0 else 0.0
+    fx_net, tq_net = fade * fx - stick * vx, fade * tq
+    c_x = max(0.0, -fade * (jac[0] * ds_dvx + blend_dvx)) + stick
+    dfx_dspin = fade * (jac[0] * ds_dw * r + blend_fx_dw)
+    dtorque_dspin = max(0.0, fade * (jac[2] * ds_dw * r + blend_dw))
+    dtorque_dvx = fade * (jac[2] * ds_dvx + blend_tq_dvx)
+    # longitudinal secants against the rim's slip velocity δ = rω − v_x (saturated pull or
+    # torque acts like Coulomb friction; kernel.step_core says why)
+    slip_v = wr - vx
+    sec_f = fx_net * slip_v / (slip_v * slip_v + 1e-18) if fx_net * slip_v > 0.0 else 0.0
+    if sec_f > c_x:
+        c_x = min(sec_f, kn.SECANT_CAP)
+        dfx_dspin = r * c_x
+    sec_t = tq_net * slip_v / (slip_v * slip_v + 1e-18) if tq_net * slip_v > 0.0 else 0.0
+    if r * sec_t > dtorque_dspin:
+        dtorque_dvx = -min(sec_t, r * kn.SECANT_CAP)
+        dtorque_dspin = -r * dtorque_dvx
     return Wheel(
         r_world_m=r_w,
         contact_world_m=contact,
@@ -245,42 +265,74 @@ def wheel_contact(m: Model, x: State, R: FloatArray, i: int) -> Wheel:
         sinkage_m=float(h),
         slip_ratio=s,
         slip_angle_rad=beta,
-        fx_n=fade * fx - stick * vx,
+        fx_n=fx_net,
         fy_n=fade * fy - stick * vy,
         fz_n=max(fz_total, 0.0),
-        torque_nm=fade * tq,
+        torque_nm=tq_net,
         damping_n_s_m=(
-            max(0.0, -fade * (jac[0] * ds_dvx + blend_dvx)) + stick,
+            c_x,
             min(max(0.0, -fade * jac[1] * db_dvy, secant), kn.SECANT_CAP) + stick,
             c_n,
         ),
-        dtorque_dspin=max(0.0, fade * (jac[2] * ds_dw * r + blend_dw)),
+        dtorque_dspin=dtorque_dspin,
+        dfx_dspin=dfx_dspin,
+        dtorque_dvx=dtorque_dvx,
         jacobian=jac,
         tan_phi=tan_phi,
     )
 
 
-def drive_joint(
-    p: DynamicsParams, x: State, u: Control, w: Wheel, i: int
-) -> tuple[float, float, float]:
-    """(torque, new rate, new integral): J(ω' − ω)/dt = τ − T − ∂T/∂ω·(ω' − ω), τ = PI(ω')."""
+@dataclass(frozen=True)
+class Drive:
+    """A drive joint's step before the chassis solve: with Δv_x the change of the hub's speed
+    along x_w that the solve finds, the new rate is ω + Δω₀ + κ_ω·Δv_x and the torque
+    τ₀ + κ_τ·Δv_x."""
+
+    torque_nm: float  # τ₀
+    d_spin_rad_s: float  # Δω₀
+    integral_nm: float  # the PI integrator before this step's update (the brake's when parked)
+    kappa_spin: float  # κ_ω = ∂ω'/∂v_x (rad/m)
+    kappa_torque: float  # κ_τ = ∂τ/∂v_x (N·s)
+
+
+def drive_joint(p: DynamicsParams, x: State, u: Control, w: Wheel, i: int) -> Drive:
+    """J(ω' − ω)/dt = τ(ω') − T − ∂T/∂ω·(ω' − ω) − ∂T/∂v_x·Δv_x, τ = PI(ω'), solved for ω'
+    as a function of the hub's Δv_x (the chassis solve closes the loop)."""
     d, dt = p.drive, p.sim.dt_s
     omega, integ = x.spin_rad_s[i], x.drive_integral_nm[i]
     err = u.spin_cmd_rad_s[i] - omega
-    d_omega = (d.kp_nm_s_rad * err + integ - w.torque_nm) / (
-        d.spin_inertia_kg_m2 / dt + d.kp_nm_s_rad + w.dtorque_dspin
-    )
+    den = d.spin_inertia_kg_m2 / dt + d.kp_nm_s_rad + w.dtorque_dspin
+    d_omega = (d.kp_nm_s_rad * err + integ - w.torque_nm) / den
     tau = d.kp_nm_s_rad * (err - d_omega) + integ
-    if abs(tau) > d.torque_limit_nm:
+    kappa_w, kappa_t = -w.dtorque_dvx / den, d.kp_nm_s_rad * w.dtorque_dvx / den
+    if abs(tau) > d.torque_limit_nm:  # clipped: the torque no longer depends on ω'
         tau = math.copysign(d.torque_limit_nm, tau)
-        d_omega = (tau - w.torque_nm) / (d.spin_inertia_kg_m2 / dt + w.dtorque_dspin)
+        den = d.spin_inertia_kg_m2 / dt + w.dtorque_dspin
+        d_omega = (tau - w.torque_nm) / den
+        kappa_w, kappa_t = -w.dtorque_dvx / den, 0.0
     if u.spin_cmd_rad_s[i] == 0.0:  # parked: braked wheel; the integrator tracks the brake
         d_omega = -omega
         tau = w.torque_nm - d.spin_inertia_kg_m2 * omega / dt
         integ = float(np.clip(tau, -d.torque_limit_nm, d.torque_limit_nm))
-    omega_new = omega + d_omega
-    integ_new = integ + d.ki_nm_rad * (u.spin_cmd_rad_s[i] - omega_new) * dt
+        kappa_w = kappa_t = 0.0
+    return Drive(tau, d_omega, integ, kappa_w, kappa_t)
+
+
+def drive_after_solve(
+    p: DynamicsParams, x: State, u: Control, w: Wheel, dr: Drive, du: FloatArray, i: int
+) -> tuple[float, float, float]:
+    """(torque, new rate, new integral) once the chassis' Δu = (Δv, Δω) is known."""
+    d, dt = p.drive, p.sim.dt_s
+    dvx = float(_g(w.r_world_m, w.x_w) @ du)
+    omega_new = x.spin_rad_s[i] + dr.d_spin_rad_s + dr.kappa_spin * dvx
+    tau = dr.torque_nm + dr.kappa_torque * dvx
+    integ_new = dr.integral_nm + d.ki_nm_rad * (u.spin_cmd_rad_s[i] - omega_new) * dt
     return tau, omega_new, float(np.clip(integ_new, -d.torque_limit_nm, d.torque_limit_nm))
+
+
+def _g(r_world_m: FloatArray, e: FloatArray) -> FloatArray:
+    """The generalised direction (e, r × e) of a force along e at r from the centre of mass."""
+    return np.concatenate([e, np.cross(r_world_m, e)])
 
 
 def scrub_torque(m: Model, w: Wheel, steer_rate: float) -> float:
@@ -299,28 +351,37 @@ def chassis_loads(
     x: State,
     R: FloatArray,
     wheels: list[Wheel],
-    torques: list[float],
+    drives: list[Drive],
     scrubs: list[float],
 ) -> tuple[FloatArray, FloatArray]:
-    """Generalised force (F, M) about the centre of mass and the implicit matrix M + dt·C."""
+    """Generalised force (F, M) about the centre of mass and the implicit matrix M + dt·C.
+
+    Each wheel's drawbar pull is taken at its new rate, Fx + ∂Fx/∂ω·(Δω₀ + κ_ω·Δv_x), and its
+    drive torque's reaction at τ₀ + κ_τ·Δv_x: the Δv_x parts go into the matrix, so the wheel
+    spin and the chassis are one implicit system (the x damping becomes the hub's in series
+    with the wheel's, c_x − ∂Fx/∂ω·κ_ω, held ≥ 0)."""
     p = m.params
     dt = p.sim.dt_s
     gen = np.zeros(6)
     gen[2] = -p.rover.mass_kg * p.body.gravity_m_s2
     A = np.zeros((6, 6))
-    for w, tau, scrub in zip(wheels, torques, scrubs, strict=True):
-        f_hub = w.fx_n * w.x_w + w.fz_n * w.n_w
+    for w, dr, scrub in zip(wheels, drives, scrubs, strict=True):
+        fx = w.fx_n + w.dfx_dspin * dr.d_spin_rad_s
+        f_hub = fx * w.x_w + w.fz_n * w.n_w
         f_lat = w.fy_n * w.y_w
         gen[:3] += f_hub + f_lat
         gen[3:] += (
             np.cross(w.r_world_m, f_hub)
             + np.cross(w.contact_world_m - x.p_world_m, f_lat)
-            - tau * w.axle_w
+            - dr.torque_nm * w.axle_w
             - scrub * w.n_w
         )
-        for c, e in zip(w.damping_n_s_m, (w.x_w, w.y_w, w.n_w), strict=True):
-            g = np.concatenate([e, np.cross(w.r_world_m, e)])
+        c_x, c_y, c_n = w.damping_n_s_m
+        c_x = max(0.0, c_x - w.dfx_dspin * dr.kappa_spin)
+        for c, e in zip((c_x, c_y, c_n), (w.x_w, w.y_w, w.n_w), strict=True):
+            g = _g(w.r_world_m, e)
             A += dt * c * np.outer(g, g)
+        A[3:, :] += dt * dr.kappa_torque * np.outer(w.axle_w, _g(w.r_world_m, w.x_w))
     b = p.body
     I_world = R @ np.diag([b.inertia_xx_kg_m2, b.inertia_yy_kg_m2, b.inertia_zz_kg_m2]) @ R.T
     gen[3:] -= np.cross(x.w_world_rad_s, I_world @ x.w_world_rad_s)
@@ -346,10 +407,11 @@ def step(m: Model, x: State, u: Control) -> tuple[State, list[Wheel]]:
     R = rotation(x.q_world_body)
     steer, steer_rate = steering_servo(p, x, u)
     wheels = [wheel_contact(m, x, R, i) for i in range(4)]
-    drives = [drive_joint(p, x, u, wheels[i], i) for i in range(4)]
+    linear = [drive_joint(p, x, u, wheels[i], i) for i in range(4)]
     scrubs = [scrub_torque(m, wheels[i], steer_rate[i]) for i in range(4)]
-    gen, A = chassis_loads(m, x, R, wheels, [dr[0] for dr in drives], scrubs)
+    gen, A = chassis_loads(m, x, R, wheels, linear, scrubs)
     du: FloatArray = np.linalg.solve(A, p.sim.dt_s * gen).astype(np.float64)
+    drives = [drive_after_solve(p, x, u, wheels[i], linear[i], du, i) for i in range(4)]
     pos, q, v, w = integrate(p, x, du)
     new = replace(
         x,
