@@ -126,18 +126,20 @@ def test_reference_with_the_direct_wheel_model_stays_close_to_the_compiled_run()
         ("dry-sand", 1e-12),
         # firm LETE sand (1.7 mm) beside the loose simulant: a wheel in a 17 mm rut reaching
         # the firm stripe meets twenty times its load and hops, and the contact switching on
-        # and off amplifies the two steps' round-off (different summation orders) to ~3e-9
-        # before it decays again (1.2e-8 with numpy 2.4 / numba 0.68, whose summation orders
-        # differ again); the same model, not a different one, as the loose pair shows
-        ("lete-sand", 3e-8),
+        # and off amplifies round-off: the reference itself, started 1e-13 m apart, parts by
+        # 6e-4 within these 3 s (a chaotic stretch, not a model difference), so the two
+        # trajectories are not compared here; each step is, from the reference's state
+        ("lete-sand", None),
     ],
 )
 def test_compiled_step_follows_the_reference_step_on_a_two_soil_map(
-    other: str, tolerance: float
+    other: str, tolerance: float | None
 ) -> None:
     # Stripes two cells (0.32 m) wide of two soils across the path: over three seconds every
     # wheel crosses soil boundaries, and the two steps must agree (same per-wheel class lookup,
-    # same soil rows).
+    # same soil rows): each step taken by the kernel from the reference's state lands on the
+    # reference's next state to round-off, and (where round-off is not amplified) the two
+    # whole trajectories agree.
     terrain = default_demo_terrain()
     params = DynamicsParams()
     soils = (soil_preset(other), soil_preset("lunar-regolith-simulant"))
@@ -173,18 +175,26 @@ def test_compiled_step_follows_the_reference_step_on_a_two_soil_map(
     xo = np.zeros_like(x)
     diag = np.zeros((kn.N_DIAG, 4))
     dem = np.ascontiguousarray(terrain.elevation_m)
-    worst = 0.0
+    worst = worst_step = 0.0
     seen: set[tuple[int, ...]] = set()
+    k = params.pack()
     for _ in range(750):
-        kn.step_kernel(
-            params.pack(), table, nodes, weights, dem, terrain.resolution_m, classes, x, u, xo, diag
-        )
+        kn.step_kernel(k, table, nodes, weights, dem, terrain.resolution_m, classes, x, u, xo, diag)
         x, xo = xo, x
+        from_ref = np.zeros_like(x)
+        kn.step_kernel(
+            k, table, nodes, weights, dem, terrain.resolution_m, classes, state.to_vector(), u,
+            from_ref, np.zeros((kn.N_DIAG, 4)),
+        )  # fmt: skip
         state, wheels = ref.step(model, state, control)
         seen.add(tuple(model.soil_at(*w.contact_world_m[:2])[0] for w in wheels))
+        step_gap = np.abs(state.to_vector() - from_ref) / (1.0 + np.abs(from_ref))
+        worst_step = max(worst_step, float(step_gap[: kn.S_JAC].max()))
         gap = np.abs(state.to_vector() - x) / (1.0 + np.abs(x))
         worst = max(worst, float(gap[: kn.S_JAC].max()))
-    assert worst < tolerance
+    assert worst_step < 1e-12
+    if tolerance is not None:
+        assert worst < tolerance
     assert x[kn.S_P] > 1.6  # it did drive
     # both soils were under the wheels, and under different wheels at once
     assert any(0 in c and 1 in c for c in seen)
