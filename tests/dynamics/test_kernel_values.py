@@ -1,16 +1,24 @@
-"""The compiled run gives the numbers it gave before the run loop was made faster.
+"""The compiled run gives, within the step's accuracy, the numbers it gave before.
 
-The values below were printed by the kernel as it was before its arrays were borrowed, its
-state rows indexed in place and its helpers inlined (the change that took the reference counts
-and views out of the step). That change reorders no arithmetic, so on the machine that printed
-them the runs agree bit for bit; the tolerance here only allows for another platform's libm.
-The drawn model parameters (gear efficiency, idle power, centre-of-mass height) and soils are
-the Monte Carlo's own (:func:`roverpath.evaluation.draws.sample_run`), two of the three runs
-end stuck, so the outcome checks are covered as well as the drive.
+The values below were printed by the kernel at the 4 ms step before the drive joints were
+coupled to the chassis in the implicit solve and the default step went to 10 ms (issue 15 §6),
+and they are the same, bit for bit, as before the run loop was made faster (that change
+reordered no arithmetic). The drawn model parameters (gear efficiency, idle power,
+centre-of-mass height) and soils are the Monte Carlo's own
+(:func:`roverpath.evaluation.draws.sample_run`) and do not depend on the step; two of the three
+runs end stuck, so the outcome checks are covered as well as the drive.
+
+"Same seed → same distributions where the parameters are the same": each draw's results at
+today's default step must stay within the tolerance that picked that step (docs/dynamics.md,
+"Integrator": energy within 0.5 %, max slip within 0.01, max pitch within 0.1°), which is also
+what the two integrators' distance to a 1 ms run allows: the 4 ms values below are up to
+0.46 % from the new step's 1 ms run (the stuck run spinning its wheels), the 10 ms ones up to
+0.25 %.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import pytest
@@ -51,13 +59,26 @@ def _values(run: object) -> tuple:
     )
 
 
-def test_monte_carlo_draws_give_the_values_of_the_kernel_before() -> None:
+def test_monte_carlo_draws_stay_within_the_step_tolerance_of_the_kernel_before() -> None:
     draws = _draws()
+    # the draws do not depend on the step: drawn at the old 4 ms default they are the same
+    old_step = DynamicsParams().with_sim(dt_s=0.004)
+    dist = run_distribution_from_dict("lunar-regolith-simulant", None)
+    for i, d in enumerate(draws):
+        at_4_ms = sample_run(dist, old_step, 3, i)
+        assert at_4_ms.soil == d.soil
+        assert at_4_ms.params == d.params.with_sim(dt_s=0.004)
     runs = simulate_batch(TERRAIN, PATH, [d.params for d in draws], [d.soil for d in draws])
     for run, before in zip(runs, BEFORE, strict=True):
-        got = _values(run)
-        assert got[0] == before[0]
-        assert got[1:] == pytest.approx(before[1:], rel=1e-9, abs=1e-12)
+        status, t_s, energy_j, pitch_rad, slip, x_m, y_m = _values(run)
+        assert status == before[0]
+        # the stuck test runs on whole seconds; a reached run's time moves by a step or two
+        assert t_s == pytest.approx(before[1], abs=0.05)
+        assert energy_j == pytest.approx(before[2], rel=5e-3)
+        assert pitch_rad == pytest.approx(before[3], abs=math.radians(0.1))
+        assert slip == pytest.approx(before[4], abs=0.01)
+        # where it ended: within a centimetre (0.6 mm per step of driving at 0.06 m/s)
+        assert (x_m, y_m) == pytest.approx(before[5:], abs=0.01)
 
 
 def test_recorded_and_sliced_runs_are_the_same_run() -> None:
