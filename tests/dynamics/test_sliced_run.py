@@ -27,10 +27,10 @@ def _params(**sim: float) -> DynamicsParams:
     return replace(p, sim=replace(p.sim, **sim))
 
 
-@pytest.mark.parametrize("slice_steps", [1, 7, 1000, 5000])
+@pytest.mark.parametrize("slice_steps", [1, 7, 1000, 2000])
 def test_a_sliced_run_equals_the_run_in_one_call_exactly(slice_steps: int) -> None:
     terrain = plane(4.0, 2.0)
-    params = _params(max_drive_s=25.0)  # 6,500 steps
+    params = _params(max_drive_s=25.0)  # 2,600 steps of 10 ms
     whole = simulate_path(terrain, east(), params)
     asked = []
 
