@@ -338,7 +338,8 @@ def motor_power_w(k: FloatArray, at: int, torque_nm: float, rate_rad_s: float) -
 
 #: Largest slip ratio a spinning wheel is given (1 − SPIN_EPS): keeps (1 − s)·tan β finite.
 SPIN_EPS = 1e-3
-#: Below SLOW_FACTOR·low_speed_m_s a wheel's slip derivatives are refreshed every step.
+#: With its rim or its hub below SLOW_FACTOR·low_speed_m_s a wheel's slip derivatives are
+#: refreshed every step.
 SLOW_FACTOR = 8.0
 #: Cap of the implicit lateral damping coefficient (N·s/m per wheel).
 SECANT_CAP = 1e6
@@ -562,9 +563,10 @@ def step_core(
             fx, fy, fz, tq = tabled_forces(
                 soils, row, nodes, weights, values, filled, row, h, s, beta, direction
             )
-            # slow wheels refresh their slip derivatives every step: there s = Δv/v swings
-            # fast and a frozen derivative would under-damp the implicit step
-            if refresh or max(abs(r * omega), abs(vxw)) < SLOW_FACTOR * v_low:
+            # a wheel whose rim or hub is slow (starting, or spinning on a crawling hub)
+            # refreshes its slip derivatives every step: there s = Δv/v and β = atan(v_y/…)
+            # swing fast and a frozen derivative would under-damp the implicit step
+            if refresh or min(abs(r * omega), abs(vxw)) < SLOW_FACTOR * v_low:
                 s2 = s + k[K_DS] if s + k[K_DS] <= 1.0 else s - k[K_DS]
                 fx2, _, _, tq2 = tabled_forces(
                     soils, row, nodes, weights, values, filled, row, h, s2, beta, direction

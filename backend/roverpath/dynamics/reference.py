@@ -211,7 +211,7 @@ def wheel_contact(m: Model, x: State, R: FloatArray, i: int) -> Wheel:
         r * x.spin_rad_s[i], vx, vy, c.low_speed_m_s
     )
     fx, fy, fz, tq = forces(h, s, beta, direction)
-    slow = max(abs(r * x.spin_rad_s[i]), abs(vx)) < kn.SLOW_FACTOR * c.low_speed_m_s
+    slow = min(abs(r * x.spin_rad_s[i]), abs(vx)) < kn.SLOW_FACTOR * c.low_speed_m_s
     if x.step % c.jacobian_every == 0 or slow:
         s2 = s + c.slip_step if s + c.slip_step <= 1.0 else s - c.slip_step
         fx2, _, _, tq2 = forces(h, s2, beta, direction)
