@@ -621,12 +621,16 @@ def step_core(
             # ∂T/∂v_x (a faster hub slips less, so the soil resists the wheel less)
             dfdw = fade * (j_fx * ds_dw * r + blend_fx_dw)
             dtdv = fade * (j_tq * ds_dvx + blend_tq_dvx)
-            # longitudinal secants: where the pull or the soil torque saturates (a skidding,
-            # spinning or counter-rotating wheel: s at ±1, tangent ≈ 0) they act like Coulomb
-            # friction against the rim's slip velocity δ = rω − v_x, and an implicit step on
-            # the tangent alone chatters from one side to the other; the secants F/δ treat
-            # them implicitly (as the lateral secant does), in ω and v_x alike
-            slip_v = r * omega - vxw
+            # longitudinal secants: where the slip saturates (clipped at ±1: a locked,
+            # skidding or fully spinning wheel; or counter-rotating, the blend above) the pull
+            # and the soil torque act like Coulomb friction against the rim's slip velocity
+            # δ = rω − v_x, their tangent is 0 and an implicit step on it alone chattered
+            # from one side to the other (a 2-cycle between ω = −0.6 and +1.75 rad/s at
+            # 10 ms); the secants F/δ and T/δ treat them implicitly (as the lateral secant
+            # does), in ω and v_x alike. Elsewhere the tangent is kept: a secant there
+            # over-damps and biased the runs (0.22 % in energy at 10 ms against 0.03 %)
+            saturated = (ds_dw == 0.0 and ds_dvx == 0.0) or wr * vxw < 0.0
+            slip_v = r * omega - vxw if saturated else 0.0
             sec_f = fx * slip_v / (slip_v * slip_v + 1e-18) if fx * slip_v > 0.0 else 0.0
             if sec_f > cxx:
                 cxx = min(sec_f, SECANT_CAP)

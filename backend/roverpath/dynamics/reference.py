@@ -244,9 +244,11 @@ def wheel_contact(m: Model, x: State, R: FloatArray, i: int) -> Wheel:
     dfx_dspin = fade * (jac[0] * ds_dw * r + blend_fx_dw)
     dtorque_dspin = max(0.0, fade * (jac[2] * ds_dw * r + blend_dw))
     dtorque_dvx = fade * (jac[2] * ds_dvx + blend_tq_dvx)
-    # longitudinal secants against the rim's slip velocity δ = rω − v_x (saturated pull or
-    # torque acts like Coulomb friction; kernel.step_core says why)
-    slip_v = wr - vx
+    # longitudinal secants against the rim's slip velocity δ = rω − v_x where the slip is
+    # saturated (clipped at ±1, or counter-rotating): there the pull and the torque act like
+    # Coulomb friction (kernel.step_core says why)
+    saturated = (ds_dw == 0.0 and ds_dvx == 0.0) or wr * vx < 0.0
+    slip_v = wr - vx if saturated else 0.0
     sec_f = fx_net * slip_v / (slip_v * slip_v + 1e-18) if fx_net * slip_v > 0.0 else 0.0
     if sec_f > c_x:
         c_x = min(sec_f, kn.SECANT_CAP)
