@@ -34,7 +34,10 @@ DEMO_ELAPSED_S = {"A": 147.584, "B": 160.668, "C": 174.988, "D": 178.268}
 #: and 2.5e-5 Wh (D), the times by at most 0.012 s (measured for this change). Digits below
 #: that are integration error, not a result: energy ±5e-4 Wh (0.04 %, 1/80 of the gap the
 #: recommendation rests on, C 1.1425 vs D 1.1848 Wh), time ±0.02 s, mean power ±0.02 W
-#: (5e-4 Wh over ~150 s is 0.012 W).
+#: (5e-4 Wh over ~150 s is 0.012 W). The values are still the 4 ms step's of the integrator before
+#: the drive joints were coupled to the chassis (issue 15 §6); the default 10 ms step of the
+#: coupled one gives 1.2266, 1.2118, 1.1426, 1.1848 Wh and 147.57, 160.66, 174.99, 178.27 s,
+#: and a 1 ms step of it 1.2268, 1.2119, 1.1425, 1.1847 Wh: inside these tolerances.
 ENERGY_TOL_WH = 5e-4
 POWER_TOL_W = 0.02
 ELAPSED_TOL_S = 0.02
