@@ -96,7 +96,7 @@ def slopes() -> None:
 def convergence(result: PipelineResult) -> None:
     terrain = result.planning.terrain
     path = result.planning.candidates[-1].smoothed_xyz_m
-    dts = np.array([0.016, 0.008, 0.004, 0.002, 0.001])
+    dts = np.array([0.020, 0.016, 0.010, 0.008, 0.004, 0.002, 0.001])
     runs = [simulate_path(terrain, path, DynamicsParams().with_sim(dt_s=dt)) for dt in dts]
     e = np.array([r.energy_wh for r in runs])
     t = np.array([r.elapsed_s for r in runs])
