@@ -36,11 +36,11 @@ TOLERANCE = 0.005
 def runs_at(dt_s: float, setup: dict[str, Any]) -> tuple[dict[str, list[Any]], float]:
     """The mobility indices of every candidate × soil at ``dt_s``, and the CPU s per run."""
     params = setup["params"].with_sim(dt_s=dt_s)
+    terrain, soils = setup["terrain"], setup["soils"]
     t0 = time.process_time()
     out = {
-        label: [mobility_index(r) for r in simulate_batch(setup["terrain"], path, params, soils)]
+        label: [mobility_index(r) for r in simulate_batch(terrain, path, params, soils)]
         for label, path in setup["paths"].items()
-        for soils in [setup["soils"]]
     }
     n = sum(len(v) for v in out.values())
     return out, (time.process_time() - t0) / n
@@ -81,8 +81,10 @@ def one_set(seed: int, draws: int) -> None:
         f"draws, seed {seed}) = {n_runs} runs per step; against dt {REFERENCE_S * 1e3:g} ms"
     )
     ref, cpu_ref = runs_at(REFERENCE_S, s)
-    print(f"| dt ms | CPU ms/run | outcome diffs | worst energy | worst time | worst max slip "
-          f"| worst max roll ° | worst max pitch ° |")  # fmt: skip
+    print(
+        "| dt ms | CPU ms/run | outcome diffs | worst energy | worst time | worst max slip "
+        "| worst max roll ° | worst max pitch ° |"
+    )
     print("|---|---|---|---|---|---|---|---|")
     print(f"| {REFERENCE_S * 1e3:g} | {cpu_ref * 1e3:.0f} | reference | | | | | |")
     default = DynamicsParams().sim.dt_s
