@@ -40,7 +40,7 @@ import httpx
 
 from bench.bench_service import Service, wait_done
 from bench.step_pieces import step_pieces
-from roverpath.dynamics import simulate_batch
+from roverpath.dynamics import DynamicsParams, simulate_batch
 from roverpath.evaluation import mobility_index
 from roverpath.evaluation.sensitivity import SensitivitySpec
 from roverpath.pipeline import run_pipeline
@@ -200,14 +200,18 @@ def through_api() -> float:
 
 
 #: Calls of each piece per step of a driving run: 4 wheels, each 1 + 2/10 wheel-model calls
-#: (the finite-difference derivatives every 10 steps); the follower every 5th step (20 ms).
+#: (the finite-difference derivatives every 10 steps); the follower every 20 ms (every 2nd
+#: step at the default 10 ms).
+_STEPS_PER_TICK = max(
+    1, round(DynamicsParams().follower.control_period_s / DynamicsParams().sim.dt_s)
+)
 PER_STEP = {
     "wheel model, direct": 4.8,
     "wheel model, table": 4.8,
     "terrain, one wheel": 4.0,
     "6 × 6 solve": 1.0,
     "slip kinematics, one wheel": 4.0,
-    "path follower tick": 0.2,
+    "path follower tick": 1.0 / _STEPS_PER_TICK,
 }
 
 
