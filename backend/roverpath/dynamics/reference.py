@@ -21,11 +21,16 @@ One step (dt):
    ``low_speed_m_s``), terramechanics forces, normal damping, stiction fade, and the damping
    coefficients of the linearly implicit step (slip derivatives refreshed every
    ``jacobian_every`` steps);
-4. drive joints: PI on the wheel rate, implicit in the new rate, torque-limited;
-5. chassis loads: gravity, the wheel forces (Fx, Fz at the hub, Fy at the contact point), the
-   drive-torque reactions, the steering scrub reaction, the gyroscopic moment;
-6. linearly implicit Euler: (M + dt·Σ c·g gᵀ)·Δu = dt·(F, M), g = (e, r × e) for each damped
-   direction e of each wheel;
+4. drive joints: PI on the wheel rate, implicit in the new rate and linear in the hub's
+   change of speed Δv_x along the wheel (ω' = ω + Δω₀ + κ_ω·Δv_x, τ = τ₀ + κ_τ·Δv_x),
+   torque-limited;
+5. chassis loads: gravity, the wheel forces (Fx at the new wheel rate and Fz at the hub, Fy at
+   the contact point), the drive-torque reactions, the steering scrub reaction, the
+   gyroscopic moment;
+6. linearly implicit Euler with the wheels' spin eliminated: (M + dt·Σ c·g gᵀ +
+   dt·Σ κ_τ·(0, a) g_xᵀ)·Δu = dt·(F, M), g = (e, r × e) for each damped direction e of each
+   wheel, c_x in series with the wheel's spin; then each wheel's ω', τ and integrator from its
+   Δv_x = g_xᵀΔu;
 7. positions and attitude from the new velocities (symplectic Euler; quaternion exponential).
 
 References: G. Ishigami, A. Miwa, K. Nagatani, K. Yoshida, "Terramechanics-Based Model for
