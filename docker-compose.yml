@@ -65,9 +65,9 @@ services:
     <<: *roverpath
     # no ports and no container name, so `--scale worker=N` can start N of them
     command: ["roverpath", "worker", "--concurrency", "2"]
-    # on one host, the jobs give way to the api: inside the container they run under SCHED_IDLE
-    # (ROVERPATH_WORKER_CPU_POLICY), but each container is a CPU group of its own, weighed
-    # against the api's group by its weight; 64 against the default 1024
+    # on one host, the jobs give way to the api: inside the container they run under SCHED_BATCH
+    # at niceness 19 (ROVERPATH_WORKER_CPU_POLICY, ROVERPATH_WORKER_NICE), but each container is
+    # a CPU group of its own, weighed against the api's group by its weight; 64 against 1024
     cpu_shares: 64
     # healthy while this container's worker has a live heartbeat in Redis
     healthcheck:

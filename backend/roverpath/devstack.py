@@ -225,7 +225,7 @@ def _parser() -> argparse.ArgumentParser:
         "--api-processes",
         type=int,
         default=2,
-        help="API processes on the one port (2: with the workers' jobs under SCHED_IDLE, status "
+        help="API processes on the one port (2: with the workers' jobs under SCHED_BATCH, status "
         "reads keep up while both worker processes simulate; docs/operations.md)",
     )
     p.add_argument("--data-dir", type=Path, default=None, help="Redis data and the logs")

@@ -155,19 +155,19 @@ class Settings(BaseSettings):
         default=120.0, ge=0, description="Margin on top of the time limits before reaping."
     )
     worker_nice: int = Field(
-        default=10,
+        default=19,
         ge=0,
         le=19,
         description="Niceness of the worker processes that run jobs: on a machine shared with "
         "the API, jobs yield the CPU to requests (0: same priority).",
     )
     worker_cpu_policy: Literal["idle", "batch", "normal"] = Field(
-        default="idle",
-        description="Scheduling policy of the worker processes that run jobs: 'idle' "
-        "(SCHED_IDLE: jobs run on the CPU that the API and Redis leave free, and a request "
-        "takes a core at once), 'batch' (SCHED_BATCH at the worker's niceness) or 'normal' "
-        "(the ordinary policy at the worker's niceness); roverpath/jobs/priority.py says when "
-        "to choose which.",
+        default="batch",
+        description="Scheduling policy of the worker processes that run jobs, at the worker's "
+        "niceness: 'batch' (SCHED_BATCH: a woken request takes the core at once, and a job "
+        "keeps a small share against other CPU-bound work), 'idle' (SCHED_IDLE: jobs run only "
+        "on CPU nothing else wants) or 'normal'; roverpath/jobs/priority.py says when to "
+        "choose which.",
     )
     # upload parsing: every uploaded file and fractal terrain is made in a confined child
     parse_concurrency: int = Field(

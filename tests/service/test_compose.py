@@ -175,7 +175,7 @@ def test_every_long_running_service_has_a_health_check_the_cli_has(name: str) ->
 
 def test_on_one_host_the_workers_give_way_to_the_api() -> None:
     services = compose()["services"]
-    # a container is a CPU group of its own: SCHED_IDLE inside it does not lower its weight
+    # a container is a CPU group of its own: the jobs' policy inside it does not lower its weight
     # against the api's group, so its weight is set below the default 1024
     assert services["worker"]["cpu_shares"] < 1024 // 8
     assert "cpu_shares" not in services["api"]

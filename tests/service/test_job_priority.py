@@ -2,8 +2,8 @@
 
 Each policy is applied in a child process of its own (a process cannot raise its priority back),
 and the session's real worker is checked for the default: its pool processes, which run the
-jobs, under ``SCHED_IDLE``; its main process, which keeps the heartbeat and the leases, under
-the ordinary policy at niceness 0.
+jobs, under ``SCHED_BATCH`` at niceness 19; its main process, which keeps the heartbeat and the
+leases, under the ordinary policy at the niceness it was started with.
 """
 
 from __future__ import annotations
@@ -11,6 +11,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import sys
+import time
 from multiprocessing.connection import Connection
 
 import psutil
@@ -61,7 +62,7 @@ def test_each_policy_sets_its_scheduler_and_the_niceness(
 
 
 def test_the_default_policy_is_idle_and_an_unknown_one_is_refused() -> None:
-    assert Settings().worker_cpu_policy == "idle"
+    assert (Settings().worker_cpu_policy, Settings().worker_nice) == ("batch", 19)
     with pytest.raises(ValueError, match="worker_cpu_policy"):
         Settings(worker_cpu_policy="realtime")  # type: ignore[arg-type]
 
@@ -75,14 +76,21 @@ def _worker_processes(stack: ServiceStack) -> tuple[psutil.Process, list[psutil.
     return mains[0], [p for p in tagged if p.ppid() == mains[0].pid]
 
 
-def test_the_real_workers_jobs_run_under_sched_idle_and_its_main_process_does_not(
+def test_the_real_workers_jobs_run_under_sched_batch_and_its_main_process_does_not(
     stack: ServiceStack,
 ) -> None:
-    main, pool = _worker_processes(stack)
-    assert len(pool) == 2  # the session's worker runs --concurrency=2
+    # the session's worker runs --concurrency=2; a pool process that a test killed is replaced
+    deadline = time.monotonic() + 60
+    while True:
+        main, pool = _worker_processes(stack)
+        if len(pool) == 2 or time.monotonic() > deadline:
+            break
+        time.sleep(0.2)
+    assert len(pool) == 2, pool
     for process in pool:
-        assert os.sched_getscheduler(process.pid) == os.SCHED_IDLE, process
+        assert os.sched_getscheduler(process.pid) == os.SCHED_BATCH, process
+        assert process.nice() == 19
     assert os.sched_getscheduler(main.pid) == os.SCHED_OTHER
     assert main.nice() == os.nice(0)
     log = (stack.logs / "worker.log").read_text(errors="replace")
-    assert log.count("runs under SCHED_IDLE") >= 2, log[-2000:]
+    assert log.count("runs under SCHED_BATCH, nice 19") >= 2, log[-2000:]
