@@ -406,7 +406,7 @@ class SimulationOptions(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     dt_s: FiniteFloat | None = Field(
-        default=None, ge=1e-4, le=0.02, description="integration time step (0.010 s)"
+        default=None, ge=1e-4, le=0.02, description="integration time step (0.005 s)"
     )
     output_hz: FiniteFloat | None = Field(
         default=None, ge=10, le=1000, description="recording rate, at most 1/dt_s (10 Hz)"

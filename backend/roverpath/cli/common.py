@@ -161,7 +161,7 @@ def refuse_window_without_dem(args: argparse.Namespace) -> None:
 
 def add_simulation_arguments(p: argparse.ArgumentParser) -> None:
     """The simulation's options: time step, driving speed, wheel model."""
-    p.add_argument("--dt-s", type=float, default=None, help="simulation time step (0.010 s)")
+    p.add_argument("--dt-s", type=float, default=None, help="simulation time step (0.005 s)")
     p.add_argument("--speed-m-s", type=float, default=None, help="driving speed (0.06 m/s)")
     p.add_argument(
         "--wheel-model",
