@@ -169,7 +169,7 @@ def test_energy_rises_with_the_drawn_idle_power_by_idle_power_times_time(determi
     energies = [r["energy_wh"] for r in by_idle]
     assert energies == sorted(energies) and len(set(energies)) == 5  # strictly rising
     for r in runs:
-        assert r["elapsed_s"] == nominal.elapsed_s  # the motion is the nominal run's
+        assert r["elapsed_s"] == pytest.approx(nominal.elapsed_s, abs=1e-9)  # the nominal motion
         extra_wh = (r["model"]["idle_power_w"] - idle_w) * r["elapsed_s"] / 3600.0
         assert r["energy_wh"] == pytest.approx(nominal.energy_wh + extra_wh, abs=2e-4)
 

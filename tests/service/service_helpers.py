@@ -191,3 +191,17 @@ def scratch_prefix(redis_url: str, kind: str) -> Iterator[str]:
     for key in client.scan_iter(match=f"{name}:*", count=500):
         client.delete(key)
     client.close()
+
+
+def quiet_fingerprint(store: Any, timeout_s: float = 60.0) -> Any:
+    """The store's fingerprint once it has stopped changing (two reads 0.5 s apart agree):
+    jobs of earlier tests may still be finishing in the session's worker."""
+    deadline = time.monotonic() + timeout_s
+    before = store.fingerprint()
+    while time.monotonic() < deadline:
+        time.sleep(0.5)
+        now = store.fingerprint()
+        if now == before:
+            return now
+        before = now
+    return before

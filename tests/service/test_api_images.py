@@ -15,7 +15,7 @@ import rasterio
 from PIL import Image
 from rasterio.crs import CRS
 from rasterio.transform import from_origin
-from service_helpers import assert_problem, upload
+from service_helpers import assert_problem, quiet_fingerprint, upload
 
 from roverpath.terrain import make_terrain, write_dem
 from roverpath.terrain.decimate import decimate
@@ -74,7 +74,7 @@ def utm_terrain(stack: Any, tmp_path_factory: pytest.TempPathFactory) -> dict[st
 
 @pytest.fixture()
 def unchanged(stack: Any) -> Iterator[None]:
-    before = stack.store.fingerprint()
+    before = quiet_fingerprint(stack.store)
     yield
     assert stack.store.fingerprint() == before, "a refused request changed the store"
 
