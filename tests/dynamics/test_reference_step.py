@@ -122,24 +122,23 @@ def test_reference_with_the_direct_wheel_model_stays_close_to_the_compiled_run()
 @pytest.mark.parametrize(
     ("other", "tolerance"),
     [
-        # two loose soils (static sinkage 16 and 17.5 mm): round-off, as for one soil
+        # two loose soils (static sinkage 16 and 17.5 mm)
         ("dry-sand", 1e-12),
-        # firm LETE sand (1.7 mm) beside the loose simulant: a wheel in a 17 mm rut reaching
-        # the firm stripe meets twenty times its load and hops, and the contact switching on
-        # and off amplifies round-off: the reference itself, started 1e-13 m apart, parts by
-        # 6e-4 within these 3 s (a chaotic stretch, not a model difference), so the two
-        # trajectories are not compared here; each step is, from the reference's state
-        ("lete-sand", None),
+        # firm LETE sand (1.7 mm) beside the loose simulant: the wheels ride from the firm
+        # soil into the loose soil's rut and out of it again (blended over a cell, so no hop)
+        ("lete-sand", 1e-12),
     ],
 )
 def test_compiled_step_follows_the_reference_step_on_a_two_soil_map(
-    other: str, tolerance: float | None
+    other: str, tolerance: float
 ) -> None:
     # Stripes two cells (0.32 m) wide of two soils across the path: over three seconds every
-    # wheel crosses soil boundaries, and the two steps must agree (same per-wheel class lookup,
-    # same soil rows): each step taken by the kernel from the reference's state lands on the
-    # reference's next state to round-off, and (where round-off is not amplified) the two
-    # whole trajectories agree.
+    # wheel crosses soil boundaries, and the two steps must agree (same soil blend under each
+    # wheel, same soil rows): each step taken by the kernel from the reference's state lands
+    # on the reference's next state to round-off, and the two whole trajectories agree. The
+    # rover starts at the first (firmer) soil's sinkage: wheels over the looser soil sink
+    # into it, where a start at the looser soil's sinkage would push the wheels over firm
+    # soil out of a rut they never made.
     terrain = default_demo_terrain()
     params = DynamicsParams()
     soils = (soil_preset(other), soil_preset("lunar-regolith-simulant"))
@@ -147,7 +146,7 @@ def test_compiled_step_follows_the_reference_step_on_a_two_soil_map(
         ((np.arange(terrain.cols) // 2) % 2)[None, :].repeat(terrain.rows, axis=0), np.uint8
     )
     table, nodes, weights = soil_table(soils, params)
-    x = initial_state(params, terrain, np.array([[1.5, 1.5, 0.0], [3.0, 2.0, 0.0]]), soils[1])
+    x = initial_state(params, terrain, np.array([[1.5, 1.5, 0.0], [3.0, 2.0, 0.0]]), soils[0])
     R = np.empty((3, 3))
     kn.rotation_from_quaternion(x[kn.S_Q : kn.S_Q + 4], R)
     x[kn.S_V : kn.S_V + 3] = 0.06 * R[:, 0]
@@ -187,17 +186,17 @@ def test_compiled_step_follows_the_reference_step_on_a_two_soil_map(
             from_ref, np.zeros((kn.N_DIAG, 4)),
         )  # fmt: skip
         state, wheels = ref.step(model, state, control)
-        seen.add(tuple(model.soil_at(*w.contact_world_m[:2])[0] for w in wheels))
+        seen.add(tuple(model.soil_at(*w.contact_world_m[:2]) for w in wheels))
         step_gap = np.abs(state.to_vector() - from_ref) / (1.0 + np.abs(from_ref))
         worst_step = max(worst_step, float(step_gap[: kn.S_JAC].max()))
         gap = np.abs(state.to_vector() - x) / (1.0 + np.abs(x))
         worst = max(worst, float(gap[: kn.S_JAC].max()))
-    # one step of each from the same state: the two sum the same terms in other orders, which
-    # at the firm sand's stiff contact reaches about 1e-12 relative (1.05e-12 seen at 5 ms)
-    assert worst_step < 1e-11
-    if tolerance is not None:
-        assert worst < tolerance
-    assert x[kn.S_P] > 1.55  # it did drive: at least 5 cm from x = 1.5 m
+    # one step of each from the same state, and the whole runs: round-off (6e-15 and 5e-14
+    # seen on the LETE stripes; before the blend, a wheel in the rut reaching a firm cell met
+    # twenty times its load, hopped, and the runs parted chaotically)
+    assert worst_step < 1e-12
+    assert worst < tolerance
+    assert x[kn.S_P] > 1.6  # it did drive: at least 10 cm from x = 1.5 m
     # both soils were under the wheels, and under different wheels at once
     assert any(0 in c and 1 in c for c in seen)
     assert {c for cs in seen for c in cs} == {0, 1}

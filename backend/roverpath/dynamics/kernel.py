@@ -323,6 +323,109 @@ def soil_class_at(classes: npt.NDArray[np.uint8], d: float, x: float, y: float) 
     return int(classes[r, c])
 
 
+#: The soils under a contact point: (class a, b, c, d, weight a, b, c, d) of
+#: :func:`soil_mix_at`, distinct classes with their summed weights (unused ones weigh 0).
+SoilMix = tuple[int, int, int, int, float, float, float, float]
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _grid_cell(f: float, n: int) -> tuple[int, int, float]:
+    """(lower node, upper node, fraction) of grid coordinate ``f`` on ``n`` nodes, clamped to
+    the grid (a NaN coordinate gives the first node)."""
+    if not f > 0.0:
+        return 0, 0, 0.0
+    if f >= n - 1:
+        return n - 1, n - 1, 0.0
+    i = int(f)  # f > 0: truncation is the floor
+    return i, i + 1, f - i
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def soil_mix_at(classes: npt.NDArray[np.uint8], d: float, x: float, y: float) -> SoilMix:
+    """The soils under DEM-frame (x, y): the classes of the four cells around it with their
+    bilinear weights, the weights of equal classes summed onto the first of them.
+
+    Same convention as :func:`terrain_height` (cell [row, col] centred at x = col·d,
+    y = (rows − 1 − row)·d, clamped to the grid). Between two cell centres of different
+    soils the wheel's forces blend linearly from one soil's to the other's over one cell,
+    where a nearest-cell lookup would switch them at once: a wheel in a loose soil's rut
+    reaching a firm cell met the firm soil's force at that sinkage, many times its load, in
+    one step (docs/dynamics.md, "Soil maps"). A 1×1 grid, or four equal classes, give one
+    class of weight exactly 1.
+    """
+    rows, cols = classes.shape
+    r0, r1, a = _grid_cell((rows - 1) - y / d, rows)
+    c0, c1, b = _grid_cell(x / d, cols)
+    ca, cb = int(classes[r0, c0]), int(classes[r0, c1])
+    cc, cd = int(classes[r1, c0]), int(classes[r1, c1])
+    if ca == cb and ca == cc and ca == cd:
+        return ca, ca, ca, ca, 1.0, 0.0, 0.0, 0.0
+    wa, wb = (1.0 - a) * (1.0 - b), (1.0 - a) * b
+    wc, wd = a * (1.0 - b), a * b
+    if cb == ca:
+        wa, wb = wa + wb, 0.0
+    if cc == ca:
+        wa, wc = wa + wc, 0.0
+    elif cc == cb and wb > 0.0:
+        wb, wc = wb + wc, 0.0
+    if cd == ca:
+        wa, wd = wa + wd, 0.0
+    elif cd == cb and wb > 0.0:
+        wb, wd = wb + wd, 0.0
+    elif cd == cc and wc > 0.0:
+        wc, wd = wc + wd, 0.0
+    return ca, cb, cc, cd, wa, wb, wc, wd
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def soil_value(soils: FloatArray, mix: SoilMix, column: int) -> float:
+    """A soil parameter (``P_*`` column of the soil table) blended over ``mix``."""
+    ca, cb, cc, cd, wa, wb, wc, wd = mix
+    if wa == 1.0:
+        return soils[ca, column]
+    acc = wa * soils[ca, column]
+    if wb > 0.0:
+        acc += wb * soils[cb, column]
+    if wc > 0.0:
+        acc += wc * soils[cc, column]
+    if wd > 0.0:
+        acc += wd * soils[cd, column]
+    return acc
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def mixed_forces(
+    soils: FloatArray,
+    nodes: FloatArray,
+    weights: FloatArray,
+    values: FloatArray,
+    filled: npt.NDArray[np.uint8],
+    mix: SoilMix,
+    sinkage_m: float,
+    slip_ratio: float,
+    slip_angle_rad: float,
+    direction: float,
+) -> tuple[float, float, float, float]:
+    """(Fx, Fy, Fz, T) of a wheel over the soils of ``mix``: each soil's
+    :func:`~roverpath.terramechanics.table.tabled_forces`, weighted."""
+    ca, cb, cc, cd, wa, wb, wc, wd = mix
+    fx, fy, fz, tq = tabled_forces(
+        soils, ca, nodes, weights, values, filled, ca, sinkage_m, slip_ratio, slip_angle_rad,
+        direction,
+    )  # fmt: skip
+    if wa == 1.0:
+        return fx, fy, fz, tq
+    fx, fy, fz, tq = wa * fx, wa * fy, wa * fz, wa * tq
+    for c, w in ((cb, wb), (cc, wc), (cd, wd)):
+        if w > 0.0:
+            gx, gy, gz, gt = tabled_forces(
+                soils, c, nodes, weights, values, filled, c, sinkage_m, slip_ratio,
+                slip_angle_rad, direction,
+            )  # fmt: skip
+            fx, fy, fz, tq = fx + w * gx, fy + w * gy, fz + w * gz, tq + w * gt
+    return fx, fy, fz, tq
+
+
 @numba.njit(cache=True, error_model="numpy", inline="always")
 def motor_power_w(k: FloatArray, at: int, torque_nm: float, rate_rad_s: float) -> float:
     """Electrical power max(0, V·I) of one geared DC motor at joint torque and rate (no idle)."""
@@ -536,7 +639,7 @@ def step_core(
         cx, cy, cz = hubx - r * ex / en, huby - r * ey / en, hubz - r * ez / en
         zt = terrain_height(dem, d, cx, cy)
         h = (zt - cz) * nz
-        row = soil_class_at(soil_classes, d, cx, cy)  # the soil under this wheel
+        mix = soil_mix_at(soil_classes, d, cx, cy)  # the soils under this wheel
         # --- velocities in the wheel's terrain frame ------------------------------------------
         c0, c1, c2 = _cross(wx0, wy0, wz0, rx, ry, rz)
         vhx, vhy, vhz = vx0 + c0, vy0 + c1, vz0 + c2
@@ -560,20 +663,20 @@ def step_core(
             s, beta, direction, fade, ds_dw, ds_dvx, db_dvy = slip_regularised(
                 r * omega, vxw, vyw, v_low
             )
-            fx, fy, fz, tq = tabled_forces(
-                soils, row, nodes, weights, values, filled, row, h, s, beta, direction
+            fx, fy, fz, tq = mixed_forces(
+                soils, nodes, weights, values, filled, mix, h, s, beta, direction
             )
             # a wheel whose rim or hub is slow (starting, or spinning on a crawling hub)
             # refreshes its slip derivatives every step: there s = Δv/v and β = atan(v_y/…)
             # swing fast and a frozen derivative would under-damp the implicit step
             if refresh or min(abs(r * omega), abs(vxw)) < SLOW_FACTOR * v_low:
                 s2 = s + k[K_DS] if s + k[K_DS] <= 1.0 else s - k[K_DS]
-                fx2, _, _, tq2 = tabled_forces(
-                    soils, row, nodes, weights, values, filled, row, h, s2, beta, direction
+                fx2, _, _, tq2 = mixed_forces(
+                    soils, nodes, weights, values, filled, mix, h, s2, beta, direction
                 )
                 b2 = beta + k[K_DB] if beta + k[K_DB] <= 0.5 * math.pi else beta - k[K_DB]
-                _, fy3, _, _ = tabled_forces(
-                    soils, row, nodes, weights, values, filled, row, h, s, b2, direction
+                _, fy3, _, _ = mixed_forces(
+                    soils, nodes, weights, values, filled, mix, h, s, b2, direction
                 )
                 j_fx = (fx2 - fx) / (s2 - s)
                 j_tq = (tq2 - tq) / (s2 - s)
@@ -588,8 +691,8 @@ def step_core(
                 da = 1.0 if wr > 0.0 else -1.0
                 fxa, fya, fza, tqa = fx, fy, fz, tq  # the spinning branch, as computed
                 beta_b = -da * math.atan(vyw / wv)  # travelling with the hub, wheel "locked"
-                fxb, fyb, fzb, tqb = tabled_forces(
-                    soils, row, nodes, weights, values, filled, row, h, -1.0, beta_b, -da
+                fxb, fyb, fzb, tqb = mixed_forces(
+                    soils, nodes, weights, values, filled, mix, h, -1.0, beta_b, -da
                 )
                 fx = (1.0 - wb) * fxa + wb * fxb
                 fy = (1.0 - wb) * fya + wb * fyb
@@ -677,7 +780,7 @@ def step_core(
         diag[D_KAPPA_TORQUE, i] = kappa_t
         # --- steering torque: joint inertia plus the soil's scrub torque ----------------------
         scrub = (
-            soils[row, P_TAN_PHI] * fz * k[K_WIDTH] / 4.0 * math.tanh(rate_new / k[K_SCRUB_RATE])
+            soil_value(soils, mix, P_TAN_PHI) * fz * k[K_WIDTH] / 4.0 * math.tanh(rate_new / k[K_SCRUB_RATE])
         )
         steer_torque = k[K_STEER_J] * (rate_new - xs[cur, S_STEER_RATE + i]) / dt + scrub
         # --- forces and moments on the chassis -----------------------------------------------

@@ -169,7 +169,7 @@ class SimSettings:
     (Fz above ``loaded_fraction`` of the static load); docs/dynamics.md says why.
     """
 
-    dt_s: float = 0.005
+    dt_s: float = 0.010
     output_hz: float = 10.0
     settle_s: float = 1.0
     initial_sinkage_m: float | None = None

@@ -16,7 +16,8 @@ One step (dt):
 1. attitude R_world_body from the quaternion;
 2. steering servos: rate-limited position loop to the commanded angles;
 3. wheel contact: terrain normal at the hub, lowest rim point, penetration along the normal,
-   the soil of the cell under the contact point (one soil, or a soil map's class),
+   the soils under the contact point (one soil; or a soil map's four cells around it,
+   their forces and tan φ blended with bilinear weights),
    velocities in the wheel's terrain frame, slip ratio and slip angle (regularised below
    ``low_speed_m_s``), terramechanics forces, normal damping, stiction fade, and the damping
    coefficients of the linearly implicit step (slip derivatives refreshed every
@@ -66,17 +67,19 @@ def _height(dem: FloatArray, d: float, x_m: float, y_m: float) -> float:
 _normal = kn.terrain_normal.py_func
 _slip = kn.slip_regularised.py_func
 _soil_class = kn.soil_class_at.py_func
+_soil_mix = kn.soil_mix_at.py_func
 
 
 @dataclass(frozen=True, eq=False)
 class Model:
-    """What a step needs besides the state: parameters, terrain and the wheel–soil forces
-    ``forces(sinkage_m, slip_ratio, slip_angle_rad, direction) -> (fx, fy, fz, torque)`` with
-    the soil's tan φ (for the steering scrub).
+    """What a step needs besides the state: parameters, terrain and, per soil, the wheel–soil
+    forces ``forces(sinkage_m, slip_ratio, slip_angle_rad, direction) -> (fx, fy, fz,
+    torque)`` and tan φ (the steering scrub).
 
     One soil: ``forces`` and ``tan_phi`` are a function and a number. A soil map: they are
-    sequences, one entry per soil, and ``soil_classes`` is the ``(rows, cols)`` grid of indices
-    into them on the DEM's cells (:meth:`roverpath.terrain.soil_map.SoilMap.table`).
+    sequences, one entry per soil, and ``soil_classes`` is the ``(rows, cols)``
+    grid of indices into them on the DEM's cells
+    (:meth:`roverpath.terrain.soil_map.SoilMap.table`).
     """
 
     params: DynamicsParams
@@ -85,14 +88,47 @@ class Model:
     tan_phi: float | Sequence[float]
     soil_classes: npt.NDArray[np.uint8] | None = None
 
-    def soil_at(self, x_m: float, y_m: float) -> tuple[int, WheelForceFn, float]:
-        """(soil index, forces, tan φ) of the cell nearest to (x, y), clamped to the map."""
+    def soil_at(self, x_m: float, y_m: float) -> int:
+        """The soil index of the cell nearest to (x, y), clamped to the map (0: one soil)."""
+        if self.soil_classes is None:
+            return 0
+        return int(_soil_class(self.soil_classes, self.terrain.resolution_m, x_m, y_m))
+
+    def soil_mix(self, x_m: float, y_m: float) -> list[tuple[float, int]]:
+        """(weight, soil index) of the soils under (x, y): the four cells around it, bilinear
+        weights, equal soils summed (:func:`roverpath.dynamics.kernel.soil_mix_at`), in the
+        kernel's order, zero weights dropped."""
+        if self.soil_classes is None:
+            return [(1.0, 0)]
+        mix = _soil_mix(self.soil_classes, self.terrain.resolution_m, x_m, y_m)
+        return [(w, c) for c, w in zip(mix[:4], mix[4:], strict=True) if w > 0.0]
+
+    def blended(self, mix: list[tuple[float, int]]) -> tuple[WheelForceFn, float]:
+        """(forces, tan φ) of the soils of ``mix``, each weighted by its share."""
         if self.soil_classes is None:
             assert callable(self.forces) and isinstance(self.tan_phi, float | int)
-            return 0, self.forces, float(self.tan_phi)
+            return self.forces, float(self.tan_phi)
         assert not callable(self.forces) and not isinstance(self.tan_phi, float | int)
-        i = _soil_class(self.soil_classes, self.terrain.resolution_m, x_m, y_m)
-        return i, self.forces[i], float(self.tan_phi[i])
+        fns, tan_phis = self.forces, self.tan_phi
+        if mix[0][0] == 1.0:  # one soil (the kernel's shortcut, unweighted)
+            c = mix[0][1]
+            return fns[c], float(tan_phis[c])
+
+        def forces(h: float, s: float, b: float, d: float) -> tuple[float, float, float, float]:
+            w0, c0 = mix[0]
+            fx, fy, fz, tq = (w0 * f for f in fns[c0](h, s, b, d))
+            for w, c in mix[1:]:
+                gx, gy, gz, gt = fns[c](h, s, b, d)
+                fx, fy, fz, tq = fx + w * gx, fy + w * gy, fz + w * gz, tq + w * gt
+            return fx, fy, fz, tq
+
+        def weighted(values: Sequence[float]) -> float:
+            acc = mix[0][0] * values[mix[0][1]]
+            for w, c in mix[1:]:
+                acc += w * values[c]
+            return float(acc)
+
+        return forces, weighted(tan_phis)
 
 
 @dataclass(frozen=True, eq=False)
@@ -201,7 +237,7 @@ def wheel_contact(m: Model, x: State, R: FloatArray, i: int) -> Wheel:
     down = n - n.dot(axle) * axle
     contact = hub - r * down / np.linalg.norm(down)
     h = (_height(dem, d, contact[0], contact[1]) - contact[2]) * n[2]
-    _, forces, tan_phi = m.soil_at(contact[0], contact[1])
+    forces, tan_phi = m.blended(m.soil_mix(contact[0], contact[1]))
     v_hub = x.v_world_m_s + np.cross(x.w_world_rad_s, r_w)
     x_w = heading - heading.dot(n) * n
     x_w /= np.linalg.norm(x_w)
