@@ -116,3 +116,33 @@ def test_a_soil_map_of_another_grid_is_refused() -> None:
     small = plane(cols=40)
     with pytest.raises(InputError, match="same grid"):
         simulate_path(plane(), east(1.0), soil_map=uniform_soil_map(small, FIRM))
+
+
+def test_a_wheel_climbs_out_of_the_loose_soils_rut_onto_firm_soil_without_a_kick() -> None:
+    # loose west, firm east: each wheel arrives at the boundary sunk ~17 mm into the loose
+    # simulant, where firm LETE sand (static sinkage 1.7 mm) would bear twenty times the load.
+    # The soils blend over the cell between the two centres, so the wheel rises out of the
+    # rut as the firm soil's share grows: the normal force stays near the load, the attitude
+    # near level, and the run does not depend on the step (with a nearest-cell switch the
+    # force jumped within one step and the rover hopped)
+    terrain = plane()
+    soil_map = _east_west_map(terrain, LOOSE, FIRM)
+    load_n = DynamicsParams().rover.mass_kg * DynamicsParams().body.gravity_m_s2 / 4
+    runs = {
+        dt: simulate_path(terrain, east(4.0), DynamicsParams().with_sim(dt_s=dt), soil_map=soil_map)
+        for dt in (0.005, 0.010)
+    }
+    for run in runs.values():
+        assert run.status == "reached"
+        t = run.column("t_s")
+        crossing = (t > 4.0) & (np.abs(run.column("x_m") - BOUNDARY_X_M) < 0.6)
+        assert crossing.sum() > 50
+        fz = np.stack([run.column(f"fz_n_{i}") for i in range(4)])[:, crossing]
+        assert fz.max() < 2.0 * load_n
+        assert np.abs(run.column("pitch_deg")[crossing]).max() < 2.0
+        assert np.abs(run.column("roll_deg")[crossing]).max() < 0.5
+        # and on the firm side the wheels ride at the firm soil's sinkage again
+        past = run.column("x_m") > BOUNDARY_X_M + HALF_WHEELBASE_M + 0.3
+        sink = run.column("sinkage_m_2")[past]
+        assert np.median(sink) == pytest.approx(soil_costs((FIRM,))[FIRM].sinkage_m, rel=0.1)
+    assert runs[0.010].energy_wh == pytest.approx(runs[0.005].energy_wh, rel=0.005)

@@ -780,7 +780,11 @@ def step_core(
         diag[D_KAPPA_TORQUE, i] = kappa_t
         # --- steering torque: joint inertia plus the soil's scrub torque ----------------------
         scrub = (
-            soil_value(soils, mix, P_TAN_PHI) * fz * k[K_WIDTH] / 4.0 * math.tanh(rate_new / k[K_SCRUB_RATE])
+            soil_value(soils, mix, P_TAN_PHI)
+            * fz
+            * k[K_WIDTH]
+            / 4.0
+            * math.tanh(rate_new / k[K_SCRUB_RATE])
         )
         steer_torque = k[K_STEER_J] * (rate_new - xs[cur, S_STEER_RATE + i]) / dt + scrub
         # --- forces and moments on the chassis -----------------------------------------------

@@ -294,8 +294,13 @@ class _Course:
                     f"is {terrain.rows}×{terrain.cols}; they must have the same grid.",
                     field="soil_map",
                 )
-            classes, legend = soil_map.table()
-            names = tuple(legend)
+            rows_of, legend = soil_map.table()
+            # one table row per distinct soil name: classes of one soil are one soil to the
+            # kernel's blend (:func:`kn.soil_mix_at` sums equal rows), so a wheel between
+            # two of them evaluates that soil once, unweighted, as on a uniform map
+            names = tuple(dict.fromkeys(legend))
+            lut = np.array([names.index(n) for n in legend], dtype=np.uint8)
+            classes = np.ascontiguousarray(lut[rows_of])
             start_name = soil_map.soil_name_at_xy(float(path[0, 0]), float(path[0, 1]))
         dem = np.ascontiguousarray(terrain.elevation_m, dtype=np.float64)
         return cls(terrain, path, cum, float(cum[-1]), dem, soil_map, classes, names, start_name)
