@@ -779,13 +779,10 @@ def step_core(
         diag[D_KAPPA_SPIN, i] = kappa_w
         diag[D_KAPPA_TORQUE, i] = kappa_t
         # --- steering torque: joint inertia plus the soil's scrub torque ----------------------
-        scrub = (
-            soil_value(soils, mix, P_TAN_PHI)
-            * fz
-            * k[K_WIDTH]
-            / 4.0
-            * math.tanh(rate_new / k[K_SCRUB_RATE])
-        )
+        scrub = 0.0  # tanh(0) = 0: a wheel whose steering is still has no scrub
+        if rate_new != 0.0:
+            tan_phi = soil_value(soils, mix, P_TAN_PHI)
+            scrub = tan_phi * fz * k[K_WIDTH] / 4.0 * math.tanh(rate_new / k[K_SCRUB_RATE])
         steer_torque = k[K_STEER_J] * (rate_new - xs[cur, S_STEER_RATE + i]) / dt + scrub
         # --- forces and moments on the chassis -----------------------------------------------
         # the drawbar pull at the new wheel rate: Fx + ∂Fx/∂ω·Δω₀ now, and its κ_ω·Δv_x part
@@ -936,9 +933,17 @@ def nearest_on_path(
     for j in range(lo, hi + 1):
         sx, sy = path[j + 1, 0] - path[j, 0], path[j + 1, 1] - path[j, 1]
         ll = sx * sx + sy * sy
-        t = 0.0 if ll == 0.0 else ((x - path[j, 0]) * sx + (y - path[j, 1]) * sy) / ll
-        # the first segment extends behind the start (progress negative); none past the goal
-        t = min(max(t, 0.0 if j > 0 else -1e9), 1.0)
+        dot = (x - path[j, 0]) * sx + (y - path[j, 1]) * sy
+        # t = clip(dot/ll, 0, 1); the first segment extends behind the start (progress
+        # negative), none past the goal. Most segments of the window lie wholly behind or
+        # ahead of the point, clipped to 1 or 0: those skip the division (same t, bit for bit:
+        # dot ≥ ll gives dot/ll ≥ 1, and dot ≤ 0 gives dot/ll ≤ 0)
+        if ll == 0.0 or (dot <= 0.0 and j > 0):
+            t = 0.0
+        elif dot >= ll:
+            t = 1.0
+        else:
+            t = min(max(dot / ll, 0.0 if j > 0 else -1e9), 1.0)
         qx, qy = path[j, 0] + t * sx - x, path[j, 1] + t * sy - y
         d2 = qx * qx + qy * qy
         if d2 < best_d2:

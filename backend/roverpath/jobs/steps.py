@@ -265,7 +265,10 @@ def monte_carlo_jobs(store: Store, plan_id: str, labels: list[str]) -> list[tupl
     job = load_plan(store, plan_id)
     if job is None:
         return []
-    chunks = [(label, a, b) for label in labels for a, b in monte_carlo_chunks(job.inputs.samples)]
+    # chunk-major: the candidates' jobs for the same draws follow each other, so a pool
+    # process that takes two of them drives both on the force tables of those draws' soils,
+    # filled once (roverpath.terramechanics.table keeps a process's last tables)
+    chunks = [(label, a, b) for a, b in monte_carlo_chunks(job.inputs.samples) for label in labels]
     # the sensitivity design's rows ride the same machinery, under their own labels
     chunks += [
         (sensitivity_label(label), a, b)
