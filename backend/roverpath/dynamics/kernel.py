@@ -407,14 +407,39 @@ def mixed_forces(
     direction: float,
 ) -> tuple[float, float, float, float]:
     """(Fx, Fy, Fz, T) of a wheel over the soils of ``mix``: each soil's
-    :func:`~roverpath.terramechanics.table.tabled_forces`, weighted."""
+    :func:`~roverpath.terramechanics.table.tabled_forces`, weighted; one soil alone unweighted."""
+    if mix[4] == 1.0:
+        return tabled_forces(
+            soils, mix[0], nodes, weights, values, filled, mix[0], sinkage_m, slip_ratio,
+            slip_angle_rad, direction,
+        )  # fmt: skip
+    return _blended_forces(
+        soils, nodes, weights, values, filled, mix, sinkage_m, slip_ratio, slip_angle_rad,
+        direction,
+    )  # fmt: skip
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _blended_forces(
+    soils: FloatArray,
+    nodes: FloatArray,
+    weights: FloatArray,
+    values: FloatArray,
+    filled: npt.NDArray[np.uint8],
+    mix: SoilMix,
+    sinkage_m: float,
+    slip_ratio: float,
+    slip_angle_rad: float,
+    direction: float,
+) -> tuple[float, float, float, float]:
+    """:func:`mixed_forces` of a wheel between soils: a call, not inlined (a wheel is between
+    soils on few steps, and four inlined copies of the table lookup at each of the step's
+    call sites made every step about a third slower)."""
     ca, cb, cc, cd, wa, wb, wc, wd = mix
     fx, fy, fz, tq = tabled_forces(
         soils, ca, nodes, weights, values, filled, ca, sinkage_m, slip_ratio, slip_angle_rad,
         direction,
     )  # fmt: skip
-    if wa == 1.0:
-        return fx, fy, fz, tq
     fx, fy, fz, tq = wa * fx, wa * fy, wa * fz, wa * tq
     for c, w in ((cb, wb), (cc, wc), (cd, wd)):
         if w > 0.0:
