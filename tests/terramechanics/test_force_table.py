@@ -145,3 +145,32 @@ def test_the_thread_keeps_one_table_per_soil_table() -> None:
     first = tb.tables_for(rows_a, a.nodes)
     assert tb.tables_for(rows_a.copy(), a.nodes)[0] is first[0]
     assert tb.tables_for(rows_b, b.nodes)[0] is not first[0]
+
+
+def test_past_the_cache_size_an_evicted_tables_memory_serves_the_next_soil_as_a_new_table() -> None:
+    # a sweep draws a new soil per run: past CACHE_SIZE soils the least recently used tables
+    # are recycled (flags cleared), and what they then give is the new soil's own values
+    _, m = MODELS[0]
+    tb.clear_cache()
+    point = (0.012, 0.15, 0.004, 1.0)
+    rows = []
+    for i in range(tb.CACHE_SIZE + 3):
+        p = m.params.copy()
+        p[2] *= 1.0 + 0.01 * i  # another modulus: another soil table
+        rows.append(p[None, :])
+    held = [tb.tables_for(r, m.nodes) for r in rows[: tb.CACHE_SIZE]]
+    for values, filled in held:
+        tb.tabled_wheel_forces(rows[0][0], m.nodes, m.weights, values, filled, 0, *point)
+    for k, r in enumerate(rows[tb.CACHE_SIZE :]):
+        values, filled = tb.tables_for(r, m.nodes)
+        assert values is held[k][0] and filled is held[k][1]  # the oldest table, recycled
+        assert not filled.any()
+        got = tb.tabled_wheel_forces(r[0], m.nodes, m.weights, values, filled, 0, *point)
+        fresh_values, fresh_filled = tb.new_tables(1)
+        want = tb.tabled_wheel_forces(
+            r[0], m.nodes, m.weights, fresh_values, fresh_filled, 0, *point
+        )
+        assert got == want
+    # the soils still cached keep their tables
+    assert tb.tables_for(rows[-1], m.nodes)[0] is held[2][0]
+    tb.clear_cache()

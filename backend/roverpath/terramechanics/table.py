@@ -117,10 +117,22 @@ def tables_for(soil_rows: FloatArray, nodes: FloatArray) -> tuple[FloatArray, Fl
     if found is not None:
         cache.move_to_end(key)
         return found
-    made = new_tables(len(soil_rows))
+    made: tuple[FloatArray, FlagArray] | None = None
+    while len(cache) >= CACHE_SIZE:
+        _, evicted = cache.popitem(last=False)
+        if made is None and evicted[1].shape[0] == len(soil_rows):
+            made = evicted
+    if made is None:
+        made = new_tables(len(soil_rows))
+    else:
+        # the evicted tables' memory serves the new soils: a node is read only once its
+        # flag says it is computed, so clearing the flags makes them new tables. A fresh
+        # 4 MB allocation per soil instead (a sensitivity sweep draws a soil per run) left
+        # each run faulting in the pages it touched, and on some runs the allocator's and the
+        # kernel's handling of those pages made a whole sweep two to three times slower
+        # with several times the memory (docs/uncertainty.md)
+        made[1].fill(0)
     cache[key] = made
-    while len(cache) > CACHE_SIZE:
-        cache.popitem(last=False)
     return made
 
 
